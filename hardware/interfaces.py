@@ -112,12 +112,18 @@ class ArmCommand:
         vy: planar velocity along y, m/s.
         wz: yaw rate, rad/s.
         fz: desired downward pressing force, N; 0 lifts the pad to hover height.
+        profile: optional (K, 3) jerk-limited twist samples ``(v_x, v_y, ω_z)`` that spread this
+            command over one control period at the arm's low-level rate (what the controller's
+            smoothers produce). An arm follows them sample by sample and then holds the last;
+            without a profile it holds ``(vx, vy, wz)`` for the period. Not part of the action
+            vector.
     """
 
     vx: float = 0.0
     vy: float = 0.0
     wz: float = 0.0
     fz: float = 0.0
+    profile: np.ndarray | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         values = _vector([self.vx, self.vy, self.wz, self.fz], 4, "arm command")
@@ -125,6 +131,11 @@ class ArmCommand:
             raise ValueError(f"desired force fz must be >= 0 N (0 lifts the pad), got {values[3]}")
         for name, value in zip(("vx", "vy", "wz", "fz"), values, strict=True):
             object.__setattr__(self, name, float(value))
+        if self.profile is not None:
+            profile = np.asarray(self.profile, dtype=float)
+            if profile.ndim != 2 or profile.shape[1] != 3 or not np.all(np.isfinite(profile)):
+                raise ValueError(f"profile must be finite (K, 3) twists, got shape {profile.shape}")
+            object.__setattr__(self, "profile", profile)
 
     @property
     def presses(self) -> bool:
