@@ -196,7 +196,9 @@ class CameraIntrinsics:
     def from_fov(cls, width: int, height: int, fov_x_deg: float, fov_y_deg: float):
         """Intrinsics of a centred pinhole with the given horizontal and vertical field of view."""
         if not (0 < fov_x_deg < 180 and 0 < fov_y_deg < 180):
-            raise ValueError(f"field of view must lie in (0, 180) deg, got {fov_x_deg}, {fov_y_deg}")
+            raise ValueError(
+                f"field of view must lie in (0, 180) deg, got {fov_x_deg}, {fov_y_deg}"
+            )
         fx = width / (2.0 * np.tan(np.radians(fov_x_deg) / 2.0))
         fy = height / (2.0 * np.tan(np.radians(fov_y_deg) / 2.0))
         return cls(width, height, fx, fy, (width - 1) / 2.0, (height - 1) / 2.0)
@@ -228,9 +230,13 @@ class RgbdFrame:
     def __post_init__(self) -> None:
         shape = (self.intrinsics.height, self.intrinsics.width)
         if self.rgb.shape != (*shape, 3) or self.rgb.dtype != np.uint8:
-            raise ValueError(f"rgb must be uint8 of shape {(*shape, 3)}, got {self.rgb.dtype} {self.rgb.shape}")
+            raise ValueError(
+                f"rgb must be uint8 of shape {(*shape, 3)}, got {self.rgb.dtype} {self.rgb.shape}"
+            )
         if self.depth.shape != shape or self.depth.dtype != np.float32:
-            raise ValueError(f"depth must be float32 of shape {shape}, got {self.depth.dtype} {self.depth.shape}")
+            raise ValueError(
+                f"depth must be float32 of shape {shape}, got {self.depth.dtype} {self.depth.shape}"
+            )
         if np.shape(self.camera_to_world) != (4, 4):
             raise ValueError(f"camera_to_world must be 4x4, got {np.shape(self.camera_to_world)}")
 

@@ -40,6 +40,13 @@ class PlanarMesh:
     faces: np.ndarray
 
 
+def doubled_signed_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(F,) twice the signed area of each planar triangle (positive when counter-clockwise)."""
+    a = vertices[faces[:, 1], :2] - vertices[faces[:, 0], :2]
+    b = vertices[faces[:, 2], :2] - vertices[faces[:, 0], :2]
+    return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+
+
 def triangle_angles_deg(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(F, 3) interior angles in degrees of each triangle, at its three corners."""
     corners = vertices[faces]
@@ -94,7 +101,10 @@ def mesh_polygon(
     last_triangulated = np.full_like(points, np.inf)
     bars = np.zeros((0, 2), dtype=int)
     for _ in range(max_iterations):
-        if np.max(np.linalg.norm(points - last_triangulated, axis=1)) > _RETRIANGULATE_TOLERANCE * spacing:
+        if (
+            np.max(np.linalg.norm(points - last_triangulated, axis=1))
+            > _RETRIANGULATE_TOLERANCE * spacing
+        ):
             last_triangulated = points.copy()
             faces = _inside_faces(points, signed_distance, spacing)
             bars = _unique_edges(faces)
@@ -114,7 +124,10 @@ def mesh_polygon(
         if np.any(outside):
             points[outside] = _project_onto(ring, points[outside])
         interior = signed_distance(points) < -1e-3 * spacing
-        if not np.any(interior) or np.max(np.linalg.norm(step[interior], axis=1)) < _MOVE_TOLERANCE * spacing:
+        if (
+            not np.any(interior)
+            or np.max(np.linalg.norm(step[interior], axis=1)) < _MOVE_TOLERANCE * spacing
+        ):
             break
 
     faces = _inside_faces(points, signed_distance, spacing)
@@ -179,10 +192,7 @@ def _inside_faces(points: np.ndarray, signed_distance, spacing: float) -> np.nda
 def _drop_boundary_slivers(points, faces, signed_distance, spacing) -> np.ndarray:
     """Remove flat triangles whose three corners all lie on the outline."""
     on_boundary = signed_distance(points) > -1e-6 * spacing
-    corners = points[faces]
-    doubled_area = np.abs(
-        np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    )
+    doubled_area = np.abs(doubled_signed_areas(points, faces))
     sliver = on_boundary[faces].all(axis=1) & (doubled_area < 0.25 * spacing**2)
     return faces[~sliver]
 
@@ -198,8 +208,7 @@ def _project_onto(ring: shapely.LinearRing, points: np.ndarray) -> np.ndarray:
 
 
 def _counter_clockwise(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    corners = points[faces]
-    signed = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    signed = doubled_signed_areas(points, faces)
     faces = faces.copy()
     faces[signed < 0] = faces[signed < 0][:, [0, 2, 1]]
     return faces
@@ -230,4 +239,3 @@ def boundary_loop(faces: np.ndarray) -> np.ndarray:
             "loop): the mesh has holes or disconnected pieces"
         )
     return np.asarray(loop)
-

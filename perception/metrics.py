@@ -151,7 +151,7 @@ def one_sided_chamfer(points: np.ndarray, vertices: np.ndarray) -> float:
 
 
 def target_mesh(template: TemplateMesh, x: float, y: float, yaw: float) -> np.ndarray:
-    """The flat target ``M*``: the template rotated by ``yaw`` about its origin, then moved to (x, y).
+    """The flat target ``M*``: the template turned by ``yaw`` about its origin, moved to (x, y).
 
     Args:
         template: the panel template (origin at its area centroid).
@@ -166,7 +166,7 @@ def target_mesh(template: TemplateMesh, x: float, y: float, yaw: float) -> np.nd
 
 
 def place_mesh(vertices: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
-    """Rotate (N, 3) vertices by ``yaw`` about the z axis through the origin, then shift by (x, y)."""
+    """Rotate (N, 3) vertices by ``yaw`` about the z axis through the origin, then add (x, y)."""
     c, s = np.cos(yaw), np.sin(yaw)
     rotation = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return np.asarray(vertices, dtype=float) @ rotation.T + np.array([x, y, 0.0])

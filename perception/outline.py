@@ -68,7 +68,9 @@ class Outline:
         polygon = shapely.Polygon(points)
         if not polygon.is_valid:
             reason = shapely.is_valid_reason(polygon)
-            raise OutlineError(self.source, f"outline is self-intersecting or degenerate ({reason})")
+            raise OutlineError(
+                self.source, f"outline is self-intersecting or degenerate ({reason})"
+            )
         if polygon.area <= 0.0:
             raise OutlineError(self.source, "outline encloses no area")
         if not polygon.exterior.is_ccw:
@@ -171,7 +173,9 @@ def read_keypoints(path: str | Path, units: str | None = None) -> dict[str, np.n
     except json.JSONDecodeError as error:
         raise OutlineError(path, f"invalid JSON ({error})") from error
     if not isinstance(data, dict) or not isinstance(data.get("keypoints"), dict):
-        raise OutlineError(path, 'keypoints file must be {"units": ..., "keypoints": {name: [x, y]}}')
+        raise OutlineError(
+            path, 'keypoints file must be {"units": ..., "keypoints": {name: [x, y]}}'
+        )
     scale = _unit_scale(path, units or data.get("units", "m"))
     keypoints = {}
     for name, xy in data["keypoints"].items():
@@ -198,7 +202,9 @@ def _read_json(path: Path, units: str | None) -> Outline:
         points = np.asarray(data["outline"], dtype=float)
     except (TypeError, ValueError) as error:
         raise OutlineError(path, f"outline points must be numbers ({error})") from error
-    keypoints = {k: scale * np.asarray(v, dtype=float) for k, v in data.get("keypoints", {}).items()}
+    keypoints = {
+        k: scale * np.asarray(v, dtype=float) for k, v in data.get("keypoints", {}).items()
+    }
     return Outline(scale * points, keypoints, str(path))
 
 
@@ -237,8 +243,12 @@ def _read_dxf(path: Path, units: str | None, layer: str | None, tolerance_m: flo
     where = f" on layer {layer!r}" if layer is not None else ""
     if not candidates:
         if open_count:
-            raise OutlineError(path, f"outline is open: {open_count} polyline(s){where}, none closed")
-        raise OutlineError(path, f"no closed outline{where} (expected {', '.join(_DXF_CLOSED_TYPES)})")
+            raise OutlineError(
+                path, f"outline is open: {open_count} polyline(s){where}, none closed"
+            )
+        raise OutlineError(
+            path, f"no closed outline{where} (expected {', '.join(_DXF_CLOSED_TYPES)})"
+        )
     largest = max(candidates, key=lambda v: abs(shapely.Polygon(v).area) if len(v) > 2 else 0.0)
     return Outline(scale * largest, {}, str(path))
 

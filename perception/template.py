@@ -23,7 +23,9 @@ from perception.outline import Outline, OutlineError, read_outline
 DEFAULT_VERTEX_COUNT = 562
 DEFAULT_PANEL = "tshirt_front_panel.dxf"
 MIN_VERTEX_COUNT = 20
-_KEYPOINT_SNAP_FRACTION = 0.5  # of the mesh spacing: a named keypoint this near the outline lies on it
+_KEYPOINT_SNAP_FRACTION = (
+    0.5  # of the mesh spacing: a named keypoint this near the outline lies on it
+)
 
 
 @dataclass(frozen=True)
@@ -56,11 +58,16 @@ class TemplateMesh:
         return len(self.vertices)
 
     @property
-    def area(self) -> float:
-        """Surface area of the mesh in m²."""
+    def face_areas(self) -> np.ndarray:
+        """(F,) area of each triangle, m²."""
         corners = self.vertices[self.faces]
         cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        return float(0.5 * np.linalg.norm(cross, axis=1).sum())
+        return 0.5 * np.linalg.norm(cross, axis=1)
+
+    @property
+    def area(self) -> float:
+        """Surface area of the mesh in m²."""
+        return float(self.face_areas.sum())
 
     @property
     def outline_area(self) -> float:
@@ -93,11 +100,8 @@ class TemplateMesh:
     @property
     def vertex_areas(self) -> np.ndarray:
         """(N,) lumped area per vertex (a third of each adjacent triangle), m²."""
-        corners = self.vertices[self.faces]
-        cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        third = np.linalg.norm(cross, axis=1) / 6.0
         areas = np.zeros(self.n_vertices)
-        np.add.at(areas, self.faces.reshape(-1), np.repeat(third, 3))
+        np.add.at(areas, self.faces.reshape(-1), np.repeat(self.face_areas / 3.0, 3))
         return areas
 
     @classmethod
@@ -124,7 +128,8 @@ class TemplateMesh:
             raise OutlineError(outline.source, f"scale must be a positive number, got {scale}")
         if n_vertices < MIN_VERTEX_COUNT:
             raise OutlineError(
-                outline.source, f"{n_vertices} vertices requested; a template needs >= {MIN_VERTEX_COUNT}"
+                outline.source,
+                f"{n_vertices} vertices requested; a template needs >= {MIN_VERTEX_COUNT}",
             )
         centred = outline.transformed(scale, -outline.centroid)
         spacing = np.sqrt(2.0 * centred.area / (np.sqrt(3.0) * n_vertices))
@@ -135,7 +140,12 @@ class TemplateMesh:
             raise OutlineError(outline.source, f"cannot mesh outline: {error}") from error
         vertices = np.column_stack([planar.vertices, np.zeros(len(planar.vertices))])
         edges = np.unique(
-            np.sort(np.vstack([planar.faces[:, [0, 1]], planar.faces[:, [1, 2]], planar.faces[:, [2, 0]]]), axis=1),
+            np.sort(
+                np.vstack(
+                    [planar.faces[:, [0, 1]], planar.faces[:, [1, 2]], planar.faces[:, [2, 0]]]
+                ),
+                axis=1,
+            ),
             axis=0,
         )
         rest = np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
@@ -159,7 +169,7 @@ class TemplateMesh:
         units: str | None = None,
         keypoints_path: str | Path | None = None,
     ) -> TemplateMesh:
-        """Read an outline file (DXF or JSON, see :func:`perception.outline.read_outline`) and mesh it."""
+        """Read an outline file (see :func:`perception.outline.read_outline`) and mesh it."""
         outline = read_outline(path, units=units, keypoints_path=keypoints_path)
         return cls.from_outline(outline, n_vertices=n_vertices, scale=scale)
 
@@ -223,5 +233,7 @@ def _snap_to_outline(ring, polygon, xy, spacing, source, name) -> np.ndarray:
         snapped = ring.interpolate(ring.project(point))
         return np.array([snapped.x, snapped.y])
     if not polygon.contains(point):
-        raise OutlineError(source, f"keypoint {name!r} at {np.round(xy, 4).tolist()} m lies outside the outline")
+        raise OutlineError(
+            source, f"keypoint {name!r} at {np.round(xy, 4).tolist()} m lies outside the outline"
+        )
     return np.asarray(xy, dtype=float)

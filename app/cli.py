@@ -1,0 +1,113 @@
+"""The ``rtff`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from perception.outline import UNIT_SCALE, OutlineError
+from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh, default_panel_path
+
+
+def _add_template_arguments(parser: argparse.ArgumentParser, outline_required: bool) -> None:
+    if outline_required:
+        parser.add_argument("outline", type=Path, help="panel outline, .dxf or .json")
+    else:
+        parser.add_argument(
+            "--template",
+            type=Path,
+            default=default_panel_path(),
+            help="panel outline, .dxf or .json (default: the shipped T-shirt front panel)",
+        )
+    parser.add_argument(
+        "--vertices",
+        type=int,
+        default=DEFAULT_VERTEX_COUNT,
+        help="number of mesh vertices (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--scale", type=float, default=1.0, help="uniform scale of the panel (default: 1.0)"
+    )
+    parser.add_argument(
+        "--units", choices=sorted(UNIT_SCALE), help="units of the outline file, if it declares none"
+    )
+    parser.add_argument(
+        "--keypoints",
+        type=Path,
+        help="keypoints JSON (default: <outline>.keypoints.json if present)",
+    )
+
+
+def _load_template(outline: Path, args: argparse.Namespace) -> TemplateMesh:
+    return TemplateMesh.load(
+        outline,
+        n_vertices=args.vertices,
+        scale=args.scale,
+        units=args.units,
+        keypoints_path=args.keypoints,
+    )
+
+
+def _cmd_template(args: argparse.Namespace) -> int:
+    from app.template_report import plot_template, summarise
+
+    template = _load_template(args.outline, args)
+    print(summarise(template))
+    png = args.png or Path(f"{template.name}_template.png")
+    print(f"picture        {plot_template(template, png)}")
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from app.metrics_demo import run_metrics_demo
+
+    template = _load_template(args.template, args)
+    print(run_metrics_demo(template, seed=args.seed))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``rtff`` command."""
+    parser = argparse.ArgumentParser(
+        prog="rtff", description="Random-to-Target Fabric Flattening with a dual-arm robot."
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    template = commands.add_parser(
+        "template",
+        help="mesh a panel outline and report it",
+        description="Build a template mesh from a CAD "
+        "outline, print its statistics and keypoints, and draw it to a PNG.",
+    )
+    _add_template_arguments(template, outline_required=True)
+    template.add_argument(
+        "--png", type=Path, help="where to write the picture (default: <name>_template.png)"
+    )
+    template.set_defaults(handler=_cmd_template)
+
+    demo = commands.add_parser(
+        "demo",
+        help="template and alignment-metrics demo",
+        description="Mesh the panel, place a random flat target, perturb a copy with a rigid "
+        "offset and a wrinkle, and print every alignment metric between the two.",
+    )
+    _add_template_arguments(demo, outline_required=False)
+    demo.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    demo.set_defaults(handler=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``rtff`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.handler(args)
+    except (OutlineError, FileNotFoundError) as error:
+        print(f"rtff: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
