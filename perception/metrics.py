@@ -18,6 +18,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
+from perception.meshing import boundary_loop, doubled_signed_areas
 from perception.template import TemplateMesh
 
 DEFAULT_FLATNESS_TOLERANCE_M = 0.005
@@ -118,12 +119,20 @@ def projected_iou(current: np.ndarray, target: np.ndarray, faces: np.ndarray) ->
 
 
 def footprint(vertices: np.ndarray, faces: np.ndarray) -> shapely.Geometry:
-    """Union of the mesh's triangles projected onto the table plane."""
-    triangles = np.asarray(vertices, dtype=float)[faces][:, :, :2]
-    corners = triangles[:, 1:] - triangles[:, :1]
-    doubled_area = np.abs(corners[:, 0, 0] * corners[:, 1, 1] - corners[:, 0, 1] * corners[:, 1, 0])
-    polygons = shapely.polygons(triangles[doubled_area > 1e-14])
-    return shapely.union_all(polygons, grid_size=1e-7)
+    """Union of the mesh's triangles projected onto the table plane.
+
+    Where every projected triangle keeps its counter-clockwise orientation and the projected
+    boundary is a simple polygon, the projection is one-to-one and the footprint is exactly that
+    polygon; otherwise (folds, overlaps) the triangles are unioned.
+    """
+    xy = np.asarray(vertices, dtype=float)[:, :2]
+    doubled_area = doubled_signed_areas(xy, faces)
+    if np.all(doubled_area > 0.0):
+        outline = shapely.Polygon(xy[boundary_loop(faces)])
+        if outline.is_valid:
+            return outline
+    triangles = xy[faces[np.abs(doubled_area) > 1e-14]]
+    return shapely.union_all(shapely.polygons(triangles))
 
 
 def mean_vertex_error(predicted: np.ndarray, truth: np.ndarray) -> float:

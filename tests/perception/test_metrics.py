@@ -205,3 +205,13 @@ def test_target_mesh_places_the_template_origin_and_yaw(template):
     assert direction[0] < 0 and abs(direction[1]) < 1e-9
     pose = metrics.planar_pose_error(target, metrics.target_mesh(template, 0.0, 0.0, 0.0))
     assert np.degrees(pose.theta) == pytest.approx(90.0)
+
+
+def test_footprint_shortcut_agrees_with_the_union_of_triangles(template):
+    import shapely
+
+    placed = metrics.target_mesh(template, 0.1, 0.05, 0.7)
+    union = shapely.union_all(shapely.polygons(placed[template.faces][:, :, :2]))
+    fast = metrics.footprint(placed, template.faces)
+    assert fast.area == pytest.approx(union.area, rel=1e-12)
+    assert shapely.symmetric_difference(fast, union).area < 1e-12
