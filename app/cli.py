@@ -38,6 +38,7 @@ def _add_template_arguments(parser: argparse.ArgumentParser, outline_required: b
         type=Path,
         help="keypoints JSON (default: <outline>.keypoints.json if present)",
     )
+    parser.add_argument("--layer", help="DXF layer holding the outline (default: any layer)")
 
 
 def _load_template(outline: Path, args: argparse.Namespace) -> TemplateMesh:
@@ -47,6 +48,7 @@ def _load_template(outline: Path, args: argparse.Namespace) -> TemplateMesh:
         scale=args.scale,
         units=args.units,
         keypoints_path=args.keypoints,
+        layer=args.layer,
     )
 
 

@@ -168,9 +168,10 @@ class TemplateMesh:
         scale: float = 1.0,
         units: str | None = None,
         keypoints_path: str | Path | None = None,
+        layer: str | None = None,
     ) -> TemplateMesh:
         """Read an outline file (see :func:`perception.outline.read_outline`) and mesh it."""
-        outline = read_outline(path, units=units, keypoints_path=keypoints_path)
+        outline = read_outline(path, units=units, layer=layer, keypoints_path=keypoints_path)
         return cls.from_outline(outline, n_vertices=n_vertices, scale=scale)
 
     def scaled(self, factor: float) -> TemplateMesh:

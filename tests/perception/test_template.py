@@ -252,3 +252,31 @@ def test_keypoint_outside_the_panel_is_rejected():
 def test_bad_scale_is_rejected():
     with pytest.raises(OutlineError, match="scale must be a positive number"):
         default_template(scale=0.0)
+
+
+def test_closed_polyline_entity_is_read(tmp_path):
+    import ezdxf
+
+    document = ezdxf.new()
+    document.header["$INSUNITS"] = 6  # metres
+    document.modelspace().add_polyline2d([(0, 0), (0.3, 0), (0.3, 0.2), (0, 0.2)], close=True)
+    document.modelspace().add_lwpolyline([(5, 5), (6, 5)])  # an open construction line is ignored
+    path = tmp_path / "poly.dxf"
+    document.saveas(path)
+    assert read_outline(path).area == pytest.approx(0.06)
+
+
+def test_layer_selects_the_outline(tmp_path):
+    import ezdxf
+
+    document = ezdxf.new()
+    document.header["$INSUNITS"] = 6
+    space = document.modelspace()
+    space.add_lwpolyline([(0, 0), (1, 0), (1, 1), (0, 1)], close=True, dxfattribs={"layer": "CUT"})
+    space.add_lwpolyline([(0, 0), (0.5, 0), (0.5, 0.5)], close=True, dxfattribs={"layer": "SEAM"})
+    path = tmp_path / "layers.dxf"
+    document.saveas(path)
+    assert read_outline(path).area == pytest.approx(1.0)
+    assert read_outline(path, layer="SEAM").area == pytest.approx(0.125)
+    with pytest.raises(OutlineError, match="no closed outline on layer 'NONE'"):
+        read_outline(path, layer="NONE")
