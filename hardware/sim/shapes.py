@@ -1,0 +1,275 @@
+"""Simple triangle meshes of what the simulated camera sees: table, fabric, pads and arm links.
+
+Every shape is a :class:`SurfaceMesh` in the world frame Σw (metres) with per-vertex unit normals
+(flat faces duplicate their corner vertices so they shade flat) and the :class:`Surface` it is
+made of, which decides its colour, texture and ground-truth label in the renderer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from numba import njit
+
+
+class Surface(IntEnum):
+    """What a mesh is made of; indexes the renderer's colour table."""
+
+    TABLE = 0
+    FABRIC = 1
+    PAD = 2
+    ROBOT = 3
+
+
+@dataclass(frozen=True)
+class SurfaceMesh:
+    """A triangle mesh in Σw.
+
+    Attributes:
+        vertices: (V, 3) positions, metres.
+        faces: (F, 3) vertex indices.
+        normals: (V, 3) unit vertex normals (the renderer shades two-sided).
+        surface: what the mesh is made of.
+        uv: (V, 2) texture coordinates in metres (the fabric's template coordinates), or None for
+            an untextured surface.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray
+    surface: Surface
+    uv: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        n = len(self.vertices)
+        if np.shape(self.vertices) != (n, 3) or np.shape(self.normals) != (n, 3):
+            raise ValueError(
+                f"vertices and normals must both be (V, 3), got {np.shape(self.vertices)} "
+                f"and {np.shape(self.normals)}"
+            )
+        if np.ndim(self.faces) != 2 or np.shape(self.faces)[1] != 3:
+            raise ValueError(f"faces must be (F, 3), got {np.shape(self.faces)}")
+        if len(self.faces) and (self.faces.min() < 0 or self.faces.max() >= n):
+            raise ValueError(
+                f"face indices must lie in [0, {n}), got [{self.faces.min()}, {self.faces.max()}]"
+            )
+        if self.uv is not None and np.shape(self.uv) != (n, 2):
+            raise ValueError(f"uv must be (V, 2) like the vertices, got {np.shape(self.uv)}")
+
+
+def _rotation_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def table(size: tuple[float, float], center: tuple[float, float] = (0.0, 0.0)) -> SurfaceMesh:
+    """The table top: an axis-aligned rectangle on z = 0 facing up.
+
+    Args:
+        size: (x, y) extent, metres.
+        center: (x, y) of its centre, metres.
+    """
+    if size[0] <= 0 or size[1] <= 0:
+        raise ValueError(f"table size must be positive, got {size}")
+    hx, hy = size[0] / 2.0, size[1] / 2.0
+    cx, cy = center
+    vertices = np.array(
+        [
+            [cx - hx, cy - hy, 0.0],
+            [cx + hx, cy - hy, 0.0],
+            [cx + hx, cy + hy, 0.0],
+            [cx - hx, cy + hy, 0.0],
+        ]
+    )
+    faces = np.array([[0, 1, 2], [0, 2, 3]], dtype=np.int64)
+    normals = np.tile([0.0, 0.0, 1.0], (4, 1))
+    return SurfaceMesh(vertices, faces, normals, Surface.TABLE)
+
+
+_BOX_FACES = (  # (normal axis, sign) of the six faces
+    (0, 1.0),
+    (0, -1.0),
+    (1, 1.0),
+    (1, -1.0),
+    (2, 1.0),
+    (2, -1.0),
+)
+
+
+def box(
+    center: np.ndarray,
+    half_extents: tuple[float, float, float],
+    yaw: float = 0.0,
+    surface: Surface = Surface.ROBOT,
+) -> SurfaceMesh:
+    """A box with flat-shaded faces, rotated by ``yaw`` about the vertical through its centre."""
+    if min(half_extents) <= 0:
+        raise ValueError(f"box half extents must be positive, got {half_extents}")
+    h = np.asarray(half_extents, dtype=float)
+    vertices, normals, faces = [], [], []
+    for axis, sign in _BOX_FACES:
+        a, b = [i for i in range(3) if i != axis]
+        normal = np.zeros(3)
+        normal[axis] = sign
+        for da, db in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+            corner = np.zeros(3)
+            corner[axis] = sign * h[axis]
+            corner[a], corner[b] = da * h[a], db * h[b]
+            vertices.append(corner)
+            normals.append(normal)
+        k = len(vertices) - 4
+        faces += [[k, k + 1, k + 2], [k, k + 2, k + 3]]
+    rotation = _rotation_z(yaw)
+    return SurfaceMesh(
+        np.asarray(vertices) @ rotation.T + np.asarray(center, dtype=float),
+        np.asarray(faces, dtype=np.int64),
+        np.asarray(normals) @ rotation.T,
+        surface,
+    )
+
+
+def cylinder(
+    start: np.ndarray,
+    end: np.ndarray,
+    radius: float,
+    surface: Surface = Surface.ROBOT,
+    segments: int = 16,
+) -> SurfaceMesh:
+    """A closed cylinder from ``start`` to ``end`` (smooth side, flat caps)."""
+    if radius <= 0 or segments < 3:
+        raise ValueError(f"cylinder needs radius > 0 and segments >= 3, got {radius}, {segments}")
+    start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    axis = end - start
+    length = float(np.linalg.norm(axis))
+    if length <= 0:
+        raise ValueError("cylinder start and end must differ")
+    axis /= length
+    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = np.cross(axis, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    angles = 2.0 * np.pi * np.arange(segments) / segments
+    ring = np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2  # (S, 3) unit radial
+    i = np.arange(segments)
+    j = (i + 1) % segments
+    # side: ring at start (0..S-1) and at end (S..2S-1), radial normals
+    side_v = np.concatenate([start + radius * ring, end + radius * ring])
+    side_n = np.concatenate([ring, ring])
+    side_f = np.concatenate(
+        [np.stack([i, j, segments + j], 1), np.stack([i, segments + j, segments + i], 1)]
+    )
+    # caps: centre vertex then the ring, axial normals
+    meshes_v, meshes_n, meshes_f = [side_v], [side_n], [side_f]
+    offset = 2 * segments
+    for centre, normal in ((start, -axis), (end, axis)):
+        meshes_v.append(np.concatenate([centre[None], centre + radius * ring]))
+        meshes_n.append(np.tile(normal, (segments + 1, 1)))
+        meshes_f.append(np.stack([np.full(segments, offset), offset + 1 + i, offset + 1 + j], 1))
+        offset += segments + 1
+    return SurfaceMesh(
+        np.concatenate(meshes_v),
+        np.concatenate(meshes_f).astype(np.int64),
+        np.concatenate(meshes_n),
+        surface,
+    )
+
+
+@njit(cache=True)
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals of a triangle mesh (counter-clockwise faces point out)."""
+    normals = np.zeros_like(vertices)
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        e1 = vertices[b] - vertices[a]
+        e2 = vertices[c] - vertices[a]
+        n0 = e1[1] * e2[2] - e1[2] * e2[1]
+        n1 = e1[2] * e2[0] - e1[0] * e2[2]
+        n2 = e1[0] * e2[1] - e1[1] * e2[0]
+        for k in (a, b, c):
+            normals[k, 0] += n0
+            normals[k, 1] += n1
+            normals[k, 2] += n2
+    for k in range(normals.shape[0]):
+        length = np.sqrt(normals[k, 0] ** 2 + normals[k, 1] ** 2 + normals[k, 2] ** 2)
+        if length > 0.0:
+            normals[k] /= length
+        else:
+            normals[k, 2] = 1.0
+    return normals
+
+
+def fabric(vertices: np.ndarray, faces: np.ndarray, template_uv: np.ndarray) -> SurfaceMesh:
+    """The fabric mesh at its current vertex positions, textured by its template coordinates.
+
+    Args:
+        vertices: (N, 3) current positions in Σw.
+        faces: (F, 3) the template's faces.
+        template_uv: (N, 2) the template's flat (x, y) coordinates, metres.
+    """
+    vertices = np.ascontiguousarray(vertices, dtype=float)
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+    return SurfaceMesh(
+        vertices, faces, vertex_normals(vertices, faces), Surface.FABRIC, template_uv
+    )
+
+
+@dataclass(frozen=True)
+class ArmLinkGeometry:
+    """Occluding shapes of one arm above its pad: a vertical wrist and a forearm to the arm base.
+
+    Attributes:
+        wrist_radius: radius of the vertical wrist cylinder on top of the pad, metres.
+        wrist_length: height of the wrist above the pad's top, metres.
+        forearm_radius: radius of the forearm cylinder from the wrist's top to the arm base, metres.
+    """
+
+    wrist_radius: float = 0.03
+    wrist_length: float = 0.12
+    forearm_radius: float = 0.045
+
+    def __post_init__(self) -> None:
+        for name in ("wrist_radius", "wrist_length", "forearm_radius"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+
+
+def pad(
+    bottom_center: np.ndarray, yaw: float, size: tuple[float, float] | float, thickness: float
+) -> SurfaceMesh:
+    """A pressing pad whose contact face is centred at ``bottom_center``.
+
+    Args:
+        bottom_center: (3,) centre of the pad's contact face in Σw.
+        yaw: rotation about z, radians.
+        size: (x, y) side lengths of a rectangular pad, or the radius of a round one, metres.
+        thickness: pad height, metres.
+    """
+    bottom_center = np.asarray(bottom_center, dtype=float)
+    top = bottom_center + [0.0, 0.0, thickness]
+    if np.ndim(size) == 0:
+        return cylinder(bottom_center, top, float(size), Surface.PAD, segments=24)
+    return box(
+        bottom_center + [0.0, 0.0, thickness / 2.0],
+        (size[0] / 2.0, size[1] / 2.0, thickness / 2.0),
+        yaw,
+        Surface.PAD,
+    )
+
+
+def arm_links(
+    pad_top: np.ndarray, base: np.ndarray, geometry: ArmLinkGeometry
+) -> tuple[SurfaceMesh, SurfaceMesh]:
+    """The wrist (vertical, on top of the pad) and the forearm (wrist top to arm base).
+
+    Args:
+        pad_top: (3,) centre of the pad's top face in Σw.
+        base: (3,) position of the arm base (shoulder) in Σw.
+        geometry: link dimensions.
+    """
+    pad_top = np.asarray(pad_top, dtype=float)
+    wrist_top = pad_top + [0.0, 0.0, geometry.wrist_length]
+    wrist = cylinder(pad_top, wrist_top, geometry.wrist_radius)
+    forearm = cylinder(wrist_top, np.asarray(base, dtype=float), geometry.forearm_radius)
+    return wrist, forearm
