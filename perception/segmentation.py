@@ -1,0 +1,419 @@
+"""Fabric segmentation: the fabric mask of an RGB-D frame, without the pads and arms.
+
+A :class:`Segmenter` maps an :class:`~hardware.interfaces.RgbdFrame` (and, optionally, the
+arms' end-effector states) to a boolean fabric mask on the frame's pixel grid.
+
+:class:`GeometricSegmenter` is the default and needs no weights:
+
+1. The frame is back-projected into Σw and the table plane is fitted by RANSAC
+   (:func:`fit_plane_ransac`); every pixel gets its height above that plane.
+2. Colour: the pixels are split into two chroma clusters (CIE Lab a*, b*, so shading and the
+   weave texture matter little) by a 2-means seeded with the image border, which sees the table.
+   The cluster that is not the table's is the fabric's. The pads and arm links are neutral
+   coloured in the simulator and fall on the table's side; when the two clusters are closer than
+   ``min_chroma_separation`` (a fabric the colour of the table), colour is ignored and the fabric
+   is what rises above the plane by more than ``min_raised_height_m``.
+3. Geometry: pixels higher than ``max_fabric_height_m`` above the table (the arm links) and the
+   footprints of the pads at the given end-effector poses are removed.
+4. Clean-up: a morphological opening removes specks, components smaller than
+   ``min_component_fraction`` of the largest are dropped, and holes smaller than
+   ``max_hole_px`` (depth dropouts, texture) are filled; the robot pixels of step 3 stay out.
+
+:class:`Sam2Segmenter` prompts SAM2 with the geometric mask's box and interior points and then
+removes the pads and arms the same way. ``sam2`` is an optional dependency that is imported only
+when the segmenter is built; it never downloads anything: the checkpoint is a file the user
+provides.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol, runtime_checkable
+
+import cv2
+import numpy as np
+
+from hardware.interfaces import ArmState, RgbdFrame
+from perception.pointcloud import backproject_image, camera_to_world_points, pixel_rays
+
+
+@runtime_checkable
+class Segmenter(Protocol):
+    """Anything that finds the fabric in a frame."""
+
+    def segment(self, frame: RgbdFrame, arms: Sequence[ArmState] = ()) -> np.ndarray:
+        """(H, W) boolean fabric mask of ``frame``.
+
+        Args:
+            frame: the RGB-D frame.
+            arms: end-effector states whose pads are to be removed from the mask (may be empty).
+        """
+
+
+def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (1.0 when both are empty)."""
+    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    union = np.count_nonzero(a | b)
+    return 1.0 if union == 0 else np.count_nonzero(a & b) / union
+
+
+@dataclass(frozen=True)
+class Plane:
+    """The plane ``n · p + d = 0`` with unit normal ``n`` pointing up (``n_z > 0``)."""
+
+    normal: np.ndarray
+    offset: float
+
+    def heights(self, points: np.ndarray) -> np.ndarray:
+        """Signed distances of (..., 3) points above the plane, metres."""
+        return np.asarray(points, dtype=np.float64) @ self.normal + self.offset
+
+    @classmethod
+    def through(cls, points: np.ndarray) -> Plane:
+        """Least-squares plane through (M >= 3, 3) points."""
+        centre = points.mean(axis=0)
+        _, _, vt = np.linalg.svd(points - centre, full_matrices=False)
+        normal = vt[-1] / np.linalg.norm(vt[-1])
+        if normal[2] < 0.0:
+            normal = -normal
+        return cls(normal, float(-normal @ centre))
+
+
+def fit_plane_ransac(
+    points: np.ndarray,
+    threshold_m: float = 0.004,
+    iterations: int = 200,
+    rng: np.random.Generator | None = None,
+) -> tuple[Plane, np.ndarray]:
+    """Fit the dominant plane of a cloud by RANSAC, refined by least squares on its inliers.
+
+    Args:
+        points: (M >= 3, 3) points.
+        threshold_m: inlier distance, metres.
+        iterations: number of random 3-point hypotheses.
+        rng: random generator (seeded for a deterministic fit).
+
+    Returns:
+        ``(plane, inliers)``: the plane and the (M,) boolean inlier mask of the refined plane.
+    """
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(points) < 3:
+        raise ValueError(f"a plane needs >= 3 points, got {len(points)}")
+    if threshold_m <= 0.0 or iterations < 1:
+        raise ValueError(
+            f"need threshold_m > 0 and iterations >= 1, got {threshold_m}, {iterations}"
+        )
+    rng = rng or np.random.default_rng(0)
+    triples = points[rng.integers(0, len(points), size=(iterations, 3))]
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    lengths = np.linalg.norm(normals, axis=1)
+    good = lengths > 1e-12
+    if not good.any():
+        raise ValueError("all sampled point triples are collinear; no plane")
+    normals = normals[good] / lengths[good, None]
+    offsets = -np.einsum("ij,ij->i", normals, triples[good, 0])
+    counts = (np.abs(points @ normals.T + offsets) < threshold_m).sum(axis=0)
+    best = int(np.argmax(counts))
+    inliers = np.abs(points @ normals[best] + offsets[best]) < threshold_m
+    plane = Plane.through(points[inliers])
+    return plane, np.abs(plane.heights(points)) < threshold_m
+
+
+@dataclass(frozen=True)
+class PadFootprint:
+    """Shape of the region removed around each pad, in the pad's frame (yaw about z).
+
+    Attributes:
+        size_m: ``(x, y)`` side lengths of a rectangular pad, or one number, the radius of a
+            round pad, metres.
+        margin_m: added on every side, metres.
+    """
+
+    size_m: tuple[float, float] | float = 0.035
+    margin_m: float = 0.004
+
+    def __post_init__(self) -> None:
+        sizes = np.atleast_1d(np.asarray(self.size_m, dtype=float))
+        if sizes.shape not in ((1,), (2,)) or np.any(sizes <= 0.0):
+            raise ValueError(f"size_m must be a radius or (x, y) sides > 0, got {self.size_m}")
+        if self.margin_m < 0.0:
+            raise ValueError(f"margin_m must be >= 0, got {self.margin_m}")
+
+    def contains(self, xy: np.ndarray, arm: ArmState) -> np.ndarray:
+        """Whether the world (..., 2) points lie in the footprint of the pad of ``arm``."""
+        local = np.asarray(xy, dtype=np.float64) - arm.position[:2]
+        if np.ndim(self.size_m) == 0:
+            return np.hypot(local[..., 0], local[..., 1]) <= float(self.size_m) + self.margin_m
+        c, s = np.cos(arm.yaw), np.sin(arm.yaw)
+        along = c * local[..., 0] + s * local[..., 1]
+        across = -s * local[..., 0] + c * local[..., 1]
+        half_x = self.size_m[0] / 2.0 + self.margin_m
+        half_y = self.size_m[1] / 2.0 + self.margin_m
+        return (np.abs(along) <= half_x) & (np.abs(across) <= half_y)
+
+
+@dataclass(frozen=True)
+class GeometricSegmenterConfig:
+    """Parameters of :class:`GeometricSegmenter` (see the module docstring for the steps).
+
+    Attributes:
+        plane_threshold_m: RANSAC inlier distance of the table plane, metres.
+        plane_iterations: RANSAC hypotheses.
+        plane_sample_points: points sampled from the frame for the plane fit.
+        min_chroma_separation: Lab chroma distance below which colour is not used.
+        min_raised_height_m: height above the table that marks fabric when colour is not used.
+        max_fabric_height_m: anything higher above the table is not fabric (arm links).
+        min_depth_height_m: anything further below the table plane is not fabric.
+        pad: the region removed around each given end-effector.
+        border_px: width of the image border whose colour seeds the table cluster.
+        min_component_fraction: components smaller than this fraction of the largest are dropped.
+        max_hole_px: holes in the mask up to this many pixels are filled.
+        seed: seed of the RANSAC and colour sampling.
+    """
+
+    plane_threshold_m: float = 0.004
+    plane_iterations: int = 200
+    plane_sample_points: int = 5000
+    min_chroma_separation: float = 10.0
+    min_raised_height_m: float = 0.004
+    max_fabric_height_m: float = 0.15
+    min_depth_height_m: float = -0.01
+    pad: PadFootprint = PadFootprint()
+    border_px: int = 8
+    min_component_fraction: float = 0.02
+    max_hole_px: int = 50
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.plane_threshold_m <= 0.0:
+            raise ValueError(f"plane_threshold_m must be > 0, got {self.plane_threshold_m}")
+        if self.plane_iterations < 1 or self.plane_sample_points < 3:
+            raise ValueError(
+                "need plane_iterations >= 1 and plane_sample_points >= 3, got "
+                f"{self.plane_iterations}, {self.plane_sample_points}"
+            )
+        if self.min_chroma_separation < 0.0:
+            raise ValueError(
+                f"min_chroma_separation must be >= 0, got {self.min_chroma_separation}"
+            )
+        if not self.min_depth_height_m < self.min_raised_height_m < self.max_fabric_height_m:
+            raise ValueError(
+                "need min_depth_height_m < min_raised_height_m < max_fabric_height_m, got "
+                f"{self.min_depth_height_m}, {self.min_raised_height_m}, {self.max_fabric_height_m}"
+            )
+        if self.border_px < 1:
+            raise ValueError(f"border_px must be >= 1, got {self.border_px}")
+        if not 0.0 <= self.min_component_fraction <= 1.0:
+            raise ValueError(
+                f"min_component_fraction must lie in [0, 1], got {self.min_component_fraction}"
+            )
+        if self.max_hole_px < 0:
+            raise ValueError(f"max_hole_px must be >= 0, got {self.max_hole_px}")
+
+
+@dataclass(frozen=True)
+class SceneGeometry:
+    """What the geometric cues know of a frame: the table plane and per-pixel heights and xy.
+
+    Attributes:
+        plane: the fitted table plane in Σw.
+        heights: (H, W) height of each pixel's point above the plane; NaN without depth.
+        xy: (H, W, 2) world xy of each pixel's point; where there is no depth, where its ray meets
+            the table plane.
+    """
+
+    plane: Plane
+    heights: np.ndarray
+    xy: np.ndarray
+
+
+def scene_geometry(frame: RgbdFrame, config: GeometricSegmenterConfig) -> SceneGeometry:
+    """Fit the table plane of a frame and measure every pixel against it."""
+    points = backproject_image(frame)
+    valid = np.isfinite(points[..., 0])
+    cloud = points[valid]
+    if len(cloud) < 3:
+        raise ValueError("the frame has fewer than 3 depth returns; cannot fit the table plane")
+    rng = np.random.default_rng(config.seed)
+    sample = cloud[rng.choice(len(cloud), min(len(cloud), config.plane_sample_points), False)]
+    plane, _ = fit_plane_ransac(sample, config.plane_threshold_m, config.plane_iterations, rng)
+    heights = plane.heights(points)
+    rays = camera_to_world_points(pixel_rays(frame.intrinsics), frame.camera_to_world)
+    origin = np.asarray(frame.camera_to_world, dtype=np.float64)[:3, 3]
+    directions = rays - origin
+    with np.errstate(divide="ignore", invalid="ignore"):
+        along = -(plane.heights(origin)) / (directions @ plane.normal)
+    on_table = origin + along[..., None] * directions
+    xy = np.where(valid[..., None], points[..., :2], on_table[..., :2])
+    return SceneGeometry(plane, heights, xy)
+
+
+def robot_mask(
+    geometry: SceneGeometry, arms: Sequence[ArmState], config: GeometricSegmenterConfig
+) -> np.ndarray:
+    """(H, W) pixels of the pads (at the given poses) and of anything above the fabric's range."""
+    mask = np.nan_to_num(geometry.heights, nan=0.0) > config.max_fabric_height_m
+    for arm in arms:
+        mask |= config.pad.contains(geometry.xy, arm)
+    return mask
+
+
+def clean_mask(mask: np.ndarray, config: GeometricSegmenterConfig) -> np.ndarray:
+    """Open, drop small components and fill small holes of a boolean mask."""
+    kernel = np.ones((3, 3), np.uint8)
+    opened = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, kernel)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+    if count <= 1:
+        return np.zeros(mask.shape, dtype=bool)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    keep = np.zeros(count, dtype=bool)
+    keep[1:] = areas >= config.min_component_fraction * areas.max()
+    kept = keep[labels]
+    holes_count, holes, hole_stats, _ = cv2.connectedComponentsWithStats(
+        (~kept).astype(np.uint8), connectivity=4
+    )
+    small = np.zeros(holes_count, dtype=bool)
+    small[1:] = hole_stats[1:, cv2.CC_STAT_AREA] <= config.max_hole_px
+    touches_border = np.unique(np.concatenate([holes[0], holes[-1], holes[:, 0], holes[:, -1]]))
+    small[touches_border] = False
+    return kept | small[holes]
+
+
+def _chroma(rgb: np.ndarray) -> np.ndarray:
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float64)
+    return lab[..., 1:] - 128.0
+
+
+class GeometricSegmenter:
+    """Table-plane and colour segmentation of the fabric; needs no learned weights."""
+
+    def __init__(self, config: GeometricSegmenterConfig | None = None) -> None:
+        self.config = config or GeometricSegmenterConfig()
+
+    def segment(self, frame: RgbdFrame, arms: Sequence[ArmState] = ()) -> np.ndarray:
+        """(H, W) boolean fabric mask; see the module docstring for the steps."""
+        config = self.config
+        geometry = scene_geometry(frame, config)
+        heights = geometry.heights
+        known = np.isfinite(heights)
+        within = ~known | (
+            (heights >= config.min_depth_height_m) & (heights <= config.max_fabric_height_m)
+        )
+        fabric_colour = self._fabric_colour(frame.rgb)
+        if fabric_colour is None:
+            candidate = known & (heights > config.min_raised_height_m) & within
+        else:
+            candidate = fabric_colour & within
+        robot = robot_mask(geometry, arms, config)
+        return clean_mask(candidate & ~robot, config) & ~robot
+
+    def _fabric_colour(self, rgb: np.ndarray) -> np.ndarray | None:
+        """Pixels in the fabric's chroma cluster, or None when colour does not separate."""
+        config = self.config
+        chroma = _chroma(rgb)
+        b = config.border_px
+        border = np.concatenate(
+            [
+                chroma[:b].reshape(-1, 2),
+                chroma[-b:].reshape(-1, 2),
+                chroma[:, :b].reshape(-1, 2),
+                chroma[:, -b:].reshape(-1, 2),
+            ]
+        )
+        table = np.median(border, axis=0)
+        flat = chroma.reshape(-1, 2)
+        rng = np.random.default_rng(config.seed)
+        sample = flat[rng.choice(len(flat), min(len(flat), 20000), replace=False)]
+        distance = np.linalg.norm(sample - table, axis=1)
+        fabric = sample[distance >= np.percentile(distance, 99)].mean(axis=0)
+        for _ in range(8):
+            to_fabric = np.linalg.norm(sample - fabric, axis=1)
+            to_table = np.linalg.norm(sample - table, axis=1)
+            is_fabric = to_fabric < to_table
+            if not is_fabric.any() or is_fabric.all():
+                return None
+            fabric = sample[is_fabric].mean(axis=0)
+            table = sample[~is_fabric].mean(axis=0)
+        if np.linalg.norm(fabric - table) < config.min_chroma_separation:
+            return None
+        to_fabric = np.linalg.norm(chroma - fabric, axis=-1)
+        to_table = np.linalg.norm(chroma - table, axis=-1)
+        return to_fabric < to_table
+
+
+class Sam2UnavailableError(ImportError):
+    """The optional ``sam2`` package is not installed."""
+
+
+class Sam2Segmenter:
+    """SAM2 image segmentation prompted by the geometric mask, without the pads and arms.
+
+    The geometric segmenter's mask gives a box prompt and positive points (the interior points
+    furthest from its edge); SAM2's mask is then intersected with the complement of the robot
+    mask. ``sam2`` is imported here, not at module import, and nothing is downloaded.
+
+    Args:
+        checkpoint: path of a SAM2 checkpoint (``.pt``) the user provides.
+        model_config: the SAM2 model config name matching the checkpoint (as ``build_sam2``
+            takes it, e.g. ``"configs/sam2.1/sam2.1_hiera_t.yaml"``).
+        device: torch device string.
+        prompt: the segmenter whose mask prompts SAM2 and removes the robot.
+        positive_points: number of interior points in the prompt.
+
+    Raises:
+        FileNotFoundError: the checkpoint file does not exist.
+        Sam2UnavailableError: the ``sam2`` package is not installed.
+    """
+
+    def __init__(
+        self,
+        checkpoint: str | Path,
+        model_config: str = "configs/sam2.1/sam2.1_hiera_t.yaml",
+        device: str = "cpu",
+        prompt: GeometricSegmenter | None = None,
+        positive_points: int = 3,
+    ) -> None:
+        checkpoint = Path(checkpoint)
+        if not checkpoint.is_file():
+            raise FileNotFoundError(
+                f"SAM2 checkpoint {checkpoint} not found; download one from the SAM2 project "
+                "yourself and pass its path (rtff never downloads weights)"
+            )
+        if positive_points < 1:
+            raise ValueError(f"positive_points must be >= 1, got {positive_points}")
+        try:
+            build = importlib.import_module("sam2.build_sam")
+            predictor_module = importlib.import_module("sam2.sam2_image_predictor")
+        except ImportError as error:
+            raise Sam2UnavailableError(
+                "Sam2Segmenter needs the optional 'sam2' package (pip install sam2); "
+                f"it could not be imported: {error}"
+            ) from error
+        model = build.build_sam2(model_config, str(checkpoint), device=device)
+        self.predictor = predictor_module.SAM2ImagePredictor(model)
+        self.prompt = prompt or GeometricSegmenter()
+        self.positive_points = positive_points
+
+    def segment(self, frame: RgbdFrame, arms: Sequence[ArmState] = ()) -> np.ndarray:
+        """(H, W) boolean fabric mask from SAM2, without the pads and arms."""
+        config = self.prompt.config
+        prompt_mask = self.prompt.segment(frame, arms)
+        if not prompt_mask.any():
+            return prompt_mask
+        rows, columns = np.nonzero(prompt_mask)
+        box = np.array([columns.min(), rows.min(), columns.max(), rows.max()], dtype=np.float32)
+        inside = cv2.distanceTransform(prompt_mask.astype(np.uint8), cv2.DIST_L2, 5).reshape(-1)
+        best = np.argsort(inside)[::-1][: self.positive_points]
+        points = np.column_stack(np.unravel_index(best, prompt_mask.shape))[:, ::-1]
+        self.predictor.set_image(frame.rgb)
+        masks, _, _ = self.predictor.predict(
+            point_coords=points.astype(np.float32),
+            point_labels=np.ones(len(points), dtype=np.int32),
+            box=box,
+            multimask_output=False,
+        )
+        robot = robot_mask(scene_geometry(frame, config), arms, config)
+        return clean_mask(np.asarray(masks[0]).astype(bool) & ~robot, config) & ~robot

@@ -1,0 +1,163 @@
+import importlib.util
+
+import numpy as np
+import pytest
+from perception_fixtures import Pad, bump, rectangle, render
+
+from hardware.interfaces import ArmState, RgbdFrame
+from perception.segmentation import (
+    GeometricSegmenter,
+    GeometricSegmenterConfig,
+    PadFootprint,
+    Plane,
+    Sam2Segmenter,
+    Sam2UnavailableError,
+    Segmenter,
+    fit_plane_ransac,
+    mask_iou,
+)
+
+HAS_SAM2 = importlib.util.find_spec("sam2") is not None
+
+
+def test_ransac_recovers_a_tilted_plane_among_outliers():
+    rng = np.random.default_rng(0)
+    normal = np.array([0.05, -0.03, 1.0])
+    normal /= np.linalg.norm(normal)
+    xy = rng.uniform(-0.5, 0.5, (3000, 2))
+    z = -(normal[0] * xy[:, 0] + normal[1] * xy[:, 1] + 0.02) / normal[2]
+    plane_points = np.column_stack([xy, z + rng.normal(0, 0.0005, 3000)])
+    clutter = rng.uniform([-0.5, -0.5, 0.0], [0.5, 0.5, 0.3], (1500, 3))
+    plane, inliers = fit_plane_ransac(np.vstack([plane_points, clutter]), 0.003, 100, rng)
+    np.testing.assert_allclose(plane.normal, normal, atol=2e-3)
+    assert plane.offset == pytest.approx(0.02, abs=1e-3)
+    assert inliers[:3000].mean() > 0.99
+    assert inliers[3000:].mean() < 0.05
+
+
+def test_plane_heights_are_signed_and_normal_points_up():
+    plane = Plane.through(np.array([[0, 0, 0.0], [1, 0, 0.0], [0, 1, 0.0], [1, 1, 0.0]]))
+    assert plane.normal[2] == pytest.approx(1.0)
+    np.testing.assert_allclose(
+        plane.heights(np.array([[0.3, 0.3, 0.02], [0, 0, -0.01]])), [0.02, -0.01]
+    )
+
+
+def test_ransac_rejects_too_few_points():
+    with pytest.raises(ValueError, match=">= 3 points"):
+        fit_plane_ransac(np.zeros((2, 3)))
+
+
+def _scene(seed: int):
+    rng = np.random.default_rng(seed)
+    cx, cy, yaw = rng.uniform(-0.1, 0.1), rng.uniform(-0.08, 0.08), rng.uniform(-np.pi, np.pi)
+    footprint = rectangle(cx, cy, 0.4, 0.3, yaw)
+    height = bump(cx + 0.05, cy - 0.03, rng.uniform(0.0, 0.05), 0.04)
+    pads = [Pad(cx - 0.1, cy + 0.02, 0.035, 0.025), Pad(cx + 0.1, cy - 0.02, 0.035, 0.025)]
+    frame, labels = render(footprint, height, pads, noise_m=0.0005, seed=seed)
+    arms = [ArmState(position=[p.x, p.y, 0.0]) for p in pads]
+    return frame, labels, arms
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_geometric_segmenter_finds_the_fabric_without_the_pads(seed):
+    frame, labels, arms = _scene(seed)
+    segmenter = GeometricSegmenter()
+    assert isinstance(segmenter, Segmenter)
+    mask = segmenter.segment(frame, arms)
+    assert mask_iou(mask, labels == 1) >= 0.97
+    assert not (mask & (labels == 2)).any()
+
+
+def test_pad_poses_remove_pads_that_colour_alone_would_keep():
+    """A pad the colour of the fabric is removed only through its pose."""
+    frame, labels, arms = _scene(1)
+    rgb = frame.rgb.copy()
+    rgb[labels == 2] = rgb[labels == 1].mean(axis=0).astype(np.uint8)
+    coloured = RgbdFrame(rgb, frame.depth, frame.intrinsics, frame.camera_to_world)
+    segmenter = GeometricSegmenter()
+    without_poses = segmenter.segment(coloured)
+    with_poses = segmenter.segment(coloured, arms)
+    assert (without_poses & (labels == 2)).sum() > 0.5 * (labels == 2).sum()
+    assert not (with_poses & (labels == 2)).any()
+    assert mask_iou(with_poses, labels == 1) >= 0.97
+
+
+def test_height_cue_when_the_fabric_has_the_table_colour():
+    footprint = rectangle(0.0, 0.0, 0.3, 0.25)
+    frame, labels = render(footprint, lambda x, y: 0.02 + 0.0 * x)
+    rgb = np.full_like(frame.rgb, 190)
+    plain = RgbdFrame(rgb, frame.depth, frame.intrinsics, frame.camera_to_world)
+    mask = GeometricSegmenter().segment(plain)
+    assert mask_iou(mask, labels == 1) >= 0.95
+
+
+def test_arm_links_above_the_fabric_range_are_removed():
+    footprint = rectangle(0.0, 0.0, 0.4, 0.3)
+    high = [Pad(0.0, 0.0, 0.06, 0.3)]
+    frame, labels = render(footprint, pads=high)
+    rgb = frame.rgb.copy()
+    rgb[labels == 2] = rgb[labels == 1].mean(axis=0).astype(np.uint8)
+    blue_arm = RgbdFrame(rgb, frame.depth, frame.intrinsics, frame.camera_to_world)
+    mask = GeometricSegmenter(GeometricSegmenterConfig(max_fabric_height_m=0.15)).segment(blue_arm)
+    assert not (mask & (labels == 2)).any()
+    assert mask_iou(mask, labels == 1) >= 0.97
+
+
+def test_rectangular_pad_footprint_follows_yaw():
+    footprint = PadFootprint(size_m=(0.1, 0.02), margin_m=0.0)
+    arm = ArmState(position=[0.0, 0.0, 0.0], orientation=[0.0, 0.0, np.pi / 2])
+    inside = footprint.contains(np.array([[0.0, 0.04], [0.04, 0.0]]), arm)
+    np.testing.assert_array_equal(inside, [True, False])
+
+
+def test_segmentation_is_deterministic():
+    frame, _, arms = _scene(3)
+    np.testing.assert_array_equal(
+        GeometricSegmenter().segment(frame, arms), GeometricSegmenter().segment(frame, arms)
+    )
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"plane_threshold_m": 0.0},
+        {"min_raised_height_m": 0.2},
+        {"min_component_fraction": 2.0},
+        {"border_px": 0},
+        {"max_hole_px": -1},
+    ],
+)
+def test_segmenter_config_rejects_bad_values(kwargs):
+    with pytest.raises(ValueError):
+        GeometricSegmenterConfig(**kwargs)
+
+
+def test_pad_footprint_rejects_bad_sizes():
+    with pytest.raises(ValueError, match="size_m"):
+        PadFootprint(size_m=(0.1, -0.1))
+
+
+def test_sam2_missing_checkpoint_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="never downloads"):
+        Sam2Segmenter(tmp_path / "missing.pt")
+
+
+@pytest.mark.skipif(HAS_SAM2, reason="sam2 is installed; the missing-package error cannot occur")
+def test_sam2_missing_package_is_a_clear_error(tmp_path):
+    checkpoint = tmp_path / "sam2.pt"
+    checkpoint.write_bytes(b"not used")
+    with pytest.raises(Sam2UnavailableError, match="pip install sam2"):
+        Sam2Segmenter(checkpoint)
+
+
+@pytest.mark.skipif(not HAS_SAM2, reason="the optional sam2 package is not installed")
+def test_sam2_segmenter_runs_with_a_user_checkpoint():
+    import os
+
+    checkpoint = os.environ.get("RTFF_SAM2_CHECKPOINT")
+    if not checkpoint:
+        pytest.skip("set RTFF_SAM2_CHECKPOINT to a SAM2 checkpoint to run this test")
+    frame, labels, arms = _scene(0)
+    mask = Sam2Segmenter(checkpoint).segment(frame, arms)
+    assert mask_iou(mask, labels == 1) >= 0.9
