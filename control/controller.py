@@ -23,7 +23,8 @@ class ControllerConfig:
     """Configuration of the filter-and-smooth chain.
 
     Attributes:
-        safety: limits of the safety filter; its control period sets the tick.
+        safety: limits of the safety filter; its control period sets the tick, and its reaction
+            time must cover the smoothers' lag (one control period plus ``a / j``).
         smoother: limits and rates of both arms' smoothers; its velocity limits must admit every
             command the filter lets through and its control rate must match the filter's period.
     """
@@ -43,6 +44,12 @@ class ControllerConfig:
             raise ValueError(
                 f"safety.max_linear_speed ({safety.max_linear_speed}) must not exceed "
                 f"smoother.max_linear_speed ({smoother.max_linear_speed})"
+            )
+        lag = safety.control_period + smoother.max_linear_acceleration / smoother.max_linear_jerk
+        if safety.reaction_time < lag:
+            raise ValueError(
+                f"safety.reaction_time ({safety.reaction_time}) must cover the smoother lag "
+                f"control_period + max_linear_acceleration / max_linear_jerk ({lag})"
             )
         if safety.max_angular_speed > smoother.max_angular_speed:
             raise ValueError(

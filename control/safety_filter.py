@@ -16,14 +16,23 @@ margin. ``d_ref`` is the pad distance when both pads started to grasp (both meas
 least the grasp force); it is forgotten when either lets go.
 
 Position limits become velocity bounds by a braking rule: towards a boundary at distance ``s``
-the speed is at most ``B(s) = sqrt((a Δt)² + 2 a s) - a Δt``, the largest speed from which the
-acceleration limit ``a`` still stops the pad in time, reacting one tick late; so if one tick is
-feasible the next one is too. ``B(s) = 0`` for ``s <= 0``: a pad (or pad pair) already past a
-limit may move back but not further out. The distance row is the first-order rate of the pad
-distance ``d``, ``ḋ ≈ n · (v_R - v_L)`` with ``n`` the unit vector from the left to the right pad.
-It is conservative for the lower bounds (the true distance after a tick is never below its
-linear prediction); above it, the true distance exceeds the prediction by at most
+the speed is at most ``B(s) = sqrt((a t_r)² + 2 a s) - a t_r``, the largest speed from which the
+acceleration limit ``a`` still stops the pad in time after a reaction time ``t_r``; with
+``t_r >= Δt`` a feasible tick leaves the next one feasible. ``B(s) = 0`` for ``s <= 0``: a pad
+(or pad pair) already past a limit may move back but not further out.
+
+The distance row is the first-order rate of the pad distance ``d``, ``ḋ ≈ n · (v_R - v_L)``
+with ``n`` the unit vector from the left to the right pad. It is conservative for the lower
+bounds (after a tick of the commanded twists the true distance is never below its linear
+prediction); above it, the true distance exceeds the prediction by at most
 ``|Δv_⊥ Δt|² / (2 d)``, a fraction of a millimetre at the default limits.
+
+All of this holds exactly for the commanded twists. The arms follow the smoothed profiles, which
+lag the commands by about one tick plus the time ``a/j`` the smoother's jerk limit needs to build
+up braking; the default ``t_r`` covers that lag, so along the profiles the pads stay inside the
+workspace too. The pad distance can still dip slightly below its minimum when the pads swing
+around each other, because the direction ``n`` turns during the lag (under 2 mm for random
+requests up to three times the speed limits, see ``tests/control/test_controller.py``).
 
 Desired forces pass through, clipped to ``[0, max_force]``. If the bounds contradict each other
 or the solver fails, the filter returns a safe stop: zero twists while holding the (clipped)
@@ -89,6 +98,8 @@ class SafetyFilterConfig:
         max_grasp_stretch: largest increase of the pad distance while both grasp, m.
         max_grasp_compression: largest decrease of the pad distance while both grasp, m.
         control_period: time between ticks ``Δt``, s.
+        reaction_time: delay ``t_r`` the braking rule allows before braking at the acceleration
+            limit takes hold, s; at least one control period.
         angular_weight: weight ``w_ω`` of yaw-rate deviations against linear ones, m².
         solver: casadi conic plugin that solves the QP (``daqp``, a dual active-set solver, is
             exact on this small problem; ``qpoases`` gives the same solutions).
@@ -107,6 +118,7 @@ class SafetyFilterConfig:
     max_grasp_stretch: float = 0.005
     max_grasp_compression: float = 0.02
     control_period: float = 0.05
+    reaction_time: float = 0.15
     angular_weight: float = 0.04
     solver: str = "daqp"
 
@@ -120,6 +132,7 @@ class SafetyFilterConfig:
             "min_pad_distance",
             "grasp_force",
             "control_period",
+            "reaction_time",
             "angular_weight",
         ):
             value = getattr(self, name)
@@ -129,6 +142,11 @@ class SafetyFilterConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        if self.reaction_time < self.control_period:
+            raise ValueError(
+                f"reaction_time ({self.reaction_time}) must be at least control_period "
+                f"({self.control_period})"
+            )
         lower = np.maximum(self.table.lower, self.camera_view.lower) + self.workspace_margin
         upper = np.minimum(self.table.upper, self.camera_view.upper) - self.workspace_margin
         if np.any(upper - lower <= self.min_pad_distance):
@@ -179,14 +197,16 @@ class SafetyFilterResult:
     solve_time_s: float
 
 
-def braking_speed(distance: np.ndarray | float, acceleration: float, period: float) -> np.ndarray:
+def braking_speed(
+    distance: np.ndarray | float, acceleration: float, reaction_time: float
+) -> np.ndarray:
     """Largest speed towards a limit ``distance`` away that can still stop in time.
 
-    Solves ``v Δt + v² / (2 a) = s`` for ``v``: one tick of reaction, then braking at ``a``.
+    Solves ``v t_r + v² / (2 a) = s`` for ``v``: ``t_r`` of reaction, then braking at ``a``.
     Zero at or past the limit (``s <= 0``).
     """
     s = np.maximum(np.asarray(distance, dtype=float), 0.0)
-    reaction = acceleration * period
+    reaction = acceleration * reaction_time
     return np.sqrt(reaction**2 + 2.0 * acceleration * s) - reaction
 
 
@@ -295,18 +315,18 @@ class SafetyFilter:
     def _box(self, pads: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c = self.config
         workspace = c.workspace
-        a, dt = c.max_linear_acceleration, c.control_period
+        a, t_r = c.max_linear_acceleration, c.reaction_time
         lower = np.maximum(-c.speed_limits, self._previous - c.step_limits)
         upper = np.minimum(c.speed_limits, self._previous + c.step_limits)
         for arm, pad in enumerate(pads):
             linear = slice(3 * arm, 3 * arm + 2)
-            upper[linear] = np.minimum(upper[linear], braking_speed(workspace.upper - pad, a, dt))
-            lower[linear] = np.maximum(lower[linear], -braking_speed(pad - workspace.lower, a, dt))
+            upper[linear] = np.minimum(upper[linear], braking_speed(workspace.upper - pad, a, t_r))
+            lower[linear] = np.maximum(lower[linear], -braking_speed(pad - workspace.lower, a, t_r))
         return lower, upper
 
     def _distance_row(self, offset: np.ndarray, distance: float) -> tuple[np.ndarray, float, float]:
         c = self.config
-        a, dt = c.max_linear_acceleration, c.control_period
+        a, t_r = c.max_linear_acceleration, c.reaction_time
         direction = offset / distance if distance > 0 else np.array([1.0, 0.0])
         row = np.concatenate([-direction, [0.0], direction, [0.0]])
         closest = c.min_pad_distance
@@ -314,9 +334,9 @@ class SafetyFilter:
         if self._grasp_reference is not None:
             closest = max(closest, self._grasp_reference - c.max_grasp_compression)
             farthest = self._grasp_reference + c.max_grasp_stretch
-        row_lower = -float(braking_speed(distance - closest, a, dt))
+        row_lower = -float(braking_speed(distance - closest, a, t_r))
         row_upper = (
-            float(braking_speed(farthest - distance, a, dt)) if farthest < np.inf else np.inf
+            float(braking_speed(farthest - distance, a, t_r)) if farthest < np.inf else np.inf
         )
         return row, row_lower, row_upper
 

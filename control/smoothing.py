@@ -4,9 +4,12 @@ Each control tick hands an :class:`ArmSmoother` a target twist ``(v_x, v_y, ω_z
 Ruckig at the low-level rate for one control period and returns the sampled twists. The
 trajectory is continuous across ticks: the next tick starts from the velocity and acceleration
 the last sample reached, so a new target (a stop included) is approached within the
-acceleration and jerk limits. Ruckig's velocity interface does not enforce velocity limits, so
-targets beyond them are refused; starting at rest and given targets within the limits, the
-time-optimal profiles never overshoot them.
+acceleration and jerk limits. The axes are not time-synchronised: each reaches its target as
+fast as its own limits allow, so a braking axis is never slowed down to match another.
+
+Ruckig's velocity interface does not enforce velocity limits, so targets beyond them are
+refused; starting at rest and given targets within the limits, the time-optimal profiles never
+overshoot them.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from ruckig import (
     Result,
     Ruckig,
     RuckigError,
+    Synchronization,
 )
 
 DOFS = 3  # v_x, v_y, ω_z
@@ -113,6 +117,7 @@ class ArmSmoother:
         self._input = InputParameter(DOFS)
         self._output = OutputParameter(DOFS)
         self._input.control_interface = ControlInterface.Velocity
+        self._input.synchronization = Synchronization.No
         self._input.max_velocity = self.config.velocity_limits.tolist()
         self._input.max_acceleration = self.config.acceleration_limits.tolist()
         self._input.max_jerk = self.config.jerk_limits.tolist()

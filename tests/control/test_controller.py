@@ -104,6 +104,8 @@ def test_config_checks_rates_and_speed_limits_agree():
         ControllerConfig(safety=SafetyFilterConfig(max_linear_speed=0.2))
     with pytest.raises(ValueError, match="max_angular_speed"):
         ControllerConfig(smoother=SmootherConfig(max_angular_speed=0.1))
+    with pytest.raises(ValueError, match="reaction_time"):
+        ControllerConfig(smoother=SmootherConfig(max_linear_jerk=1.0))
 
 
 def test_visual_servo_through_the_controller_aligns_a_rigid_panel():
@@ -135,3 +137,30 @@ def test_visual_servo_through_the_controller_aligns_a_rigid_panel():
         current = np.column_stack([xy, current[:, 2]])
     else:
         pytest.fail(f"no convergence through the controller: {error}")
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_pads_following_the_profiles_stay_in_the_workspace_and_apart(seed):
+    rng = np.random.default_rng(seed)
+    controller = DualArmController()
+    safety = CONFIG.safety
+    workspace = safety.workspace
+    pads = [np.array([-0.2, 0.0]), np.array([0.2, 0.1])]
+    closest, outside, stops = np.inf, 0.0, 0
+    for tick in range(1500):
+        values = rng.uniform(-3.0, 3.0, 6) * safety.speed_limits
+        if tick % 50 < 25:  # long pushes towards the edges and towards each other
+            values[[0, 3]] = np.sign(values[[0, 3]]) * 3 * safety.max_linear_speed
+        step = controller.step(request(values), dual_state(pads))
+        stops += not step.safety.feasible
+        paths = [
+            pads[arm] + DT * np.cumsum(profile[:, :2], axis=0)
+            for arm, profile in enumerate([step.command.left.profile, step.command.right.profile])
+        ]
+        for path in paths:
+            outside = max(outside, np.max(workspace.lower - path), np.max(path - workspace.upper))
+        closest = min(closest, np.linalg.norm(paths[1] - paths[0], axis=1).min())
+        pads = [path[-1] for path in paths]
+    assert stops == 0
+    assert outside <= 1e-9
+    assert closest >= safety.min_pad_distance - 0.002

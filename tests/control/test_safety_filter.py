@@ -266,6 +266,7 @@ def test_braking_speed_stops_within_the_distance():
         ({"min_pad_distance": 2.0}, "min_pad_distance"),
         ({"solver": "no-such-solver"}, "solver"),
         ({"max_grasp_stretch": float("nan")}, "max_grasp_stretch"),
+        ({"reaction_time": 0.01}, "reaction_time"),
     ],
 )
 def test_config_names_the_broken_constraint(kwargs, message):
