@@ -13,6 +13,7 @@ mesh of the GAT) back to Σw.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -21,13 +22,23 @@ from hardware.interfaces import CameraIntrinsics, RgbdFrame
 
 
 def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
-    """(H, W, 3) camera-frame rays through every pixel centre, scaled to unit optical depth."""
+    """(H, W, 3) camera-frame rays through every pixel centre, scaled to unit optical depth.
+
+    The array is cached per intrinsics and read-only.
+    """
+    return _pixel_rays(intrinsics)
+
+
+@lru_cache(maxsize=8)
+def _pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
     u = np.arange(intrinsics.width, dtype=np.float64)
     v = np.arange(intrinsics.height, dtype=np.float64)
     uu, vv = np.meshgrid(u, v)
     x = (uu - intrinsics.cx) / intrinsics.fx
     y = (vv - intrinsics.cy) / intrinsics.fy
-    return np.stack([x, y, np.ones_like(x)], axis=-1)
+    rays = np.stack([x, y, np.ones_like(x)], axis=-1)
+    rays.flags.writeable = False
+    return rays
 
 
 def backproject_image(frame: RgbdFrame) -> np.ndarray:

@@ -175,8 +175,8 @@ class GeometricSegmenterConfig:
     """
 
     plane_threshold_m: float = 0.004
-    plane_iterations: int = 200
-    plane_sample_points: int = 5000
+    plane_iterations: int = 100
+    plane_sample_points: int = 2000
     min_chroma_separation: float = 10.0
     min_raised_height_m: float = 0.004
     max_fabric_height_m: float = 0.15
@@ -241,13 +241,16 @@ def scene_geometry(frame: RgbdFrame, config: GeometricSegmenterConfig) -> SceneG
     sample = cloud[rng.choice(len(cloud), min(len(cloud), config.plane_sample_points), False)]
     plane, _ = fit_plane_ransac(sample, config.plane_threshold_m, config.plane_iterations, rng)
     heights = plane.heights(points)
-    rays = camera_to_world_points(pixel_rays(frame.intrinsics), frame.camera_to_world)
-    origin = np.asarray(frame.camera_to_world, dtype=np.float64)[:3, 3]
-    directions = rays - origin
-    with np.errstate(divide="ignore", invalid="ignore"):
-        along = -(plane.heights(origin)) / (directions @ plane.normal)
-    on_table = origin + along[..., None] * directions
-    xy = np.where(valid[..., None], points[..., :2], on_table[..., :2])
+    xy = points[..., :2].copy()
+    missing = ~valid
+    if missing.any():
+        rays = pixel_rays(frame.intrinsics)[missing]
+        directions = camera_to_world_points(rays, frame.camera_to_world)
+        origin = np.asarray(frame.camera_to_world, dtype=np.float64)[:3, 3]
+        directions -= origin
+        with np.errstate(divide="ignore", invalid="ignore"):
+            along = -plane.heights(origin) / (directions @ plane.normal)
+        xy[missing] = origin[:2] + along[:, None] * directions[:, :2]
     return SceneGeometry(plane, heights, xy)
 
 
@@ -282,9 +285,12 @@ def clean_mask(mask: np.ndarray, config: GeometricSegmenterConfig) -> np.ndarray
     return kept | small[holes]
 
 
+_COLOUR_SAMPLES = 5000
+
+
 def _chroma(rgb: np.ndarray) -> np.ndarray:
-    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float64)
-    return lab[..., 1:] - 128.0
+    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
+    return lab[..., 1:].astype(np.float32) - 128.0
 
 
 class GeometricSegmenter:
@@ -326,22 +332,23 @@ class GeometricSegmenter:
         table = np.median(border, axis=0)
         flat = chroma.reshape(-1, 2)
         rng = np.random.default_rng(config.seed)
-        sample = flat[rng.choice(len(flat), min(len(flat), 20000), replace=False)]
-        distance = np.linalg.norm(sample - table, axis=1)
+        sample = flat[rng.choice(len(flat), min(len(flat), _COLOUR_SAMPLES), replace=False)]
+        distance = np.sum((sample - table) ** 2, axis=1)
         fabric = sample[distance >= np.percentile(distance, 99)].mean(axis=0)
         for _ in range(8):
-            to_fabric = np.linalg.norm(sample - fabric, axis=1)
-            to_table = np.linalg.norm(sample - table, axis=1)
-            is_fabric = to_fabric < to_table
+            is_fabric = _closer_to(sample, fabric, table)
             if not is_fabric.any() or is_fabric.all():
                 return None
             fabric = sample[is_fabric].mean(axis=0)
             table = sample[~is_fabric].mean(axis=0)
         if np.linalg.norm(fabric - table) < config.min_chroma_separation:
             return None
-        to_fabric = np.linalg.norm(chroma - fabric, axis=-1)
-        to_table = np.linalg.norm(chroma - table, axis=-1)
-        return to_fabric < to_table
+        return _closer_to(chroma, fabric, table)
+
+
+def _closer_to(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Whether each (..., 2) point is nearer to ``a`` than to ``b``."""
+    return points @ (2.0 * (a - b)) > a @ a - b @ b
 
 
 class Sam2UnavailableError(ImportError):

@@ -161,3 +161,54 @@ def test_sam2_segmenter_runs_with_a_user_checkpoint():
     frame, labels, arms = _scene(0)
     mask = Sam2Segmenter(checkpoint).segment(frame, arms)
     assert mask_iou(mask, labels == 1) >= 0.9
+
+
+def _simulated_frames(template, count: int):
+    """Frames of the simulator's camera: wrinkled panels with both pads (and arms) over them."""
+    from hardware.sim import shapes
+    from hardware.sim.camera import CameraConfig, SimCamera, StaticScene
+    from perception.metrics import place_mesh
+
+    rng = np.random.default_rng(42)
+    for k in range(count):
+        vertices = place_mesh(
+            template.vertices,
+            rng.uniform(-0.1, 0.1),
+            rng.uniform(-0.08, 0.08),
+            rng.uniform(-np.pi, np.pi),
+        )
+        vertices[:, 2] += 0.0005
+        for _ in range(3):
+            centre = vertices[rng.integers(len(vertices)), :2]
+            distance2 = np.sum((vertices[:, :2] - centre) ** 2, axis=1)
+            vertices[:, 2] += rng.uniform(0.0, 0.05) * np.exp(-distance2 / (2 * 0.03**2))
+        meshes, arms = [], []
+        picks = rng.choice(template.boundary.size, 2, replace=False)
+        for pick, base in zip(picks, ((-0.7, 0.0, 0.9), (0.7, 0.0, 0.9)), strict=True):
+            inward = vertices[:, :2].mean(axis=0) - vertices[template.boundary[pick], :2]
+            centre = vertices[template.boundary[pick]].copy()
+            centre[:2] += 0.06 * inward / np.linalg.norm(inward)
+            centre[2] = 0.001
+            meshes.append(shapes.pad(centre, 0.0, 0.035, 0.02))
+            meshes += shapes.arm_links(
+                centre + [0, 0, 0.02], np.array(base), shapes.ArmLinkGeometry()
+            )
+            arms.append(ArmState(position=centre))
+        meshes.append(shapes.fabric(vertices, template.faces, template.vertices[:, :2]))
+        meshes.append(shapes.table((1.6, 1.2)))
+        camera = SimCamera(CameraConfig(), StaticScene(tuple(meshes)), seed=k)
+        camera.connect()
+        yield camera.read(), camera.render().labels, arms
+
+
+def test_segmentation_iou_on_50_simulated_frames_with_both_pads_over_the_fabric(template):
+    from hardware.sim.render import LABEL_FABRIC, LABEL_ROBOT
+
+    segmenter = GeometricSegmenter()
+    ious = []
+    for frame, labels, arms in _simulated_frames(template, 50):
+        assert (labels == LABEL_ROBOT).any()
+        mask = segmenter.segment(frame, arms)
+        ious.append(mask_iou(mask, labels == LABEL_FABRIC))
+        assert not (mask & (labels == LABEL_ROBOT)).any()
+    assert min(ious) >= 0.97, f"IoU per frame: {np.round(ious, 3).tolist()}"
