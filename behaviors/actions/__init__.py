@@ -1,0 +1,1 @@
+"""Leaves of the RTFF tree that sense or act, one per module."""

@@ -1,0 +1,58 @@
+"""Leaf ``SendArmCommand``: the tick's one request through the controller to the arms."""
+
+from __future__ import annotations
+
+import py_trees
+
+from behaviors import keys
+from behaviors.actions.commanding_leaf import CommandRequest, hold
+from control.controller import DualArmController
+from hardware.interfaces import DualArm
+
+Status = py_trees.common.Status
+
+
+class SendArmCommand(py_trees.behaviour.Behaviour):
+    """Filter and smooth this tick's request with the DualArmController and send it.
+
+    Runs after ``Tasks`` every tick. Without a request (no action leaf asked for anything) the
+    arms hold: zero twists with the previously sent forces. The request is consumed, so every
+    tick starts without one. Always SUCCESS.
+
+    Blackboard: reads ``/arms/state``; writes ``/command/request`` (reset to None),
+    ``/command/sent``, ``/episode/phase``.
+
+    Setup keyword arguments:
+        arms: the :class:`~hardware.interfaces.DualArm`.
+        controller: the :class:`~control.controller.DualArmController`.
+    """
+
+    def __init__(self, name: str = "SendArmCommand") -> None:
+        super().__init__(name)
+        self.arms: DualArm | None = None
+        self.controller: DualArmController | None = None
+        self.sent = None
+        self.blackboard = keys.attach(
+            self, reads=(keys.ARMS,), writes=(keys.REQUEST, keys.SENT, keys.PHASE)
+        )
+
+    def setup(self, **kwargs) -> None:  # noqa: D102
+        self.arms = kwargs["arms"]
+        self.controller = kwargs["controller"]
+        self.controller.reset()
+        keys.write(self.blackboard, keys.REQUEST, None)
+        keys.write(self.blackboard, keys.PHASE, "")
+
+    def update(self) -> Status:  # noqa: D102
+        request: CommandRequest | None = keys.read(self.blackboard, keys.REQUEST)
+        if request is None:
+            request = CommandRequest(hold(self.sent), self.name, "idle")
+        step = self.controller.step(request.command, keys.read(self.blackboard, keys.ARMS))
+        self.arms.send(step.command)
+        self.sent = step.command
+        keys.write(self.blackboard, keys.SENT, step.command)
+        keys.write(self.blackboard, keys.PHASE, request.phase)
+        keys.write(self.blackboard, keys.REQUEST, None)
+        kind = "fallback of " if request.fallback else ""
+        self.feedback_message = f"{kind}{request.source}: {step.safety.reason}"
+        return Status.SUCCESS

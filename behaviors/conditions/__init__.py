@@ -1,0 +1,1 @@
+"""Guards of the RTFF tree, one per module."""
