@@ -5,17 +5,18 @@ camera and returns the clean depth image (metres along the optical axis, 0 where
 a shaded RGB image and a ground-truth label image (:data:`LABEL_TABLE`, :data:`LABEL_FABRIC`,
 :data:`LABEL_ROBOT`, :data:`LABEL_NONE`).
 
-Rasterisation runs in two passes. The first scans every triangle row by row over the exact span
-its edge functions allow and keeps, per pixel, the nearest hit (largest ``1/z``), its triangle and
-its perspective-correct barycentric coordinates; ties keep the earlier triangle, so the result is
-deterministic. The second pass shades each pixel from the interpolated vertex normal (two-sided
-Lambert with ambient under one directional light) and the surface colour, modulated on the fabric
-by a weave pattern of its template coordinates so that the texture moves with the cloth.
+The rasteriser scans every triangle row by row over the exact span its edge functions allow and
+shades a pixel whenever the triangle is nearer there than anything drawn before (largest ``1/z``;
+ties keep the earlier triangle, so the result is deterministic, and drawing near surfaces first
+saves work). Depth, intensity and texture coordinates are interpolated perspective-correctly.
+Shading is per vertex (two-sided Lambert with ambient under one directional light, Gouraud
+interpolation) times the surface colour, modulated on the fabric by a weave pattern of its
+template coordinates so that the texture moves with the cloth.
 
 Pixel centres sit at integer pixel coordinates, matching
-:class:`~hardware.interfaces.CameraIntrinsics` (``u = fx x / z + cx``). Triangles with a vertex
-closer than the near plane are dropped rather than clipped (nothing in the scene comes near the
-camera).
+:class:`~hardware.interfaces.CameraIntrinsics` (``u = fx x / z + cx``). Triangles are clipped
+against the near plane in the camera frame, so a surface that extends behind the camera (a large
+table seen by a tilted camera) still renders.
 """
 
 from __future__ import annotations
@@ -114,6 +115,10 @@ class RenderResult:
     labels: np.ndarray
 
 
+# columns of a clipped triangle's vertex rows: camera-frame position, intensity, texture (u, v)
+_X, _Y, _Z, _S, _U, _V = range(6)
+
+
 @njit(cache=True, error_model="numpy")
 def _rasterize(
     vertices: np.ndarray,
@@ -136,114 +141,191 @@ def _rasterize(
     rgb: np.ndarray,
     labels: np.ndarray,
 ) -> None:
-    height, width = inv_depth.shape
     n = vertices.shape[0]
-    pu = np.empty(n)
-    pv = np.empty(n)
-    iz = np.empty(n)
-    valid = np.empty(n, dtype=np.bool_)
+    attributes = np.empty((n, 6))
     r = world_to_camera
     for i in range(n):
         x, y, z = vertices[i, 0], vertices[i, 1], vertices[i, 2]
-        xc = r[0, 0] * x + r[0, 1] * y + r[0, 2] * z + r[0, 3]
-        yc = r[1, 0] * x + r[1, 1] * y + r[1, 2] * z + r[1, 3]
-        zc = r[2, 0] * x + r[2, 1] * y + r[2, 2] * z + r[2, 3]
-        valid[i] = zc >= near
-        zc = max(zc, near)
-        iz[i] = 1.0 / zc
-        pu[i] = fx * xc / zc + cx
-        pv[i] = fy * yc / zc + cy
-    tol = _BARYCENTRIC_TOLERANCE
+        attributes[i, _X] = r[0, 0] * x + r[0, 1] * y + r[0, 2] * z + r[0, 3]
+        attributes[i, _Y] = r[1, 0] * x + r[1, 1] * y + r[1, 2] * z + r[1, 3]
+        attributes[i, _Z] = r[2, 0] * x + r[2, 1] * y + r[2, 2] * z + r[2, 3]
+        attributes[i, _S] = intensity[i]
+        attributes[i, _U] = uv[i, 0] * weave_frequency
+        attributes[i, _V] = uv[i, 1] * weave_frequency
+    triangle = np.empty((3, 6))
+    polygon = np.empty((4, 6))
     for f in range(faces.shape[0]):
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        if not (valid[a] and valid[b] and valid[c]):
+        for k in range(3):
+            triangle[k] = attributes[faces[f, k]]
+        colour = face_colour[f]
+        textured, label = face_textured[f], face_label[f]
+        in_front = 0
+        for k in range(3):
+            if triangle[k, _Z] >= near:
+                in_front += 1
+        if in_front == 3:
+            _draw(
+                triangle,
+                colour,
+                textured,
+                label,
+                fx,
+                fy,
+                cx,
+                cy,
+                weave_contrast,
+                inv_depth,
+                depth,
+                rgb,
+                labels,
+            )
             continue
-        x0, y0, x1, y1, x2, y2 = pu[a], pv[a], pu[b], pv[b], pu[c], pv[c]
-        area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
-        if abs(area) < 1e-12:
+        if in_front == 0:
             continue
-        xmin = max(0.0, np.ceil(min(x0, x1, x2)))
-        xmax = min(width - 1.0, np.floor(max(x0, x1, x2)))
-        ymin = max(0.0, np.ceil(min(y0, y1, y2)))
-        ymax = min(height - 1.0, np.floor(max(y0, y1, y2)))
-        if xmin > xmax or ymin > ymax:
+        # Sutherland-Hodgman against z = near: one triangle (one vertex in front) or a quad (two)
+        m = 0
+        for k in range(3):
+            a, b = triangle[k], triangle[(k + 1) % 3]
+            if a[_Z] >= near:
+                polygon[m] = a
+                m += 1
+            if (a[_Z] >= near) != (b[_Z] >= near):
+                t = (near - a[_Z]) / (b[_Z] - a[_Z])
+                polygon[m] = a + t * (b - a)
+                polygon[m, _Z] = near
+                m += 1
+        for k in range(1, m - 1):
+            triangle[0] = polygon[0]
+            triangle[1] = polygon[k]
+            triangle[2] = polygon[k + 1]
+            _draw(
+                triangle,
+                colour,
+                textured,
+                label,
+                fx,
+                fy,
+                cx,
+                cy,
+                weave_contrast,
+                inv_depth,
+                depth,
+                rgb,
+                labels,
+            )
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _draw(
+    triangle: np.ndarray,
+    colour: np.ndarray,
+    textured: bool,
+    label: int,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    weave_contrast: float,
+    inv_depth: np.ndarray,
+    depth: np.ndarray,
+    rgb: np.ndarray,
+    labels: np.ndarray,
+) -> None:
+    """Z-test and shade one triangle in front of the near plane (rows of ``_X.._V``)."""
+    height, width = inv_depth.shape
+    iz0, iz1, iz2 = 1.0 / triangle[0, _Z], 1.0 / triangle[1, _Z], 1.0 / triangle[2, _Z]
+    x0, y0 = fx * triangle[0, _X] * iz0 + cx, fy * triangle[0, _Y] * iz0 + cy
+    x1, y1 = fx * triangle[1, _X] * iz1 + cx, fy * triangle[1, _Y] * iz1 + cy
+    x2, y2 = fx * triangle[2, _X] * iz2 + cx, fy * triangle[2, _Y] * iz2 + cy
+    area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+    if abs(area) < 1e-12:
+        return
+    xmin = max(0.0, np.ceil(min(x0, x1, x2)))
+    xmax = min(width - 1.0, np.floor(max(x0, x1, x2)))
+    ymin = max(0.0, np.ceil(min(y0, y1, y2)))
+    ymax = min(height - 1.0, np.floor(max(y0, y1, y2)))
+    if xmin > xmax or ymin > ymax:
+        return
+    # screen-space barycentric of vertex k: l_k(x, y) = ax_k x + ay_k y + c_k
+    inv = 1.0 / area
+    ax0, ay0 = -(y2 - y1) * inv, (x2 - x1) * inv
+    ax1, ay1 = -(y0 - y2) * inv, (x0 - x2) * inv
+    ax2, ay2 = -(y1 - y0) * inv, (x1 - x0) * inv
+    c0 = -(ax0 * x1 + ay0 * y1)
+    c1 = -(ax1 * x2 + ay1 * y2)
+    c2 = -(ax2 * x0 + ay2 * y0)
+    # 1/z and every attribute divided by z are affine in screen space
+    wx = ax0 * iz0 + ax1 * iz1 + ax2 * iz2
+    wy = ay0 * iz0 + ay1 * iz1 + ay2 * iz2
+    w0 = c0 * iz0 + c1 * iz1 + c2 * iz2
+    s0, s1, s2 = triangle[0, _S] * iz0, triangle[1, _S] * iz1, triangle[2, _S] * iz2
+    sx, sy, sc = (
+        ax0 * s0 + ax1 * s1 + ax2 * s2,
+        ay0 * s0 + ay1 * s1 + ay2 * s2,
+        c0 * s0 + c1 * s1 + c2 * s2,
+    )
+    u0, u1, u2 = triangle[0, _U] * iz0, triangle[1, _U] * iz1, triangle[2, _U] * iz2
+    ux, uy, uc = (
+        ax0 * u0 + ax1 * u1 + ax2 * u2,
+        ay0 * u0 + ay1 * u1 + ay2 * u2,
+        c0 * u0 + c1 * u1 + c2 * u2,
+    )
+    v0, v1, v2 = triangle[0, _V] * iz0, triangle[1, _V] * iz1, triangle[2, _V] * iz2
+    vx, vy, vc = (
+        ax0 * v0 + ax1 * v1 + ax2 * v2,
+        ay0 * v0 + ay1 * v1 + ay2 * v2,
+        c0 * v0 + c1 * v1 + c2 * v2,
+    )
+    red, green, blue = colour[0], colour[1], colour[2]
+    tol = _BARYCENTRIC_TOLERANCE
+    for yi in range(int(ymin), int(ymax) + 1):
+        k0 = ay0 * yi + c0
+        k1 = ay1 * yi + c1
+        k2 = ay2 * yi + c2
+        lo, hi = xmin, xmax
+        if ax0 > 0.0:
+            lo = max(lo, np.ceil((-tol - k0) / ax0))
+        elif ax0 < 0.0:
+            hi = min(hi, np.floor((-tol - k0) / ax0))
+        elif k0 < -tol:
             continue
-        # screen-space barycentric of vertex k: l_k(x, y) = ax_k x + ay_k y + c_k
-        inv = 1.0 / area
-        ax0, ay0 = -(y2 - y1) * inv, (x2 - x1) * inv
-        ax1, ay1 = -(y0 - y2) * inv, (x0 - x2) * inv
-        ax2, ay2 = -(y1 - y0) * inv, (x1 - x0) * inv
-        c0 = -(ax0 * x1 + ay0 * y1)
-        c1 = -(ax1 * x2 + ay1 * y2)
-        c2 = -(ax2 * x0 + ay2 * y0)
-        # 1/z and every attribute divided by z are affine in screen space
-        iz0, iz1, iz2 = iz[a], iz[b], iz[c]
-        wx = ax0 * iz0 + ax1 * iz1 + ax2 * iz2
-        wy = ay0 * iz0 + ay1 * iz1 + ay2 * iz2
-        w0 = c0 * iz0 + c1 * iz1 + c2 * iz2
-        s0, s1, s2 = intensity[a] * iz0, intensity[b] * iz1, intensity[c] * iz2
-        sx = ax0 * s0 + ax1 * s1 + ax2 * s2
-        sy = ay0 * s0 + ay1 * s1 + ay2 * s2
-        sc = c0 * s0 + c1 * s1 + c2 * s2
-        textured = face_textured[f]
-        u0, u1, u2 = uv[a, 0] * iz0, uv[b, 0] * iz1, uv[c, 0] * iz2
-        v0, v1, v2 = uv[a, 1] * iz0, uv[b, 1] * iz1, uv[c, 1] * iz2
-        ux = (ax0 * u0 + ax1 * u1 + ax2 * u2) * weave_frequency
-        uy = (ay0 * u0 + ay1 * u1 + ay2 * u2) * weave_frequency
-        uc = (c0 * u0 + c1 * u1 + c2 * u2) * weave_frequency
-        vx = (ax0 * v0 + ax1 * v1 + ax2 * v2) * weave_frequency
-        vy = (ay0 * v0 + ay1 * v1 + ay2 * v2) * weave_frequency
-        vc = (c0 * v0 + c1 * v1 + c2 * v2) * weave_frequency
-        red, green, blue = face_colour[f, 0], face_colour[f, 1], face_colour[f, 2]
-        label = face_label[f]
-        for yi in range(int(ymin), int(ymax) + 1):
-            k0 = ay0 * yi + c0
-            k1 = ay1 * yi + c1
-            k2 = ay2 * yi + c2
-            lo, hi = xmin, xmax
-            if ax0 > 0.0:
-                lo = max(lo, np.ceil((-tol - k0) / ax0))
-            elif ax0 < 0.0:
-                hi = min(hi, np.floor((-tol - k0) / ax0))
-            elif k0 < -tol:
+        if ax1 > 0.0:
+            lo = max(lo, np.ceil((-tol - k1) / ax1))
+        elif ax1 < 0.0:
+            hi = min(hi, np.floor((-tol - k1) / ax1))
+        elif k1 < -tol:
+            continue
+        if ax2 > 0.0:
+            lo = max(lo, np.ceil((-tol - k2) / ax2))
+        elif ax2 < 0.0:
+            hi = min(hi, np.floor((-tol - k2) / ax2))
+        elif k2 < -tol:
+            continue
+        if lo > hi:
+            continue
+        row_w = wy * yi + w0
+        row_s = sy * yi + sc
+        row_u = uy * yi + uc
+        row_v = vy * yi + vc
+        for xi in range(int(lo), int(hi) + 1):
+            w = wx * xi + row_w
+            if w <= inv_depth[yi, xi]:
                 continue
-            if ax1 > 0.0:
-                lo = max(lo, np.ceil((-tol - k1) / ax1))
-            elif ax1 < 0.0:
-                hi = min(hi, np.floor((-tol - k1) / ax1))
-            elif k1 < -tol:
-                continue
-            if ax2 > 0.0:
-                lo = max(lo, np.ceil((-tol - k2) / ax2))
-            elif ax2 < 0.0:
-                hi = min(hi, np.floor((-tol - k2) / ax2))
-            elif k2 < -tol:
-                continue
-            if lo > hi:
-                continue
-            row_w = wy * yi + w0
-            row_s = sy * yi + sc
-            row_u = uy * yi + uc
-            row_v = vy * yi + vc
-            for xi in range(int(lo), int(hi) + 1):
-                w = wx * xi + row_w
-                if w <= inv_depth[yi, xi]:
-                    continue
-                inv_depth[yi, xi] = w
-                z = 1.0 / w
-                depth[yi, xi] = z
-                shade = (sx * xi + row_s) * z
-                if textured:
-                    u = (ux * xi + row_u) * z
-                    v = (vx * xi + row_v) * z
-                    # product of two triangle waves in [-1, 1]: a soft basket-weave checker
-                    tu = 4.0 * abs(u - np.floor(u) - 0.5) - 1.0
-                    tv = 4.0 * abs(v - np.floor(v) - 0.5) - 1.0
-                    shade *= 1.0 - weave_contrast * (0.5 + 0.5 * tu * tv)
-                rgb[yi, xi, 0] = np.uint8(min(255.0, red * shade + 0.5))
-                rgb[yi, xi, 1] = np.uint8(min(255.0, green * shade + 0.5))
-                rgb[yi, xi, 2] = np.uint8(min(255.0, blue * shade + 0.5))
-                labels[yi, xi] = label
+            inv_depth[yi, xi] = w
+            z = 1.0 / w
+            depth[yi, xi] = z
+            shade = (sx * xi + row_s) * z
+            if textured:
+                u = (ux * xi + row_u) * z
+                v = (vx * xi + row_v) * z
+                # product of two triangle waves in [-1, 1]: a soft basket-weave checker
+                tu = 4.0 * abs(u - np.floor(u) - 0.5) - 1.0
+                tv = 4.0 * abs(v - np.floor(v) - 0.5) - 1.0
+                shade *= 1.0 - weave_contrast * (0.5 + 0.5 * tu * tv)
+            rgb[yi, xi, 0] = np.uint8(min(255.0, red * shade + 0.5))
+            rgb[yi, xi, 1] = np.uint8(min(255.0, green * shade + 0.5))
+            rgb[yi, xi, 2] = np.uint8(min(255.0, blue * shade + 0.5))
+            labels[yi, xi] = label
 
 
 class Renderer:

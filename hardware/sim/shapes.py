@@ -120,7 +120,12 @@ def box(
             vertices.append(corner)
             normals.append(normal)
         k = len(vertices) - 4
-        faces += [[k, k + 1, k + 2], [k, k + 2, k + 3]]
+        if (
+            np.cross(np.eye(3)[a], np.eye(3)[b])[axis] * sign > 0
+        ):  # counter-clockwise seen from outside
+            faces += [[k, k + 1, k + 2], [k, k + 2, k + 3]]
+        else:
+            faces += [[k, k + 2, k + 1], [k, k + 3, k + 2]]
     rotation = _rotation_z(yaw)
     return SurfaceMesh(
         np.asarray(vertices) @ rotation.T + np.asarray(center, dtype=float),
@@ -163,10 +168,13 @@ def cylinder(
     # caps: centre vertex then the ring, axial normals
     meshes_v, meshes_n, meshes_f = [side_v], [side_n], [side_f]
     offset = 2 * segments
-    for centre, normal in ((start, -axis), (end, axis)):
+    for centre, sign in ((start, -1.0), (end, 1.0)):
         meshes_v.append(np.concatenate([centre[None], centre + radius * ring]))
-        meshes_n.append(np.tile(normal, (segments + 1, 1)))
-        meshes_f.append(np.stack([np.full(segments, offset), offset + 1 + i, offset + 1 + j], 1))
+        meshes_n.append(np.tile(sign * axis, (segments + 1, 1)))
+        first, second = (i, j) if sign > 0 else (j, i)  # counter-clockwise seen from outside
+        meshes_f.append(
+            np.stack([np.full(segments, offset), offset + 1 + first, offset + 1 + second], 1)
+        )
         offset += segments + 1
     return SurfaceMesh(
         np.concatenate(meshes_v),
