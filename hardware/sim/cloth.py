@@ -1,0 +1,605 @@
+"""XPBD cloth of a template mesh on a table: the solver behind :mod:`hardware.sim.physics`.
+
+The panel is the template's triangle mesh with lumped vertex masses (areal density times a third of
+each adjacent triangle). Each substep of length ``h`` (small-step XPBD, Macklin et al. 2019):
+
+1. predict ``x = x + h v`` after gravity and velocity damping; pinned vertices jump to their
+   kinematic targets;
+2. ``iterations`` Gauss–Seidel sweeps (fixed order, so results are bit-identical for equal
+   inputs; constraints ordered by a greedy colouring for speed) over
+
+   * **stretch and shear**: a distance constraint per template edge. Triangulated edges carry
+     both; the compliance ``α_e = L² / (E t A_e)`` makes a strip of area ``A_e`` (a third of the
+     triangles next to the edge) obey ``σ = E ε``;
+   * **bending**: the isometric (quadratic) bending model of Bergou et al. 2006 on every interior
+     edge stencil: the linear vector constraint ``C = sqrt(3 / (A_0 + A_1)) Σ_k K_k x_k`` (cotangent
+     weights ``K``, zero on the flat template) with energy ``D/2 |C|²`` and compliance ``1/D``,
+     projected once per substep (the first sweep): that is exact single-iteration XPBD, while
+     further sweeps without a multiplier would stiffen this soft constraint;
+   * **self-collision**: vertex–vertex repulsion to a distance ``r`` (about half an edge, so a
+     layer cannot slip between the vertices of another one) between candidate pairs found by a
+     sweep-and-prune on x, rebuilt every few substeps with a margin for motion; a pair is never
+     pushed beyond its flat rest distance;
+   * **pads**: a vertex under a pad's disc footprint and inside the pad's body slab is pushed
+     below the pad's bottom face (less the fabric thickness);
+   * **table**: ``z >= f_i``. Vertex positions are the fabric's mid-surface and rest *on* the
+     table plane, so a flat panel coincides with the flat target mesh up to a per-vertex
+     roughness ``0 <= f_i < roughness`` (a fraction of a millimetre: the weave and the table are
+     not ideally flat). The roughness matters: a perfectly planar sheet under in-plane compression
+     has no out-of-plane force at all, so it would never buckle into a wrinkle; the tilt it gives
+     the edges lets the compressive force lift the fabric once it exceeds the fabric's weight.
+     The thickness only offsets a pressing pad's bottom face;
+
+3. Coulomb friction on the substep displacement ``d`` of every vertex touching the table, as
+   position-level impulses with the vertex's "force scale" ``m / h²``: static friction cancels
+   ``d`` while ``m |d| / h² <= μ_s N``, otherwise kinetic friction shortens it by ``μ_k N h² / m``.
+   ``N`` is the vertex's weight plus, under a pressing pad, its share of the pad's contact force
+   (by mass, i.e. by area). A vertex under a pressing pad is sandwiched: it sticks to the pad if the
+   pad's static friction can supply the force that moving with the pad needs (its inertia and
+   internal forces plus the table's kinetic friction), else it sticks to the table if the table
+   can hold it against the pad's kinetic friction, else it slides under both kinetic forces. The
+   pad friction forces are summed into the pad's reaction (force and yaw torque on the pad).
+4. ``v = (x - x_prev) / h``.
+
+Everything runs in ``numba.njit(cache=True)`` kernels on plain arrays; :class:`ClothModel` holds
+the static arrays and :func:`cloth_substep` advances one substep.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numba
+import numpy as np
+
+from hardware.sim.materials import FabricMaterial
+
+if TYPE_CHECKING:
+    from perception.template import TemplateMesh
+
+GRAVITY_M_S2 = 9.81
+TABLE_CONTACT_TOLERANCE_M = 1e-6  # a vertex this close to z = 0 touches the table
+_TINY = 1e-12
+
+# Columns of the pad arrays handed to the kernels.
+PAD_X, PAD_Y, PAD_Z, PAD_YAW = 0, 1, 2, 3  # pose at the end of the substep (z: bottom face)
+PAD_DX, PAD_DY, PAD_DYAW = 4, 5, 6  # motion during the substep
+PAD_LOAD = 7  # pressing force the pad applies to the fabric, N (0: not pressing)
+PAD_COLUMNS = 8
+
+
+@dataclass(frozen=True)
+class ClothModel:
+    """Static arrays of the cloth built from a template and a material.
+
+    Attributes:
+        rest_positions: (N, 3) flat template vertices, m.
+        mass: (N,) lumped vertex masses, kg.
+        edges: (E, 2) template edges, reordered by colour (see :func:`_colour_order`).
+        rest_lengths: (E,) edge rest lengths, m.
+        edge_compliance: (E,) XPBD compliance of each edge, m/N.
+        bend_stencils: (B, 4) vertex indices of the bending stencils (edge a, b; opposite c, d).
+        bend_weights: (B, 4) weights ``sqrt(3 / (A_0 + A_1)) K_k`` of the bending constraint, 1/m.
+        bend_compliance: compliance ``1 / D`` of the bending constraints, 1/(N m).
+        collision_radius: self-collision distance ``r``, m.
+        material: the material the arrays were built from.
+    """
+
+    rest_positions: np.ndarray
+    mass: np.ndarray
+    edges: np.ndarray
+    rest_lengths: np.ndarray
+    edge_compliance: np.ndarray
+    bend_stencils: np.ndarray
+    bend_weights: np.ndarray
+    bend_compliance: float
+    collision_radius: float
+    material: FabricMaterial
+
+    @classmethod
+    def build(
+        cls, template: TemplateMesh, material: FabricMaterial, collision_radius: float | None = None
+    ) -> ClothModel:
+        """Build the arrays for ``template`` made of ``material``.
+
+        Args:
+            template: the panel's template mesh (flat, z = 0).
+            material: fabric parameters.
+            collision_radius: self-collision distance, m; ``None`` uses 0.55 mean edge lengths.
+        """
+        vertices = np.ascontiguousarray(template.vertices, dtype=np.float64)
+        faces = np.asarray(template.faces, dtype=np.int64)
+        edges = np.ascontiguousarray(template.edges, dtype=np.int64)
+        rest = np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
+        corners = vertices[faces]
+        face_areas = 0.5 * np.linalg.norm(
+            np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1
+        )
+        mass = np.zeros(len(vertices))
+        np.add.at(mass, faces.reshape(-1), np.repeat(face_areas / 3.0, 3))
+        mass *= material.areal_density_kg_m2
+        if np.any(mass <= 0):
+            raise ValueError("every template vertex must belong to a triangle of positive area")
+
+        edge_index = {(int(a), int(b)): k for k, (a, b) in enumerate(edges)}
+        edge_area = np.zeros(len(edges))
+        edge_faces: dict[int, list[tuple[int, int]]] = {}
+        for f, tri in enumerate(faces):
+            for k in range(3):
+                a, b, opposite = int(tri[k]), int(tri[(k + 1) % 3]), int(tri[(k + 2) % 3])
+                e = edge_index[(min(a, b), max(a, b))]
+                edge_area[e] += face_areas[f] / 3.0
+                edge_faces.setdefault(e, []).append((opposite, f))
+        compliance = rest**2 / (material.membrane_stiffness_n_m * edge_area)
+
+        stencils, weights = [], []
+        for e, adjacent in edge_faces.items():
+            if len(adjacent) != 2:
+                continue
+            a, b = edges[e]
+            (c, f0), (d, f1) = adjacent
+            stencils.append((a, b, c, d))
+            weights.append(
+                _isometric_bending_weights(vertices[[a, b, c, d]], face_areas[f0] + face_areas[f1])
+            )
+        stencils = np.asarray(stencils, dtype=np.int64).reshape(-1, 4)
+        weights = np.asarray(weights, dtype=np.float64).reshape(-1, 4)
+        edge_order = _colour_order(edges)
+        bend_order = _colour_order(stencils)
+        if collision_radius is None:
+            collision_radius = 0.55 * float(rest.mean())
+        if not collision_radius > 0:
+            raise ValueError(f"collision_radius must be > 0 m, got {collision_radius}")
+        return cls(
+            rest_positions=vertices,
+            mass=mass,
+            edges=np.ascontiguousarray(edges[edge_order]),
+            rest_lengths=np.ascontiguousarray(rest[edge_order]),
+            edge_compliance=np.ascontiguousarray(compliance[edge_order]),
+            bend_stencils=np.ascontiguousarray(stencils[bend_order]),
+            bend_weights=np.ascontiguousarray(weights[bend_order]),
+            bend_compliance=1.0 / float(material.bending_stiffness_nm),
+            collision_radius=float(collision_radius),
+            material=material,
+        )
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of vertices N."""
+        return len(self.mass)
+
+    @property
+    def total_mass(self) -> float:
+        """Mass of the panel, kg."""
+        return float(self.mass.sum())
+
+    def energy(self, positions: np.ndarray, velocities: np.ndarray) -> float:
+        """Total mechanical energy: kinetic + gravity + stretch + bending, J."""
+        return float(
+            _energy(
+                positions,
+                velocities,
+                self.mass,
+                self.edges,
+                self.rest_lengths,
+                self.edge_compliance,
+                self.bend_stencils,
+                self.bend_weights,
+                self.bend_compliance,
+                GRAVITY_M_S2,
+            )
+        )
+
+
+def _colour_order(groups: np.ndarray) -> np.ndarray:
+    """Order of constraints grouped by a greedy colouring: no two in a colour share a vertex.
+
+    Gauss–Seidel in this order gives the same kind of solver, but consecutive constraints are
+    independent, which lets the CPU overlap them (about twice as fast here).
+    """
+    used: list[set[int]] = []
+    colours = np.zeros(len(groups), dtype=np.int64)
+    for k, group in enumerate(groups):
+        members = [int(v) for v in group]
+        colour = 0
+        while colour < len(used) and any(v in used[colour] for v in members):
+            colour += 1
+        if colour == len(used):
+            used.append(set())
+        used[colour].update(members)
+        colours[k] = colour
+    return np.argsort(colours, kind="stable")
+
+
+def _isometric_bending_weights(x: np.ndarray, area_sum: float) -> np.ndarray:
+    """Bergou et al. 2006 cotangent weights of stencil (a, b | c, d), scaled by sqrt(3 / area)."""
+
+    def cot(u: np.ndarray, v: np.ndarray) -> float:
+        return float(np.dot(u, v) / max(np.linalg.norm(np.cross(u, v)), _TINY))
+
+    e0, e1, e2 = x[1] - x[0], x[2] - x[0], x[3] - x[0]
+    e3, e4 = x[2] - x[1], x[3] - x[1]
+    c01, c02 = cot(e0, e1), cot(e0, e2)
+    c03, c04 = cot(-e0, e3), cot(-e0, e4)
+    k = np.array([c03 + c04, c01 + c02, -c01 - c03, -c02 - c04])
+    return np.sqrt(3.0 / area_sum) * k
+
+
+_JIT = {"cache": True, "fastmath": True, "error_model": "numpy"}
+
+
+@numba.njit(**_JIT)
+def _solve_edges(x, w, edges, rest_lengths, edge_compliance, h2, lam):
+    for e in range(edges.shape[0]):
+        i = edges[e, 0]
+        j = edges[e, 1]
+        wsum = w[i] + w[j]
+        if wsum == 0.0:
+            continue
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        dz = x[j, 2] - x[i, 2]
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if length < _TINY:
+            continue
+        alpha = edge_compliance[e] / h2
+        dlam = -(length - rest_lengths[e] + alpha * lam[e]) / (wsum + alpha)
+        lam[e] += dlam
+        s = dlam / length
+        x[i, 0] -= w[i] * s * dx
+        x[i, 1] -= w[i] * s * dy
+        x[i, 2] -= w[i] * s * dz
+        x[j, 0] += w[j] * s * dx
+        x[j, 1] += w[j] * s * dy
+        x[j, 2] += w[j] * s * dz
+
+
+@numba.njit(**_JIT)
+def _solve_bending(x, w, stencils, weights, alpha):
+    for b in range(stencils.shape[0]):
+        denom = alpha
+        cx = 0.0
+        cy = 0.0
+        cz = 0.0
+        for k in range(4):
+            vi = stencils[b, k]
+            wk = weights[b, k]
+            denom += w[vi] * wk * wk
+            cx += wk * x[vi, 0]
+            cy += wk * x[vi, 1]
+            cz += wk * x[vi, 2]
+        if denom == alpha:
+            continue
+        for k in range(4):
+            vi = stencils[b, k]
+            s = w[vi] * weights[b, k] / denom
+            x[vi, 0] -= s * cx
+            x[vi, 1] -= s * cy
+            x[vi, 2] -= s * cz
+
+
+@numba.njit(**_JIT)
+def _solve_pairs(x, w, pairs, n_pairs, pair_distance):
+    for p in range(n_pairs):
+        i = pairs[p, 0]
+        j = pairs[p, 1]
+        wsum = w[i] + w[j]
+        if wsum == 0.0:
+            continue
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        dz = x[j, 2] - x[i, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        target = pair_distance[p]
+        if d2 >= target * target or d2 < _TINY:
+            continue
+        dist = np.sqrt(d2)
+        s = (dist - target) / (wsum * dist)
+        x[i, 0] += w[i] * s * dx
+        x[i, 1] += w[i] * s * dy
+        x[i, 2] += w[i] * s * dz
+        x[j, 0] -= w[j] * s * dx
+        x[j, 1] -= w[j] * s * dy
+        x[j, 2] -= w[j] * s * dz
+
+
+@numba.njit(**_JIT)
+def _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness):
+    for i in range(x.shape[0]):
+        if w[i] == 0.0:
+            continue
+        for p in range(pads.shape[0]):
+            if not _in_footprint(x[i, 0], x[i, 1], pads[p, PAD_X], pads[p, PAD_Y], pad_radius):
+                continue
+            ceiling = max(pads[p, PAD_Z] - thickness, floor[i])
+            if ceiling < x[i, 2] < ceiling + pad_height:
+                x[i, 2] = ceiling
+        if x[i, 2] < floor[i]:
+            x[i, 2] = floor[i]
+
+
+@numba.njit(**_JIT)
+def build_collision_pairs(x, rest_positions, search_radius, contact_radius, pairs, pair_distance):
+    """Candidate self-collision pairs: vertices closer than ``search_radius`` now.
+
+    Sweep-and-prune on x. Each pair's contact distance is ``min(contact_radius, flat rest
+    distance)``. Fills ``pairs`` (P_max, 2) and ``pair_distance`` (P_max,) and returns the count
+    (pairs beyond the capacity are dropped).
+    """
+    n = x.shape[0]
+    order = np.argsort(x[:, 0], kind="mergesort")
+    count = 0
+    r2 = search_radius * search_radius
+    for a in range(n):
+        i = order[a]
+        for b in range(a + 1, n):
+            j = order[b]
+            dx = x[j, 0] - x[i, 0]
+            if dx > search_radius:
+                break
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            if dx * dx + dy * dy + dz * dz < r2 and count < pairs.shape[0]:
+                rx = rest_positions[j, 0] - rest_positions[i, 0]
+                ry = rest_positions[j, 1] - rest_positions[i, 1]
+                rest = np.sqrt(rx * rx + ry * ry)
+                pairs[count, 0] = min(i, j)
+                pairs[count, 1] = max(i, j)
+                pair_distance[count] = min(contact_radius, rest)
+                count += 1
+    return count
+
+
+@numba.njit(**_JIT)
+def _in_footprint(px, py, cx, cy, radius):
+    dx = px - cx
+    dy = py - cy
+    return dx * dx + dy * dy <= radius * radius
+
+
+@numba.njit(**_JIT)
+def cloth_substep(
+    x,
+    x_prev,
+    v,
+    floor,
+    mass,
+    inv_mass,
+    edges,
+    rest_lengths,
+    edge_compliance,
+    bend_stencils,
+    bend_weights,
+    bend_compliance,
+    pairs,
+    n_pairs,
+    pair_distance,
+    pin_targets,
+    pinned,
+    pads,
+    pad_radius,
+    pad_height,
+    pad_reaction,
+    h,
+    iterations,
+    gravity,
+    damping,
+    thickness,
+    mu_table_static,
+    mu_table_kinetic,
+    mu_pad_static,
+    mu_pad_kinetic,
+):
+    """Advance the cloth by one substep of ``h`` seconds, in place.
+
+    Args:
+        x: (N, 3) positions (updated).
+        x_prev: (N, 3) positions at the start of the substep (written).
+        v: (N, 3) velocities (updated).
+        floor: (N,) height at which each vertex rests on the table (its roughness), m.
+        mass: (N,) vertex masses, kg.
+        inv_mass: (N,) their inverses.
+        edges: (E, 2) stretch constraints.
+        rest_lengths: (E,) their rest lengths, m.
+        edge_compliance: (E,) their compliances, m/N.
+        bend_stencils: (B, 4) bending stencils.
+        bend_weights: (B, 4) their weights, 1/m.
+        bend_compliance: bending compliance, 1/(N m).
+        pairs: (P_max, 2) self-collision candidates.
+        n_pairs: number of valid rows of ``pairs``.
+        pair_distance: (P_max,) contact distance of each candidate, m.
+        pin_targets: (N, 3) kinematic positions of pinned vertices at the end of the substep.
+        pinned: (N,) bool, vertices moved kinematically.
+        pads: (P, PAD_COLUMNS) pad poses, substep motions and loads.
+        pad_radius: pad disc radius, m.
+        pad_height: pad body height, m.
+        pad_reaction: (P, 3) accumulator of force (x, y) and yaw torque on each pad, N and N m;
+            this substep's reaction is *added*.
+        h: substep length, s.
+        iterations: Gauss–Seidel sweeps.
+        gravity: gravitational acceleration, m/s².
+        damping: velocity damping rate, 1/s.
+        thickness: fabric thickness, m.
+        mu_table_static: fabric–table static coefficient.
+        mu_table_kinetic: fabric–table kinetic coefficient.
+        mu_pad_static: pad–fabric static coefficient.
+        mu_pad_kinetic: pad–fabric kinetic coefficient.
+    """
+    n = x.shape[0]
+    keep = max(0.0, 1.0 - damping * h)
+    for i in range(n):
+        x_prev[i, 0] = x[i, 0]
+        x_prev[i, 1] = x[i, 1]
+        x_prev[i, 2] = x[i, 2]
+        if pinned[i]:
+            x[i, 0] = pin_targets[i, 0]
+            x[i, 1] = pin_targets[i, 1]
+            x[i, 2] = pin_targets[i, 2]
+            continue
+        v[i, 2] -= gravity * h
+        for k in range(3):
+            v[i, k] *= keep
+            x[i, k] += h * v[i, k]
+    w = inv_mass.copy()
+    for i in range(n):
+        if pinned[i]:
+            w[i] = 0.0
+
+    h2 = h * h
+    lam = np.zeros(edges.shape[0])
+    for iteration in range(iterations):
+        _solve_edges(x, w, edges, rest_lengths, edge_compliance, h2, lam)
+        if iteration == 0:
+            _solve_bending(x, w, bend_stencils, bend_weights, bend_compliance / h2)
+        _solve_pairs(x, w, pairs, n_pairs, pair_distance)
+        _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness)
+
+    _friction(
+        x,
+        x_prev,
+        floor,
+        mass,
+        w,
+        pads,
+        pad_radius,
+        thickness,
+        pad_reaction,
+        h2,
+        gravity,
+        mu_table_static,
+        mu_table_kinetic,
+        mu_pad_static,
+        mu_pad_kinetic,
+    )
+    inv_h = 1.0 / h
+    for i in range(n):
+        for k in range(3):
+            v[i, k] = (x[i, k] - x_prev[i, k]) * inv_h
+
+
+@numba.njit(**_JIT)
+def _friction(
+    x,
+    x_prev,
+    floor,
+    mass,
+    w,
+    pads,
+    pad_radius,
+    thickness,
+    pad_reaction,
+    h2,
+    gravity,
+    mu_ts,
+    mu_tk,
+    mu_ps,
+    mu_pk,
+):
+    n = x.shape[0]
+    n_pads = pads.shape[0]
+    holder = np.full(n, -1, dtype=np.int64)
+    held_mass = np.zeros(n_pads)
+    for i in range(n):
+        if w[i] == 0.0 or x[i, 2] > floor[i] + TABLE_CONTACT_TOLERANCE_M:
+            continue
+        for p in range(n_pads):
+            if (
+                pads[p, PAD_LOAD] <= 0.0
+                or pads[p, PAD_Z] - thickness > floor[i] + TABLE_CONTACT_TOLERANCE_M
+            ):
+                continue
+            if _in_footprint(x[i, 0], x[i, 1], pads[p, PAD_X], pads[p, PAD_Y], pad_radius):
+                holder[i] = p
+                held_mass[p] += mass[i]
+                break
+    for i in range(n):
+        if w[i] == 0.0 or x[i, 2] > floor[i] + TABLE_CONTACT_TOLERANCE_M:
+            continue
+        scale = mass[i] / h2  # force per metre of substep displacement
+        dx = x[i, 0] - x_prev[i, 0]
+        dy = x[i, 1] - x_prev[i, 1]
+        weight = mass[i] * gravity
+        p = holder[i]
+        if p < 0:
+            d = np.sqrt(dx * dx + dy * dy)
+            if scale * d <= mu_ts * weight:
+                x[i, 0] = x_prev[i, 0]
+                x[i, 1] = x_prev[i, 1]
+            else:
+                shrink = 1.0 - mu_tk * weight / (scale * d)
+                x[i, 0] = x_prev[i, 0] + shrink * dx
+                x[i, 1] = x_prev[i, 1] + shrink * dy
+            continue
+
+        load = pads[p, PAD_LOAD] * mass[i] / held_mass[p]
+        normal = load + weight
+        # The pad's motion carried to this vertex: rotate about the pad centre, then translate.
+        cx = pads[p, PAD_X] - pads[p, PAD_DX]
+        cy = pads[p, PAD_Y] - pads[p, PAD_DY]
+        rx = x_prev[i, 0] - cx
+        ry = x_prev[i, 1] - cy
+        cs = np.cos(pads[p, PAD_DYAW])
+        sn = np.sin(pads[p, PAD_DYAW])
+        px = cs * rx - sn * ry + pads[p, PAD_X] - x_prev[i, 0]
+        py = sn * rx + cs * ry + pads[p, PAD_Y] - x_prev[i, 1]
+        pad_step = np.sqrt(px * px + py * py)
+        ux = px / pad_step if pad_step > _TINY else 0.0
+        uy = py / pad_step if pad_step > _TINY else 0.0
+
+        # 1. stick to the pad: the pad supplies inertia + internal forces + table kinetic friction
+        fx = scale * (px - dx) + mu_tk * normal * ux
+        fy = scale * (py - dy) + mu_tk * normal * uy
+        if pad_step <= _TINY:
+            # a resting pad: the table holds first, the pad the rest
+            need = scale * np.sqrt(dx * dx + dy * dy)
+            table_part = min(need, mu_ts * normal)
+            fx = -scale * dx * (1.0 - table_part / need) if need > _TINY else 0.0
+            fy = -scale * dy * (1.0 - table_part / need) if need > _TINY else 0.0
+        if np.sqrt(fx * fx + fy * fy) <= mu_ps * load:
+            new_dx, new_dy = px, py
+        else:
+            # 2. stick to the table while the pad slides over the vertex
+            gx = -scale * dx - mu_pk * load * ux
+            gy = -scale * dy - mu_pk * load * uy
+            if np.sqrt(gx * gx + gy * gy) <= mu_ts * normal:
+                new_dx, new_dy = 0.0, 0.0
+                fx = mu_pk * load * ux
+                fy = mu_pk * load * uy
+            else:
+                # 3. slide under both kinetic forces
+                rel_x = px - dx
+                rel_y = py - dy
+                rel = np.sqrt(rel_x * rel_x + rel_y * rel_y)
+                fx = mu_pk * load * rel_x / rel if rel > _TINY else 0.0
+                fy = mu_pk * load * rel_y / rel if rel > _TINY else 0.0
+                d = np.sqrt(dx * dx + dy * dy)
+                tx = -mu_tk * normal * dx / d if d > _TINY else 0.0
+                ty = -mu_tk * normal * dy / d if d > _TINY else 0.0
+                new_dx = dx + (fx + tx) / scale
+                new_dy = dy + (fy + ty) / scale
+        x[i, 0] = x_prev[i, 0] + new_dx
+        x[i, 1] = x_prev[i, 1] + new_dy
+        pad_reaction[p, 0] -= fx
+        pad_reaction[p, 1] -= fy
+        arm_x = x[i, 0] - pads[p, PAD_X]
+        arm_y = x[i, 1] - pads[p, PAD_Y]
+        pad_reaction[p, 2] -= arm_x * fy - arm_y * fx
+
+
+@numba.njit(**_JIT)
+def _energy(x, v, mass, edges, rest, compliance, stencils, weights, bend_compliance, gravity):
+    total = 0.0
+    for i in range(x.shape[0]):
+        total += 0.5 * mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
+        total += mass[i] * gravity * x[i, 2]
+    for e in range(edges.shape[0]):
+        d = x[edges[e, 1]] - x[edges[e, 0]]
+        c = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2) - rest[e]
+        total += 0.5 * c * c / compliance[e]
+    for b in range(stencils.shape[0]):
+        c = np.zeros(3)
+        for k in range(4):
+            c += weights[b, k] * x[stencils[b, k]]
+        total += 0.5 * (c[0] ** 2 + c[1] ** 2 + c[2] ** 2) / bend_compliance
+    return total

@@ -1,0 +1,209 @@
+"""Fabric materials for the simulated table: validated parameters, presets and YAML loading.
+
+A :class:`FabricMaterial` holds what the cloth solver needs, in SI units: thickness, areal
+density, Young's modulus and Poisson ratio (from which the membrane and bending stiffnesses
+follow), the Coulomb friction coefficients of the fabric against the table and against the
+pressing pads, and a velocity damping rate.
+
+Presets (:data:`MATERIAL_PRESETS`): ``"default"`` is the method's training fabric (0.32 mm,
+0.21 kg/m², 21.81 MPa). The method reports only the *range* of its five generalisation fabrics
+(thickness 0.23–0.40 mm, areal density 0.14–0.23 kg/m², Young's modulus 12.43–21.81 MPa, cotton
+and polyester), so the five other presets are chosen to span that range: two at its ends and
+three inside it. Their friction values are typical textbook values for cotton and polyester, not
+measurements.
+
+A YAML file holds the fields of :class:`FabricMaterial` as a mapping, e.g.::
+
+    name: my_cotton
+    thickness_m: 0.0003
+    areal_density_kg_m2: 0.18
+    youngs_modulus_pa: 1.6e7
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+
+@dataclass(frozen=True)
+class FabricMaterial:
+    """Physical parameters of a fabric panel (SI units).
+
+    Attributes:
+        name: label for messages and logs.
+        thickness_m: fabric thickness ``t``, m.
+        areal_density_kg_m2: mass per area ``ρ_A``, kg/m².
+        youngs_modulus_pa: in-plane Young's modulus ``E``, Pa.
+        poisson_ratio: Poisson ratio ``ν`` in [0, 0.5).
+        bending_stiffness_nm: bending stiffness ``D``, N m; ``None`` derives the plate value
+            ``E t³ / (12 (1 - ν²))`` (set after construction, so it always holds a number).
+        table_static_friction: fabric–table static Coulomb coefficient ``μ_t,s``.
+        table_kinetic_friction: fabric–table kinetic coefficient ``μ_t,k`` <= ``μ_t,s``.
+        pad_static_friction: pad–fabric static coefficient ``μ_p,s``.
+        pad_kinetic_friction: pad–fabric kinetic coefficient ``μ_p,k`` <= ``μ_p,s``.
+        damping_per_s: linear velocity damping rate (air drag and internal losses), 1/s.
+    """
+
+    name: str = "custom"
+    thickness_m: float = 0.32e-3
+    areal_density_kg_m2: float = 0.21
+    youngs_modulus_pa: float = 21.81e6
+    poisson_ratio: float = 0.3
+    bending_stiffness_nm: float | None = None
+    table_static_friction: float = 0.5
+    table_kinetic_friction: float = 0.4
+    pad_static_friction: float = 1.0
+    pad_kinetic_friction: float = 0.9
+    damping_per_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("thickness_m", "areal_density_kg_m2", "youngs_modulus_pa"):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if not 0.0 <= self.poisson_ratio < 0.5:
+            raise ValueError(f"poisson_ratio must lie in [0, 0.5), got {self.poisson_ratio}")
+        for name in (
+            "table_static_friction",
+            "table_kinetic_friction",
+            "pad_static_friction",
+            "pad_kinetic_friction",
+            "damping_per_s",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if self.table_kinetic_friction > self.table_static_friction:
+            raise ValueError(
+                "table_kinetic_friction must be <= table_static_friction, got "
+                f"{self.table_kinetic_friction} > {self.table_static_friction}"
+            )
+        if self.pad_kinetic_friction > self.pad_static_friction:
+            raise ValueError(
+                "pad_kinetic_friction must be <= pad_static_friction, got "
+                f"{self.pad_kinetic_friction} > {self.pad_static_friction}"
+            )
+        if self.bending_stiffness_nm is None:
+            plate = (
+                self.youngs_modulus_pa
+                * self.thickness_m**3
+                / (12.0 * (1.0 - self.poisson_ratio**2))
+            )
+            object.__setattr__(self, "bending_stiffness_nm", float(plate))
+        elif not (math.isfinite(self.bending_stiffness_nm) and self.bending_stiffness_nm > 0):
+            raise ValueError(f"bending_stiffness_nm must be > 0, got {self.bending_stiffness_nm}")
+
+    @property
+    def membrane_stiffness_n_m(self) -> float:
+        """In-plane stretch stiffness ``E t``, N/m."""
+        return self.youngs_modulus_pa * self.thickness_m
+
+    @property
+    def slip_threshold_ratio(self) -> float:
+        """``μ_t,s / (μ_p,s - μ_t,s)``: pressing force per newton of panel weight to drag it.
+
+        See :meth:`drag_force_threshold`; ``inf`` when the pad grips no better than the table.
+        """
+        margin = self.pad_static_friction - self.table_static_friction
+        return math.inf if margin <= 0 else self.table_static_friction / margin
+
+    def drag_force_threshold(self, panel_weight_n: float) -> float:
+        """Smallest pressing force with which a pad drags the whole panel along, N.
+
+        A pad pressing with ``F_z`` on the patch under it can pull with at most ``μ_p,s F_z``.
+        The patch itself is pressed onto the table with ``F_z`` plus its weight, and before the
+        patch can travel with the pad the rest of the panel must slide too, so the pad has to
+        overcome ``μ_t,s (F_z + W)`` with ``W`` the panel weight:
+
+            μ_p,s F_z >= μ_t,s (F_z + W)   <=>   F_z >= μ_t,s W / (μ_p,s - μ_t,s).
+
+        Below it the pad slips over the fabric (it can still shift a small region near it
+        before slipping); when ``μ_p,s <= μ_t,s`` it never drags.
+
+        Args:
+            panel_weight_n: weight ``W`` of the panel, N.
+        """
+        if panel_weight_n < 0:
+            raise ValueError(f"panel_weight_n must be >= 0, got {panel_weight_n}")
+        return self.slip_threshold_ratio * panel_weight_n
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> FabricMaterial:
+        """Load a material from a YAML mapping of its fields.
+
+        Raises:
+            FileNotFoundError: the file does not exist.
+            ValueError: the file is not a mapping, names an unknown field, or a value is invalid;
+                the message names the file.
+        """
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"material file {path} does not exist")
+        try:
+            data = yaml.safe_load(path.read_text())
+        except yaml.YAMLError as error:
+            raise ValueError(f"material file {path} is not valid YAML: {error}") from error
+        if not isinstance(data, dict):
+            raise ValueError(
+                f"material file {path} must hold a mapping of fields, got {type(data).__name__}"
+            )
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(
+                f"material file {path}: unknown fields {unknown}; known: {sorted(known)}"
+            )
+        data.setdefault("name", path.stem)
+        try:
+            return cls(**data)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"material file {path}: {error}") from error
+
+
+MATERIAL_PRESETS: dict[str, FabricMaterial] = {
+    "default": FabricMaterial("default", 0.32e-3, 0.21, 21.81e6),
+    "cotton_light": FabricMaterial("cotton_light", 0.23e-3, 0.14, 12.43e6),
+    "polyester_thin": FabricMaterial(
+        "polyester_thin",
+        0.26e-3,
+        0.16,
+        14.5e6,
+        table_static_friction=0.4,
+        table_kinetic_friction=0.32,
+    ),
+    "cotton_medium": FabricMaterial("cotton_medium", 0.30e-3, 0.18, 16.8e6),
+    "polyester_medium": FabricMaterial(
+        "polyester_medium",
+        0.35e-3,
+        0.20,
+        19.2e6,
+        table_static_friction=0.4,
+        table_kinetic_friction=0.32,
+    ),
+    "cotton_heavy": FabricMaterial("cotton_heavy", 0.40e-3, 0.23, 21.81e6),
+}
+
+
+def load_material(name_or_path: str | Path | FabricMaterial) -> FabricMaterial:
+    """A preset by name, a material from a YAML file, or a material passed through.
+
+    Raises:
+        ValueError: neither a preset name nor an existing ``.yaml``/``.yml`` file; the message
+            lists the presets.
+    """
+    if isinstance(name_or_path, FabricMaterial):
+        return name_or_path
+    key = str(name_or_path)
+    if key in MATERIAL_PRESETS:
+        return MATERIAL_PRESETS[key]
+    path = Path(key)
+    if path.suffix in (".yaml", ".yml"):
+        return FabricMaterial.from_yaml(path)
+    raise ValueError(
+        f"unknown material {key!r}: give a preset ({', '.join(MATERIAL_PRESETS)}) or a .yaml file"
+    )
