@@ -1,0 +1,151 @@
+import numpy as np
+import pytest
+from fabric_shapes import ridge
+from kinematic_arms import KinematicArms
+
+from control.policies.expert import (
+    ExpertConfig,
+    ScriptedExpert,
+    alignment_grasps,
+    flatten_grasps,
+    plan_alignment,
+    plan_flatten,
+)
+from control.policies.wrinkles import PanelGeometry, find_wrinkles
+from perception.metrics import flatness, place_mesh, planar_pose_error, target_mesh
+
+
+@pytest.fixture(scope="module")
+def geometry(template):
+    return PanelGeometry(template)
+
+
+def test_flatten_grasps_lie_on_flat_fabric_on_both_sides_of_the_ridge(geometry, template):
+    config = ExpertConfig()
+    for yaw in (0.0, 1.0, 2.2):
+        local, _ = ridge(template.vertices)
+        mesh = place_mesh(local, 0.0, 0.05, yaw)
+        wrinkle = find_wrinkles(geometry, mesh)[0]
+        a, b = flatten_grasps(geometry, mesh, wrinkle, config)
+        assert mesh[a, 2] <= config.height_tolerance and mesh[b, 2] <= config.height_tolerance
+        side_a = (mesh[a, :2] - wrinkle.centre) @ wrinkle.normal
+        side_b = (mesh[b, :2] - wrinkle.centre) @ wrinkle.normal
+        assert side_a * side_b < 0
+        assert min(abs(side_a), abs(side_b)) > wrinkle.half_width
+        assert geometry.boundary_distance[[a, b]].min() >= config.edge_margin
+
+
+def test_pulling_the_grasps_apart_by_the_plan_removes_the_missing_length(geometry, template):
+    local, drawn = ridge(template.vertices)
+    wrinkle = find_wrinkles(geometry, local)[0]
+    arms = KinematicArms([-0.3, 0.0], [0.3, 0.0])
+    script = plan_flatten(geometry, local, wrinkle, arms.state(), ExpertConfig())
+    start, _ = script.path(0.0)
+    end, _ = script.path(1.0)
+    pull = np.linalg.norm(end[1] - end[0]) - np.linalg.norm(start[1] - start[0])
+    assert drawn * 0.7 < pull < drawn + 0.02
+    # opposing motions: each pad moves away from the other
+    assert (end[0] - start[0]) @ (start[0] - start[1]) > 0
+    assert (end[1] - start[1]) @ (start[1] - start[0]) > 0
+
+
+def test_alignment_grasps_are_far_apart_and_flat(geometry, template):
+    config = ExpertConfig()
+    mesh = place_mesh(template.vertices, 0.02, 0.0, 0.4)
+    a, b = alignment_grasps(geometry, mesh, config)
+    assert np.linalg.norm(mesh[a, :2] - mesh[b, :2]) >= 0.25
+    assert geometry.boundary_distance[[a, b]].min() >= config.edge_margin
+
+
+def test_a_rigid_move_reduces_the_pose_error(geometry, template):
+    target = target_mesh(template, 0.0, 0.0, 0.0)
+    current = place_mesh(template.vertices, 0.12, -0.06, np.radians(70))
+    arms = KinematicArms([-0.3, 0.0], [0.3, 0.0])
+    config = ExpertConfig()
+    script = plan_alignment(geometry, current, target, arms.state(), config)
+    start, _ = script.path(0.0)
+    end, yaw = script.path(1.0)
+    # carry the panel rigidly with the pads
+    centre = current[:, :2].mean(axis=0)
+    c, s = np.cos(yaw), np.sin(yaw)
+    moved = current.copy()
+    moved[:, :2] = (current[:, :2] - centre) @ np.array([[c, s], [-s, c]]) + centre
+    moved[:, :2] += end.mean(axis=0) - (
+        (start - centre) @ np.array([[c, s], [-s, c]]) + centre
+    ).mean(axis=0)
+    before, after = planar_pose_error(current, target), planar_pose_error(moved, target)
+    assert abs(after.theta) == pytest.approx(np.radians(70) - config.max_rotation_step, abs=1e-6)
+    assert after.translation_norm < before.translation_norm
+
+
+class _Observation:
+    def __init__(self, vertices, target, arms, time):
+        self.estimate = type("Estimate", (), {"vertices": vertices})()
+        self.target = target
+        self.arms = arms
+        self.time = time
+        self.frame = None
+
+
+def test_the_expert_never_loops_forever_on_one_wrinkle(template):
+    """A wrinkle that never goes away is tried a bounded number of times, then left."""
+    local, _ = ridge(template.vertices)
+    target = target_mesh(template, 0.0, 0.0, 0.0)
+    expert = ScriptedExpert(template)
+    arms = KinematicArms([-0.3, 0.0], [0.3, 0.0])
+    labels = []
+    for _ in range(2 * expert.config.max_attempts + 2):
+        script = expert.plan(local, target, arms.state())
+        labels.append(script.label if script else None)
+    flattens = [label for label in labels if label and label.startswith("flatten")]
+    assert len(flattens) == 2 * expert.config.max_attempts
+    assert labels[-1] is None  # flat enough to align? no: aligned already, wrinkle given up
+
+
+def test_the_expert_aligns_a_flat_panel_and_waits_when_done(template):
+    target = target_mesh(template, 0.0, 0.0, 0.0)
+    expert = ScriptedExpert(template)
+    arms = KinematicArms([-0.3, 0.0], [0.3, 0.0])
+    assert expert.plan(
+        place_mesh(template.vertices, 0.1, 0.0, 0.3), target, arms.state()
+    ).label.startswith("align")
+    assert expert.plan(target, target, arms.state()) is None
+
+
+def test_the_expert_drives_a_kinematic_rigid_panel_to_the_target(template):
+    """Closed loop on a panel that moves rigidly with the pads whenever both press."""
+    target = target_mesh(template, 0.05, 0.0, 0.0)
+    panel = place_mesh(template.vertices, -0.1, 0.08, np.radians(120))
+    arms = KinematicArms([-0.3, 0.0], [0.3, 0.0])
+    expert = ScriptedExpert(template)
+    for tick in range(3000):
+        observation = _Observation(panel, target, arms.state(), tick * 0.05)
+        before = arms.xy.copy()
+        pressing = np.all(arms.force > 0)
+        arms.apply(expert.act(observation), 0.05)
+        if pressing and np.all(arms.force > 0):
+            panel = _carry(panel, before, arms.xy)
+        if expert.script is None and tick > 10:
+            break
+    pose = planar_pose_error(panel, target)
+    assert pose.translation_norm < expert.config.align_tolerance
+    assert abs(pose.theta) < expert.config.angle_tolerance
+    assert flatness(panel) == 1.0
+
+
+def _carry(panel, before, after):
+    """Move the panel by the rigid motion that takes the two pads from ``before`` to ``after``."""
+    old, new = before[1] - before[0], after[1] - after[0]
+    angle = np.arctan2(new[1], new[0]) - np.arctan2(old[1], old[0])
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.array([[c, -s], [s, c]])
+    moved = panel.copy()
+    moved[:, :2] = (panel[:, :2] - before.mean(axis=0)) @ rotation.T + after.mean(axis=0)
+    return moved
+
+
+def test_expert_config_is_validated():
+    with pytest.raises(ValueError, match="flat_enough must lie in"):
+        ExpertConfig(flat_enough=1.5)
+    with pytest.raises(ValueError, match="max_attempts must be >= 1"):
+        ExpertConfig(max_attempts=0)
