@@ -233,9 +233,9 @@ class ArmLinkGeometry:
         forearm_radius: radius of the forearm cylinder from the wrist's top to the arm base, metres.
     """
 
-    wrist_radius: float = 0.03
+    wrist_radius: float = 0.02
     wrist_length: float = 0.12
-    forearm_radius: float = 0.045
+    forearm_radius: float = 0.035
 
     def __post_init__(self) -> None:
         for name in ("wrist_radius", "wrist_length", "forearm_radius"):
