@@ -2,11 +2,12 @@
 
 Grasp points (:func:`choose_grasp_points`). The visual-servoing law moves the panel rigidly with
 the two pads, so the pads should hold it far apart (a long lever for the yaw) and well inside
-its outline (a pad at the edge drags the fabric instead of holding it). The points are chosen on
-the panel's principal axis (largest spread of its vertices): among the vertices at least
-``margin_m`` inside the projected outline and within ``axis_band_m`` of the axis, the two
-extremes along it, assigned to the arms so that the pads travel least. Points outside the
-reachable workspace are excluded.
+its outline (a pad at the edge drags the fabric instead of holding it). Among the vertices at
+least ``margin_m`` inside the projected outline and inside the reachable workspace, the two
+farthest apart are chosen (the panel's longest interior chord, which for a compact panel runs
+along its principal axis through its middle), and assigned to the arms so that the pads travel
+least. A largest-spread (PCA) axis is not used: for a panel as wide as it is long (the T-shirt
+panel with its sleeves) that axis is ill-defined.
 
 Pad transfer (:func:`pad_transfer`). A pad never slides across the fabric while it moves to a
 new place: pads that touch it lift first, move in the air with a saturated proportional law, and
@@ -34,18 +35,16 @@ class GraspPointConfig:
 
     Attributes:
         margin_m: smallest distance of a grasp point inside the panel's projected outline, m.
-        axis_band_m: largest distance of a grasp point from the principal axis, m.
         min_separation_m: smallest distance between the two grasp points, m.
         workspace: ``(x_min, x_max, y_min, y_max)`` both pads can reach in Σw, m; None: all.
     """
 
     margin_m: float = 0.05
-    axis_band_m: float = 0.04
     min_separation_m: float = 0.15
     workspace: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
-        for name in ("margin_m", "axis_band_m", "min_separation_m"):
+        for name in ("margin_m", "min_separation_m"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -85,7 +84,7 @@ def choose_grasp_points(
     pads_xy: np.ndarray,
     config: GraspPointConfig | None = None,
 ) -> GraspPoints:
-    """Two grasp points far apart along the panel's principal axis, inside it by a margin.
+    """The two qualifying vertices farthest apart, inside the panel by a margin.
 
     Args:
         vertices: (N, 3) current (flat) mesh in Σw, m.
@@ -104,12 +103,8 @@ def choose_grasp_points(
     cfg = config or GraspPointConfig()
     xy = np.asarray(vertices, dtype=float)[:, :2]
     pads_xy = np.asarray(pads_xy, dtype=float).reshape(2, 2)
-    centroid = xy.mean(axis=0)
-    _, _, axes = np.linalg.svd(xy - centroid, full_matrices=False)
-    along, across = (xy - centroid) @ axes[0], (xy - centroid) @ axes[1]
-
     inner = shapely.buffer(footprint(vertices, faces), -cfg.margin_m)
-    candidate = shapely.contains_xy(inner, xy[:, 0], xy[:, 1]) & (np.abs(across) <= cfg.axis_band_m)
+    candidate = shapely.contains_xy(inner, xy[:, 0], xy[:, 1])
     if cfg.workspace is not None:
         x_min, x_max, y_min, y_max = cfg.workspace
         candidate &= (xy[:, 0] >= x_min) & (xy[:, 0] <= x_max)
@@ -117,11 +112,12 @@ def choose_grasp_points(
     index = np.flatnonzero(candidate)
     if len(index) < 2:
         raise GraspPointError(
-            f"only {len(index)} vertices lie {cfg.margin_m} m inside the panel, within "
-            f"{cfg.axis_band_m} m of its principal axis and in the workspace"
+            f"only {len(index)} vertices lie {cfg.margin_m} m inside the panel and in the workspace"
         )
-    first, last = xy[index[np.argmin(along[index])]], xy[index[np.argmax(along[index])]]
-    separation = float(np.linalg.norm(last - first))
+    points = xy[index]
+    distances = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+    i, j = np.unravel_index(np.argmax(distances), distances.shape)
+    first, last, separation = points[i], points[j], float(distances[i, j])
     if separation < cfg.min_separation_m:
         raise GraspPointError(
             f"the grasp points are {separation:.3f} m apart, less than {cfg.min_separation_m} m"

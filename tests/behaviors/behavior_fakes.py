@@ -1,0 +1,158 @@
+"""Fakes and builders shared by the behaviour-tree tests (no simulator, no models)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import py_trees
+
+from behaviors import keys
+from hardware.interfaces import (
+    ArmState,
+    CameraIntrinsics,
+    DualArmCommand,
+    DualArmState,
+    RgbdFrame,
+)
+from perception.estimator import FabricEstimate
+from perception.metrics import PlanarPoseError
+
+INTRINSICS = CameraIntrinsics.from_fov(8, 6, 60.0, 45.0)
+
+
+def writer() -> py_trees.blackboard.Client:
+    """A client that may write every key of the tree."""
+    client = py_trees.blackboard.Client(name="test writer")
+    keys.register(client, writes=keys.ALL_KEYS)
+    return client
+
+
+def dual_state(
+    left_fz: float = 0.0,
+    right_fz: float = 0.0,
+    time: float = 0.0,
+    left_xy: tuple[float, float] = (-0.1, 0.0),
+    right_xy: tuple[float, float] = (0.1, 0.0),
+) -> DualArmState:
+    left = ArmState([*left_xy, 0.0], force=[0.0, 0.0, left_fz], timestamp=time)
+    right = ArmState([*right_xy, 0.0], force=[0.0, 0.0, right_fz], timestamp=time)
+    return DualArmState(left, right)
+
+
+def estimate(
+    flatness: float = 1.0,
+    error: float = 0.0,
+    theta: float = 0.0,
+    timestamp: float = 0.0,
+) -> FabricEstimate:
+    """An estimate with the given Φ, ‖ē‖ (along x) and θ; the mesh itself is a dummy."""
+    vertices = np.zeros((3, 3))
+    return FabricEstimate(
+        vertices=vertices,
+        errors=vertices,
+        mean_error=np.array([error, 0.0, 0.0]),
+        flatness=flatness,
+        pose_error=PlanarPoseError(error, 0.0, theta),
+        occlusion_fraction=0.0,
+        timestamp=timestamp,
+    )
+
+
+def frame(time: float) -> RgbdFrame:
+    rgb = np.zeros((INTRINSICS.height, INTRINSICS.width, 3), dtype=np.uint8)
+    depth = np.ones((INTRINSICS.height, INTRINSICS.width), dtype=np.float32)
+    return RgbdFrame(rgb, depth, INTRINSICS, np.eye(4), time)
+
+
+class Clock:
+    """A settable tick clock."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+class FakeArms:
+    """Returns ``state`` (stamped with the clock) and records what it is sent."""
+
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+        self.state = dual_state()
+        self.sent: list[DualArmCommand] = []
+
+    def read(self) -> DualArmState:
+        t = self.clock()
+        return DualArmState(
+            replace(self.state.left, timestamp=t), replace(self.state.right, timestamp=t)
+        )
+
+    def send(self, command: DualArmCommand) -> None:
+        self.sent.append(command)
+
+
+class FakeCamera:
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+
+    def read(self) -> RgbdFrame:
+        return frame(self.clock())
+
+
+class ScriptedEstimator:
+    """Returns ``next`` (stamped with the call time), or None while ``next`` is None."""
+
+    def __init__(self, target: np.ndarray) -> None:
+        self.target = target
+        self.next: FabricEstimate | None = None
+        self.calls: list[float] = []
+
+    def reset(self) -> None:
+        self.calls.clear()
+
+    def estimate(self, frame, arms, time):
+        self.calls.append(time)
+        return None if self.next is None else replace(self.next, timestamp=time)
+
+
+class RecordingPolicy:
+    """A coarse policy that always asks for ``action`` and records what it saw."""
+
+    def __init__(self, action: DualArmCommand | None = None) -> None:
+        self.action = action or DualArmCommand.from_vector([0.01, 0, 0, 3.0, -0.01, 0, 0, 3.0])
+        self.resets = 0
+        self.observations = []
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def act(self, observation):
+        self.observations.append(observation)
+        return self.action
+
+
+@dataclass(frozen=True)
+class _Filtered:
+    reason: str = "passed through"
+
+
+@dataclass(frozen=True)
+class _Step:
+    command: DualArmCommand
+    safety: _Filtered = _Filtered()
+
+
+class PassThroughController:
+    """A DualArmController stand-in that returns the request unchanged and counts steps."""
+
+    def __init__(self) -> None:
+        self.requests: list[DualArmCommand] = []
+
+    def reset(self) -> None:
+        self.requests.clear()
+
+    def step(self, requested: DualArmCommand, state: DualArmState) -> _Step:
+        self.requests.append(requested)
+        return _Step(requested)

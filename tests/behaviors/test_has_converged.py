@@ -1,0 +1,71 @@
+import math
+
+import pytest
+from behavior_fakes import estimate, writer
+from py_trees.common import Status
+
+from behaviors import keys
+from behaviors.conditions.has_converged import ConvergenceMonitor, HasConverged
+from behaviors.config import ConvergenceConfig, Hysteresis
+
+S, F = Status.SUCCESS, Status.FAILURE
+DEG = math.radians(1.0)
+
+
+def config(**overrides) -> ConvergenceConfig:
+    values = dict(hold_ticks=3, stall_ticks=4, stall_error_m=0.008, min_progress_m=0.0005)
+    values.update(overrides)
+    return ConvergenceConfig(**values)
+
+
+def test_tolerance_held_for_k_ticks_then_left_past_the_leave_tolerance():
+    bb = writer()
+    guard = HasConverged(config(stall_ticks=50))  # 5 mm / 0.5° on, 8 mm / 0.8° off, K = 3
+    script = [
+        (0.020, 0.0, F),
+        (0.004, 0.0, F),  # 1 tick within
+        (0.004, 0.0, F),  # 2
+        (0.006, 0.0, F),  # out of the enter tolerance: count restarts
+        (0.004, 0.0, F),
+        (0.003, 0.2 * DEG, F),
+        (0.003, -0.4 * DEG, S),  # 3 ticks within: converged
+        (0.007, 0.7 * DEG, S),  # inside the leave tolerances: stays converged
+        (0.007, 0.9 * DEG, F),  # |θ| past 0.8°: not converged
+        (0.004, 0.0, F),  # has to hold K ticks again
+        (0.004, 0.0, F),
+        (0.004, 0.0, S),
+        (0.0081, 0.0, F),  # ‖ē‖ past 8 mm
+    ]
+    for error, theta, expected in script:
+        keys.write(bb, keys.ESTIMATE, estimate(error=error, theta=theta))
+        guard.tick_once()
+        assert guard.status == expected, (error, theta, guard.feedback_message)
+
+
+def test_no_further_progress_inside_the_stall_tolerance_counts_as_converged():
+    monitor = ConvergenceMonitor(config(hold_ticks=100))
+    stalled = [0.0070, 0.0069, 0.0068, 0.0067]  # 0.3 mm in 4 ticks: less than 0.5 mm
+    assert [monitor.update(e, 0.0) for e in stalled] == [False, False, False, True]
+    assert "no progress" in monitor.reason
+
+
+def test_progress_or_a_large_error_is_not_a_stall():
+    monitor = ConvergenceMonitor(config(hold_ticks=100))
+    improving = [0.0079, 0.0076, 0.0073, 0.0070, 0.0067]  # 1.2 mm over the window
+    assert not any(monitor.update(e, 0.0) for e in improving)
+    far = ConvergenceMonitor(config(hold_ticks=100))
+    assert not any(far.update(0.03, 0.0) for _ in range(10))  # stuck, but 3 cm off
+
+
+def test_non_finite_errors_reset_convergence():
+    monitor = ConvergenceMonitor(config(hold_ticks=1))
+    assert monitor.update(0.001, 0.0)
+    assert not monitor.update(math.nan, 0.0)
+    assert monitor.update(0.001, 0.0)
+
+
+def test_config_rejects_a_stall_tolerance_past_the_leave_tolerance():
+    with pytest.raises(ValueError, match="stall_error_m"):
+        ConvergenceConfig(error_m=Hysteresis(0.005, 0.008, above=False), stall_error_m=0.01)
+    with pytest.raises(ValueError, match="hold_ticks"):
+        ConvergenceConfig(hold_ticks=0)
