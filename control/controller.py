@@ -90,12 +90,19 @@ class DualArmController:
         for smoother in self.smoothers:
             smoother.reset()
 
-    def step(self, requested: DualArmCommand, state: DualArmState) -> ControllerStep:
+    def step(
+        self,
+        requested: DualArmCommand,
+        state: DualArmState,
+        grasp_span: tuple[float, float] | None = None,
+    ) -> ControllerStep:
         """Filter and smooth one requested dual-arm command.
 
         Args:
             requested: the command the policy asks for.
             state: the latest measured state of both arms.
+            grasp_span: optional pad-distance bounds while both grasp, see
+                :meth:`control.safety_filter.SafetyFilter.filter`.
 
         Returns:
             The safe command with its low-level profiles and the filter's diagnostics.
@@ -103,7 +110,7 @@ class DualArmController:
         Raises:
             control.smoothing.SmoothingError: if Ruckig fails on a filtered command.
         """
-        result = self.safety_filter.filter(requested, state)
+        result = self.safety_filter.filter(requested, state, grasp_span)
         safe = result.command
         left, right = (
             _with_profile(arm, smoother)

@@ -248,12 +248,21 @@ class SafetyFilter:
         self._previous = np.zeros(6) if previous is None else _twists(previous)
         self._grasp_reference = None
 
-    def filter(self, requested: DualArmCommand, state: DualArmState) -> SafetyFilterResult:
+    def filter(
+        self,
+        requested: DualArmCommand,
+        state: DualArmState,
+        grasp_span: tuple[float, float] | None = None,
+    ) -> SafetyFilterResult:
         """The safe command closest to ``requested`` for the arms in ``state``.
 
         Args:
             requested: the policy's dual-arm command.
             state: the latest measured state of both arms.
+            grasp_span: while both pads grasp, the (closest, farthest) pad distance the fabric
+                between them allows, m, instead of the configured band around the distance at
+                which the grasp began. A coarse policy that pulls a wrinkle out passes the
+                grasped fabric's rest length here (see :func:`control.grasp_span.grasp_span`).
 
         Returns:
             The filtered command with diagnostics; a safe stop if the QP is infeasible.
@@ -276,7 +285,8 @@ class SafetyFilter:
             return self._stop(forces, grasping, f"bounds on {axis} contradict each other", 0.0)
         upper = np.maximum(upper, lower)
 
-        row, row_lower, row_upper = self._distance_row(offset, distance)
+        span = grasp_span if grasping else None
+        row, row_lower, row_upper = self._distance_row(offset, distance, span)
         started = time.perf_counter()
         try:
             solution = self._solver(
@@ -324,14 +334,18 @@ class SafetyFilter:
             lower[linear] = np.maximum(lower[linear], -braking_speed(pad - workspace.lower, a, t_r))
         return lower, upper
 
-    def _distance_row(self, offset: np.ndarray, distance: float) -> tuple[np.ndarray, float, float]:
+    def _distance_row(
+        self, offset: np.ndarray, distance: float, span: tuple[float, float] | None
+    ) -> tuple[np.ndarray, float, float]:
         c = self.config
         a, t_r = c.max_linear_acceleration, c.reaction_time
         direction = offset / distance if distance > 0 else np.array([1.0, 0.0])
         row = np.concatenate([-direction, [0.0], direction, [0.0]])
         closest = c.min_pad_distance
         farthest = np.inf
-        if self._grasp_reference is not None:
+        if span is not None:
+            closest, farthest = max(closest, span[0]), span[1]
+        elif self._grasp_reference is not None:
             closest = max(closest, self._grasp_reference - c.max_grasp_compression)
             farthest = self._grasp_reference + c.max_grasp_stretch
         row_lower = -float(braking_speed(distance - closest, a, t_r))
