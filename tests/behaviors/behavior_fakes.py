@@ -81,10 +81,11 @@ class FakeArms:
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
         self.state = dual_state()
+        self.frozen_at: float | None = None  # stamp the states with this time (a stale link)
         self.sent: list[DualArmCommand] = []
 
     def read(self) -> DualArmState:
-        t = self.clock()
+        t = self.clock() if self.frozen_at is None else self.frozen_at
         return DualArmState(
             replace(self.state.left, timestamp=t), replace(self.state.right, timestamp=t)
         )

@@ -1,0 +1,89 @@
+"""A whole RTFF tree on fakes, ticked at 20 Hz of a settable clock."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import py_trees
+from behavior_fakes import (
+    Clock,
+    FakeArms,
+    FakeCamera,
+    PassThroughController,
+    RecordingPolicy,
+    ScriptedEstimator,
+    dual_state,
+)
+
+from behaviors import keys
+from behaviors.config import ConvergenceConfig, GuardThresholds, TreeConfig
+from behaviors.tree import create_root
+from control.visual_servo import VisualServo
+from perception.estimator import FabricEstimate
+from perception.metrics import PlanarPoseError, place_mesh
+
+PERIOD = 0.05
+HOME = ((-0.35, 0.0), (0.35, 0.0))
+
+
+def scripted_config(**overrides) -> TreeConfig:
+    """Default thresholds, K = 3, estimator at the tick rate so every tick sees the script."""
+    values = dict(
+        thresholds=GuardThresholds(convergence=ConvergenceConfig(hold_ticks=3)),
+        estimator_rate_hz=20.0,
+    )
+    return TreeConfig(**{**values, **overrides})
+
+
+class TreeHarness:
+    def __init__(self, template, config: TreeConfig | None = None, controller=None) -> None:
+        self.template = template
+        self.target = place_mesh(template.vertices, 0.02, 0.0, 0.05)
+        self.clock = Clock()
+        self.arms = FakeArms(self.clock)
+        self.estimator = ScriptedEstimator(self.target)
+        self.policy = RecordingPolicy()
+        self.controller = controller or PassThroughController()
+        self.estop = False
+        self.ticks = 0
+        self.root = create_root(config or scripted_config())
+        self.tree = py_trees.trees.BehaviourTree(self.root)
+        self.tree.setup(
+            arms=self.arms,
+            camera=FakeCamera(self.clock),
+            clock=self.clock,
+            estimator=self.estimator,
+            controller=self.controller,
+            coarse_policy=self.policy,
+            visual_servo=VisualServo(),
+            template=template,
+            estop=lambda: self.estop,
+        )
+        self.tasks = next(node for node in self.root.iterate() if node.name == "Tasks")
+        self.reader = py_trees.blackboard.Client(name="test reader")
+        keys.register(self.reader, reads=keys.ALL_KEYS)
+        self._base = FabricEstimate.from_vertices(template.vertices, self.target, 0.0)
+
+    def fabric(self, flatness: float, error: float, theta: float = 0.0) -> None:
+        """Script the estimator's next estimates."""
+        self.estimator.next = replace(
+            self._base,
+            flatness=flatness,
+            mean_error=np.array([error, 0.0, 0.0]),
+            pose_error=PlanarPoseError(error, 0.0, theta),
+        )
+
+    def pads(self, left_fz: float, right_fz: float, at_home: bool = False) -> None:
+        xy = HOME if at_home else ((-0.1, 0.05), (0.1, -0.05))
+        self.arms.state = dual_state(left_fz, right_fz, 0.0, *xy)
+
+    def tick(self) -> str:
+        """Tick once, advance the clock, and return the active leaf of Tasks."""
+        self.tree.tick()
+        self.ticks += 1
+        self.clock.now = self.ticks * PERIOD
+        return self.tasks.tip().name
+
+    def read(self, key: keys.Key):
+        return keys.read(self.reader, key)
