@@ -33,12 +33,14 @@ each adjacent triangle). Each substep of length ``h`` (small-step XPBD, Macklin 
 3. Coulomb friction on the substep displacement ``d`` of every vertex touching the table, as
    position-level impulses with the vertex's "force scale" ``m / h²``: static friction cancels
    ``d`` while ``m |d| / h² <= μ_s N``, otherwise kinetic friction shortens it by ``μ_k N h² / m``.
-   ``N`` is the vertex's weight plus, under a pressing pad, its share of the pad's contact force
-   (by mass, i.e. by area). A vertex under a pressing pad is sandwiched: it sticks to the pad if the
-   pad's static friction can supply the force that moving with the pad needs (its inertia and
-   internal forces plus the table's kinetic friction), else it sticks to the table if the table
-   can hold it against the pad's kinetic friction, else it slides under both kinetic forces. The
-   pad friction forces are summed into the pad's reaction (force and yaw torque on the pad).
+   ``N`` is the table's normal force, ``m / h²`` times the table's correction during the
+   substep (its weight at rest, more when the fabric lands or is pushed down), plus, under a
+   pressing pad, the vertex's share of the pad's contact force (by mass, i.e. by area).
+   A vertex under a pressing pad is sandwiched: it sticks to the pad if the pad's static
+   friction can supply the force that moving with the pad needs (its inertia and internal forces
+   plus the table's kinetic friction), else it sticks to the table if the table can hold it
+   against the pad's kinetic friction, else it slides under both kinetic forces. The pad
+   friction forces are summed into the pad's reaction (force and yaw torque on the pad).
 4. ``v = (x - x_prev) / h``.
 
 Everything runs in ``numba.njit(cache=True)`` kernels on plain arrays; :class:`ClothModel` holds
@@ -305,7 +307,7 @@ def _solve_pairs(x, w, pairs, n_pairs, pair_distance):
 
 
 @numba.njit(**_JIT)
-def _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness):
+def _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness, push):
     for i in range(x.shape[0]):
         if w[i] == 0.0:
             continue
@@ -316,6 +318,7 @@ def _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness):
             if ceiling < x[i, 2] < ceiling + pad_height:
                 x[i, 2] = ceiling
         if x[i, 2] < floor[i]:
+            push[i] += floor[i] - x[i, 2]
             x[i, 2] = floor[i]
 
 
@@ -448,17 +451,19 @@ def cloth_substep(
 
     h2 = h * h
     lam = np.zeros(edges.shape[0])
+    push = np.zeros(x.shape[0])
     for iteration in range(iterations):
         _solve_edges(x, w, edges, rest_lengths, edge_compliance, h2, lam)
         if iteration == 0:
             _solve_bending(x, w, bend_stencils, bend_weights, bend_compliance / h2)
         _solve_pairs(x, w, pairs, n_pairs, pair_distance)
-        _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness)
+        _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness, push)
 
     _friction(
         x,
         x_prev,
         floor,
+        push,
         mass,
         w,
         pads,
@@ -466,7 +471,6 @@ def cloth_substep(
         thickness,
         pad_reaction,
         h2,
-        gravity,
         mu_table_static,
         mu_table_kinetic,
         mu_pad_static,
@@ -483,6 +487,7 @@ def _friction(
     x,
     x_prev,
     floor,
+    push,
     mass,
     w,
     pads,
@@ -490,7 +495,6 @@ def _friction(
     thickness,
     pad_reaction,
     h2,
-    gravity,
     mu_ts,
     mu_tk,
     mu_ps,
@@ -519,7 +523,7 @@ def _friction(
         scale = mass[i] / h2  # force per metre of substep displacement
         dx = x[i, 0] - x_prev[i, 0]
         dy = x[i, 1] - x_prev[i, 1]
-        weight = mass[i] * gravity
+        weight = scale * push[i]  # the table's normal force: weight, impacts and loads
         p = holder[i]
         if p < 0:
             d = np.sqrt(dx * dx + dy * dy)
@@ -603,3 +607,203 @@ def _energy(x, v, mass, edges, rest, compliance, stencils, weights, bend_complia
             c += weights[b, k] * x[stencils[b, k]]
         total += 0.5 * (c[0] ** 2 + c[1] ** 2 + c[2] ** 2) / bend_compliance
     return total
+
+
+@numba.njit(**_JIT)
+def run_ticks(
+    n_ticks,
+    first_substep,
+    total_substeps,
+    substeps,
+    tick,
+    iterations,
+    x,
+    x_prev,
+    v,
+    floor,
+    mass,
+    inv_mass,
+    edges,
+    rest_lengths,
+    edge_compliance,
+    bend_stencils,
+    bend_weights,
+    bend_compliance,
+    rest_positions,
+    pairs,
+    pair_distance,
+    counters,
+    collision_radius,
+    search_radius,
+    rebuild_substeps,
+    pinned,
+    pin_from,
+    pin_to,
+    pad_state,
+    wrenches,
+    active,
+    limit_flags,
+    workspace_min,
+    workspace_max,
+    max_force,
+    max_torque,
+    pad_mass,
+    pad_inertia,
+    pad_radius,
+    pad_height,
+    contact_stiffness,
+    contact_damping,
+    gravity,
+    damping,
+    thickness,
+    mu_ts,
+    mu_tk,
+    mu_ps,
+    mu_pk,
+):
+    """Advance the pads and the cloth by ``n_ticks`` low-level ticks, in place.
+
+    Each tick integrates the pads (semi-implicit Euler) under the given wrenches, the fabric's
+    reaction and their contact force, clamps them to the workspace, then runs ``substeps`` cloth
+    substeps with the pad poses interpolated across the tick, and finally updates each pad's
+    contact force and reaction. ``pad_state`` rows are ``(x, y, z, yaw, ẋ, ẏ, ż, ω, F_contact,
+    F_x, F_y, τ_z)``; ``limit_flags`` rows ``(workspace, force)`` are set when a limit is hit.
+    Pinned vertices move linearly from ``pin_from`` to ``pin_to`` over ``total_substeps``
+    substeps, of which ``first_substep`` have already run. See :class:`FabricTablePhysics` for
+    the remaining arguments, which mirror its configuration.
+    """
+    h = tick / substeps
+    n_pads = 2 if active else 0
+    pads = np.zeros((n_pads, PAD_COLUMNS))
+    reaction = np.zeros((n_pads, 3))
+    pin_targets = np.zeros_like(x)
+    substep = first_substep
+    for _ in range(n_ticks):
+        start = pad_state[:, 0:4].copy()
+        for p in range(n_pads):
+            _integrate_pad(
+                pad_state[p],
+                wrenches[p],
+                limit_flags[p],
+                tick,
+                workspace_min,
+                workspace_max,
+                max_force,
+                max_torque,
+                pad_mass,
+                pad_inertia,
+            )
+        reaction[:] = 0.0
+        for s in range(substeps):
+            f0 = s / substeps
+            f1 = (s + 1) / substeps
+            for p in range(n_pads):
+                for k in range(4):
+                    a = start[p, k] + f1 * (pad_state[p, k] - start[p, k])
+                    b = start[p, k] + f0 * (pad_state[p, k] - start[p, k])
+                    pads[p, k] = a
+                    if k != 2:
+                        pads[p, 4 + (k if k < 2 else 2)] = a - b
+                pads[p, PAD_LOAD] = pad_state[p, 8]
+            substep += 1
+            frac = substep / total_substeps
+            for i in range(x.shape[0]):
+                if pinned[i]:
+                    for k in range(3):
+                        pin_targets[i, k] = pin_from[i, k] + frac * (pin_to[i, k] - pin_from[i, k])
+            if counters[1] >= rebuild_substeps:
+                counters[0] = build_collision_pairs(
+                    x, rest_positions, search_radius, collision_radius, pairs, pair_distance
+                )
+                counters[1] = 0
+            counters[1] += 1
+            cloth_substep(
+                x,
+                x_prev,
+                v,
+                floor,
+                mass,
+                inv_mass,
+                edges,
+                rest_lengths,
+                edge_compliance,
+                bend_stencils,
+                bend_weights,
+                bend_compliance,
+                pairs,
+                counters[0],
+                pair_distance,
+                pin_targets,
+                pinned,
+                pads,
+                pad_radius,
+                pad_height,
+                reaction,
+                h,
+                iterations,
+                gravity,
+                damping,
+                thickness,
+                mu_ts,
+                mu_tk,
+                mu_ps,
+                mu_pk,
+            )
+        for p in range(n_pads):
+            for k in range(3):
+                pad_state[p, 9 + k] = reaction[p, k] / substeps
+            pad_state[p, 8] = _contact_force(
+                pad_state[p],
+                x,
+                floor,
+                pinned,
+                pad_radius,
+                thickness,
+                contact_stiffness,
+                contact_damping,
+            )
+
+
+@numba.njit(**_JIT)
+def _integrate_pad(state, wrench, flags, dt, low, high, max_force, max_torque, mass, inertia):
+    fx, fy, fz, tz = wrench[0], wrench[1], wrench[2], wrench[3]
+    norm = np.sqrt(fx * fx + fy * fy + fz * fz)
+    if norm > max_force:
+        fx, fy, fz = fx * max_force / norm, fy * max_force / norm, fz * max_force / norm
+        flags[1] = True
+    if abs(tz) > max_torque:
+        tz = max_torque if tz > 0 else -max_torque
+        flags[1] = True
+    state[4] += dt * (fx + state[9]) / mass
+    state[5] += dt * (fy + state[10]) / mass
+    state[6] += dt * (fz + state[8]) / mass
+    state[7] += dt * (tz + state[11]) / inertia
+    for k in range(4):
+        state[k] += dt * state[4 + k]
+    for k in range(3):
+        if state[k] < low[k]:
+            state[k] = low[k]
+            state[4 + k] = max(state[4 + k], 0.0)
+            flags[0] = True
+        elif state[k] > high[k]:
+            state[k] = high[k]
+            state[4 + k] = min(state[4 + k], 0.0)
+            flags[0] = True
+
+
+@numba.njit(**_JIT)
+def _contact_force(state, x, floor, pinned, radius, thickness, stiffness, damping):
+    surface = 0.0
+    r2 = radius * radius
+    for i in range(x.shape[0]):
+        if pinned[i] or x[i, 2] > floor[i] + thickness:
+            continue
+        dx = x[i, 0] - state[0]
+        dy = x[i, 1] - state[1]
+        if dx * dx + dy * dy <= r2:
+            surface = thickness
+            break
+    depth = surface - state[2]
+    if depth <= 0.0:
+        return 0.0
+    return max(0.0, stiffness * depth - damping * state[6])

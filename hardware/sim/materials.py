@@ -29,6 +29,17 @@ from pathlib import Path
 
 import yaml
 
+YARN_BENDING_FACTOR = 0.05
+"""Fabric bending rigidity as a fraction of a solid plate's ``E t³ / (12 (1 - ν²))``.
+
+A woven or knitted fabric is an assembly of yarns that slide against each other when it bends,
+so its bending rigidity (Kawabata KES-FB2 measurements of shirting: about 1e-6 to 1e-5 N m) is
+one to two orders of magnitude below that of a solid plate with the same tensile modulus and
+thickness (6.5e-5 N m for the default fabric). With the plate value the simulated panel cannot
+keep a wrinkle: a standing 3 cm ridge pushes its feet apart against table friction and flattens
+within a second, which real fabric does not do. ``0.05`` puts the presets at 0.7e-6 to 6.4e-6 N m.
+"""
+
 
 @dataclass(frozen=True)
 class FabricMaterial:
@@ -40,8 +51,9 @@ class FabricMaterial:
         areal_density_kg_m2: mass per area ``ρ_A``, kg/m².
         youngs_modulus_pa: in-plane Young's modulus ``E``, Pa.
         poisson_ratio: Poisson ratio ``ν`` in [0, 0.5).
-        bending_stiffness_nm: bending stiffness ``D``, N m; ``None`` derives the plate value
-            ``E t³ / (12 (1 - ν²))`` (set after construction, so it always holds a number).
+        bending_stiffness_nm: bending stiffness ``D``, N m; ``None`` derives
+            ``YARN_BENDING_FACTOR · E t³ / (12 (1 - ν²))`` (set after construction, so it always
+            holds a number; see :data:`YARN_BENDING_FACTOR`).
         table_static_friction: fabric–table static Coulomb coefficient ``μ_t,s``.
         table_kinetic_friction: fabric–table kinetic coefficient ``μ_t,k`` <= ``μ_t,s``.
         pad_static_friction: pad–fabric static coefficient ``μ_p,s``.
@@ -90,7 +102,8 @@ class FabricMaterial:
             )
         if self.bending_stiffness_nm is None:
             plate = (
-                self.youngs_modulus_pa
+                YARN_BENDING_FACTOR
+                * self.youngs_modulus_pa
                 * self.thickness_m**3
                 / (12.0 * (1.0 - self.poisson_ratio**2))
             )

@@ -8,6 +8,7 @@ initial-state generator drive. Its interface (kept stable for :mod:`hardware.sim
 * ``reset(vertices, pad_positions=None)``: set the panel (velocities zero) and the pads;
 * ``apply(left, right)``: the :class:`~hardware.interfaces.ArmCommand` each pad follows until the
   next call (their ``profile`` twists sample by sample, one per low-level tick, then the last);
+  ``apply_to(side, command)`` commands one pad;
 * ``step(duration_s)``: advance by whole low-level ticks (``1 / low_level_rate_hz``; a remainder
   is carried over to the next call);
 * ``time``, ``vertices`` (an (N, 3) copy), ``velocities``, ``energy()``;
@@ -43,19 +44,10 @@ import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-import numba
 import numpy as np
 
 from hardware.interfaces import ARM_SIDES, ArmCommand, ArmState, PadController
-from hardware.sim.cloth import (
-    GRAVITY_M_S2,
-    PAD_COLUMNS,
-    PAD_LOAD,
-    TABLE_CONTACT_TOLERANCE_M,
-    ClothModel,
-    build_collision_pairs,
-    cloth_substep,
-)
+from hardware.sim.cloth import GRAVITY_M_S2, TABLE_CONTACT_TOLERANCE_M, ClothModel, run_ticks
 from hardware.sim.materials import FabricMaterial
 
 if TYPE_CHECKING:
@@ -266,7 +258,7 @@ class FabricTablePhysics:
         self._pads = np.zeros((2, _STATE_COLUMNS))
         self._setpoints = np.zeros((2, 3))
         self._commands = [ArmCommand(), ArmCommand()]
-        self._profile_index = 0
+        self._profile_index = [0, 0]
         self._limit_flags = np.zeros((2, 2), dtype=np.bool_)
         self._time = 0.0
         self._carry_s = 0.0
@@ -328,7 +320,7 @@ class FabricTablePhysics:
         self._pads[:, _S_POSE] = poses
         self._setpoints[:] = poses[:, [0, 1, 3]]
         self._commands = [ArmCommand(), ArmCommand()]
-        self._profile_index = 0
+        self._profile_index = [0, 0]
         self._limit_flags[:] = False
         self._counters[:] = (0, self.config.collision_rebuild_substeps)
         self._time = 0.0
@@ -361,12 +353,26 @@ class FabricTablePhysics:
         Raises:
             RuntimeError: the physics was built without pad controllers.
         """
+        self.apply_to("left", left)
+        self.apply_to("right", right)
+
+    def apply_to(self, side: str, command: ArmCommand) -> None:
+        """Command one pad (``"left"`` or ``"right"``) until its next command.
+
+        Raises:
+            RuntimeError: the physics was built without pad controllers.
+            ValueError: an unknown side.
+            TypeError: ``command`` is not an :class:`ArmCommand`.
+        """
+        p = side_index(side)
         if not self.has_pads:
             raise RuntimeError(
                 "this FabricTablePhysics has no pad controllers; pass pad_controllers"
             )
-        self._commands = [left, right]
-        self._profile_index = 0
+        if not isinstance(command, ArmCommand):
+            raise TypeError(f"command must be an ArmCommand, got {type(command).__name__}")
+        self._commands[p] = command
+        self._profile_index[p] = 0
 
     def pad_poses(self) -> np.ndarray:
         """(2, 4) rows ``(x, y, z, yaw)`` of the left and right pad (z: bottom face), m and rad."""
@@ -479,7 +485,9 @@ class FabricTablePhysics:
         for p in range(2):
             command = self._commands[p]
             if command.profile is not None and len(command.profile):
-                twist = command.profile[min(self._profile_index, len(command.profile) - 1)]
+                index = min(self._profile_index[p], len(command.profile) - 1)
+                twist = command.profile[index]
+                self._profile_index[p] += 1
                 vx, vy, wz = float(twist[0]), float(twist[1]), float(twist[2])
             else:
                 vx, vy, wz = command.vx, command.vy, command.wz
@@ -508,7 +516,6 @@ class FabricTablePhysics:
                 float(measured),
                 float(desired),
             )
-        self._profile_index += 1
         return wrenches
 
     def _run(
@@ -517,7 +524,7 @@ class FabricTablePhysics:
         c = self.config
         m = self.model
         mat = self.material
-        _run_ticks(
+        run_ticks(
             n_ticks,
             first_tick * c.substeps_per_tick,
             total_ticks * c.substeps_per_tick,
@@ -575,192 +582,3 @@ def side_index(side: str) -> int:
     if side not in ARM_SIDES:
         raise ValueError(f"arm side must be one of {ARM_SIDES}, got {side!r}")
     return ARM_SIDES.index(side)
-
-
-@numba.njit(cache=True)
-def _run_ticks(
-    n_ticks,
-    first_substep,
-    total_substeps,
-    substeps,
-    tick,
-    iterations,
-    x,
-    x_prev,
-    v,
-    floor,
-    mass,
-    inv_mass,
-    edges,
-    rest_lengths,
-    edge_compliance,
-    bend_stencils,
-    bend_weights,
-    bend_compliance,
-    rest_positions,
-    pairs,
-    pair_distance,
-    counters,
-    collision_radius,
-    search_radius,
-    rebuild_substeps,
-    pinned,
-    pin_from,
-    pin_to,
-    pad_state,
-    wrenches,
-    active,
-    limit_flags,
-    workspace_min,
-    workspace_max,
-    max_force,
-    max_torque,
-    pad_mass,
-    pad_inertia,
-    pad_radius,
-    pad_height,
-    contact_stiffness,
-    contact_damping,
-    gravity,
-    damping,
-    thickness,
-    mu_ts,
-    mu_tk,
-    mu_ps,
-    mu_pk,
-):
-    h = tick / substeps
-    n_pads = 2 if active else 0
-    pads = np.zeros((n_pads, PAD_COLUMNS))
-    reaction = np.zeros((n_pads, 3))
-    pin_targets = np.zeros_like(x)
-    substep = first_substep
-    for _ in range(n_ticks):
-        start = pad_state[:, 0:4].copy()
-        for p in range(n_pads):
-            _integrate_pad(
-                pad_state[p],
-                wrenches[p],
-                limit_flags[p],
-                tick,
-                workspace_min,
-                workspace_max,
-                max_force,
-                max_torque,
-                pad_mass,
-                pad_inertia,
-            )
-        reaction[:] = 0.0
-        for s in range(substeps):
-            f0 = s / substeps
-            f1 = (s + 1) / substeps
-            for p in range(n_pads):
-                for k in range(4):
-                    a = start[p, k] + f1 * (pad_state[p, k] - start[p, k])
-                    b = start[p, k] + f0 * (pad_state[p, k] - start[p, k])
-                    pads[p, k] = a
-                    if k != 2:
-                        pads[p, 4 + (k if k < 2 else 2)] = a - b
-                pads[p, PAD_LOAD] = pad_state[p, 8]
-            substep += 1
-            frac = substep / total_substeps
-            for i in range(x.shape[0]):
-                if pinned[i]:
-                    for k in range(3):
-                        pin_targets[i, k] = pin_from[i, k] + frac * (pin_to[i, k] - pin_from[i, k])
-            if counters[1] >= rebuild_substeps:
-                counters[0] = build_collision_pairs(
-                    x, rest_positions, search_radius, collision_radius, pairs, pair_distance
-                )
-                counters[1] = 0
-            counters[1] += 1
-            cloth_substep(
-                x,
-                x_prev,
-                v,
-                floor,
-                mass,
-                inv_mass,
-                edges,
-                rest_lengths,
-                edge_compliance,
-                bend_stencils,
-                bend_weights,
-                bend_compliance,
-                pairs,
-                counters[0],
-                pair_distance,
-                pin_targets,
-                pinned,
-                pads,
-                pad_radius,
-                pad_height,
-                reaction,
-                h,
-                iterations,
-                gravity,
-                damping,
-                thickness,
-                mu_ts,
-                mu_tk,
-                mu_ps,
-                mu_pk,
-            )
-        for p in range(n_pads):
-            for k in range(3):
-                pad_state[p, 9 + k] = reaction[p, k] / substeps
-            pad_state[p, 8] = _contact_force(
-                pad_state[p],
-                x,
-                floor,
-                pinned,
-                pad_radius,
-                thickness,
-                contact_stiffness,
-                contact_damping,
-            )
-
-
-@numba.njit(cache=True)
-def _integrate_pad(state, wrench, flags, dt, low, high, max_force, max_torque, mass, inertia):
-    fx, fy, fz, tz = wrench[0], wrench[1], wrench[2], wrench[3]
-    norm = np.sqrt(fx * fx + fy * fy + fz * fz)
-    if norm > max_force:
-        fx, fy, fz = fx * max_force / norm, fy * max_force / norm, fz * max_force / norm
-        flags[1] = True
-    if abs(tz) > max_torque:
-        tz = max_torque if tz > 0 else -max_torque
-        flags[1] = True
-    state[4] += dt * (fx + state[9]) / mass
-    state[5] += dt * (fy + state[10]) / mass
-    state[6] += dt * (fz + state[8]) / mass
-    state[7] += dt * (tz + state[11]) / inertia
-    for k in range(4):
-        state[k] += dt * state[4 + k]
-    for k in range(3):
-        if state[k] < low[k]:
-            state[k] = low[k]
-            state[4 + k] = max(state[4 + k], 0.0)
-            flags[0] = True
-        elif state[k] > high[k]:
-            state[k] = high[k]
-            state[4 + k] = min(state[4 + k], 0.0)
-            flags[0] = True
-
-
-@numba.njit(cache=True)
-def _contact_force(state, x, floor, pinned, radius, thickness, stiffness, damping):
-    surface = 0.0
-    r2 = radius * radius
-    for i in range(x.shape[0]):
-        if pinned[i] or x[i, 2] > floor[i] + thickness:
-            continue
-        dx = x[i, 0] - state[0]
-        dy = x[i, 1] - state[1]
-        if dx * dx + dy * dy <= r2:
-            surface = thickness
-            break
-    depth = surface - state[2]
-    if depth <= 0.0:
-        return 0.0
-    return max(0.0, stiffness * depth - damping * state[6])
