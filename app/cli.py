@@ -70,6 +70,12 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from app.evaluation.command import run
+
+    return run(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``rtff`` command."""
     parser = argparse.ArgumentParser(
@@ -98,6 +104,17 @@ def build_parser() -> argparse.ArgumentParser:
     _add_template_arguments(demo, outline_required=False)
     demo.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     demo.set_defaults(handler=_cmd_demo)
+
+    from app.evaluation.command import add_arguments as add_evaluate_arguments
+
+    evaluate = commands.add_parser(
+        "evaluate",
+        help="run the method's evaluation protocol and write a report",
+        description="20 seeded targets x (4 neckline orientations x 5 wrinkle seeds) per variant; "
+        "writes results.md/.csv/.json, per-trial JSON and plots to --out.",
+    )
+    add_evaluate_arguments(evaluate)
+    evaluate.set_defaults(handler=_cmd_evaluate)
     return parser
 
 
@@ -106,7 +123,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.handler(args)
-    except (OutlineError, FileNotFoundError) as error:
+    except (OutlineError, FileNotFoundError, ValueError) as error:
         print(f"rtff: error: {error}", file=sys.stderr)
         return 2
 

@@ -1,0 +1,178 @@
+"""Run the protocol for a list of variants, in worker processes, reproducibly.
+
+Every trial is a pure function of (variant, trial, seed): the episode runner seeds the world, the
+wrinkles and the sensor noise from them, so the results are bit-identical whatever the number of
+worker processes. Like the method, a variant stops early when its first five trials all fail
+(checked after those five have run, so the rule does not depend on scheduling either).
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from app.evaluation.protocol import Trial
+from app.evaluation.variants import Variant
+
+EARLY_STOP_TRIALS = 5
+WITHOUT_VS_DURATION_S = 90.0
+
+
+@dataclass(frozen=True)
+class TrialJob:
+    """What one worker needs to run one trial.
+
+    Attributes:
+        variant: the evaluated variant.
+        trial: the protocol trial.
+        seed: the evaluation seed (shared by all variants).
+        timeout_s: sim-time limit of a full-method episode, s.
+        record_path: where to write a rerun recording, or None.
+    """
+
+    variant: Variant
+    trial: Trial
+    seed: int
+    timeout_s: float
+    record_path: str | None = None
+
+
+@dataclass(frozen=True)
+class VariantRun:
+    """The trials one variant ran.
+
+    Attributes:
+        variant: the variant.
+        trials: one result dict per trial run (see :func:`run_trial`), in protocol order.
+        stopped_early: whether the early-stop rule ended the variant after five failures.
+    """
+
+    variant: Variant
+    trials: list[dict]
+    stopped_early: bool
+
+
+def run_trial(job: TrialJob) -> dict:
+    """Run one episode and return its summary with the trial's identity (JSON-ready)."""
+    from app.run_episode import EpisodeSpec, run_episode
+
+    v, t = job.variant, job.trial
+    spec = EpisodeSpec(
+        seed=job.seed * 1000 + t.wrinkle_seed,
+        target=(t.target.x, t.target.y, t.target.yaw_deg),
+        template=v.template,
+        fabric=v.fabric,
+        scale=v.scale,
+        orientation_deg=t.neckline_deg,
+        estimator=v.estimator,
+        coarse=v.coarse,
+        visual_servo=v.visual_servo,
+        timeout_s=job.timeout_s if v.visual_servo else WITHOUT_VS_DURATION_S,
+        record=job.record_path,
+    )
+    result = run_episode(spec)
+    return {
+        "variant": v.name,
+        "trial": t.index,
+        "neckline_deg": t.neckline_deg,
+        "wrinkle_seed": t.wrinkle_seed,
+        "target": asdict(t.target),
+        **result.to_json(),
+    }
+
+
+def _failed(result: dict) -> bool:
+    return bool(result["failed"])
+
+
+def run_variants(
+    variants: Iterable[Variant],
+    trials: list[Trial],
+    seed: int,
+    *,
+    workers: int = 1,
+    timeout_s: float = 180.0,
+    record_dir: Path | None = None,
+    on_result: Callable[[dict], None] | None = None,
+    show_progress: bool = True,
+    trial_runner: Callable[[TrialJob], dict] = run_trial,
+) -> list[VariantRun]:
+    """Run every trial of every variant.
+
+    Args:
+        variants: the rows to evaluate.
+        trials: the protocol's trials (shared by all variants).
+        seed: the evaluation seed.
+        workers: worker processes (1 runs in this process).
+        timeout_s: sim-time limit of a full-method episode, s.
+        record_dir: write a rerun recording per trial there, or None.
+        on_result: called with each trial's result as soon as it is known (e.g. to save it).
+        show_progress: show a progress bar with the running mean terminal error.
+        trial_runner: runs one trial (a module-level function, so workers can import it).
+
+    Returns:
+        One :class:`VariantRun` per variant, in order.
+    """
+    variants = list(variants)
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    total = len(variants) * len(trials)
+    bar = tqdm(total=total, desc="trials", unit="trial", disable=not show_progress)
+    errors: list[float] = []
+    pool = (
+        ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        if workers > 1
+        else None
+    )
+
+    def run_batch(jobs: list[TrialJob]) -> list[dict]:
+        results = pool.map(trial_runner, jobs) if pool is not None else map(trial_runner, jobs)
+        batch = []
+        for result in results:
+            batch.append(result)
+            errors.append(result["terminal_error_m"])
+            bar.update(1)
+            bar.set_postfix(
+                variant=result["variant"], mean_error=f"{sum(errors) / len(errors):.4f} m"
+            )
+            if on_result is not None:
+                on_result(result)
+        return batch
+
+    runs = []
+    try:
+        for variant in variants:
+            jobs = [
+                TrialJob(
+                    variant,
+                    trial,
+                    seed,
+                    timeout_s,
+                    None
+                    if record_dir is None
+                    else str(record_dir / f"{slug(variant.name)}_trial{trial.index:02d}.rrd"),
+                )
+                for trial in trials
+            ]
+            first = run_batch(jobs[:EARLY_STOP_TRIALS])
+            stopped = len(jobs) > EARLY_STOP_TRIALS and all(_failed(r) for r in first)
+            rest = [] if stopped else run_batch(jobs[EARLY_STOP_TRIALS:])
+            if stopped:
+                bar.update(len(jobs) - len(first))
+            runs.append(VariantRun(variant, first + rest, stopped))
+    finally:
+        bar.close()
+        if pool is not None:
+            pool.shutdown()
+    return runs
+
+
+def slug(name: str) -> str:
+    """A file-name-safe form of a variant name."""
+    keep = "".join(c if c.isalnum() else "_" for c in name.lower())
+    return "_".join(part for part in keep.split("_") if part)
