@@ -32,12 +32,16 @@ class CommandRequest:
         phase: the phase the leaf belongs to (``coarse``, ``handoff``, ``servo``, ``done``,
             ``safety``).
         fallback: True for a stopped leaf's safe command, which an active request overrides.
+        grasp_span: while both pads grasp, the (closest, farthest) pad distance the grasped
+            fabric allows, m (see :func:`control.grasp_span.grasp_span`); None keeps the safety
+            filter's band around the distance at which the grasp began.
     """
 
     command: DualArmCommand
     source: str
     phase: str
     fallback: bool = False
+    grasp_span: tuple[float, float] | None = None
 
 
 def hold(command: DualArmCommand | None) -> DualArmCommand:
@@ -78,10 +82,13 @@ class CommandingLeaf(py_trees.behaviour.Behaviour):
             self, reads=(keys.ARMS, *reads), writes=(keys.REQUEST, *writes)
         )
 
-    def request(self, command: DualArmCommand) -> None:
-        """Ask for ``command`` this tick."""
+    def request(
+        self, command: DualArmCommand, grasp_span: tuple[float, float] | None = None
+    ) -> None:
+        """Ask for ``command`` this tick (with the grasped fabric's pad-distance span, if any)."""
         self.last_request = command
-        keys.write(self.blackboard, keys.REQUEST, CommandRequest(command, self.name, self.phase))
+        request = CommandRequest(command, self.name, self.phase, grasp_span=grasp_span)
+        keys.write(self.blackboard, keys.REQUEST, request)
 
     def safe_command(self) -> DualArmCommand:
         """The command that leaves the arms safe when this leaf stops."""

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import numpy as np
 import py_trees
 
 from behaviors import keys
 from behaviors.actions.commanding_leaf import CommandingLeaf
+from control.grasp_span import grasp_span
 from control.policies.base import CoarseObservation, CoarsePolicy
+from perception.template import TemplateMesh
 
 Status = py_trees.common.Status
 
@@ -15,23 +18,29 @@ class RunCoarsePolicy(CommandingLeaf):
     """Flatten and coarsely align the fabric with the coarse policy (expert or MACT).
 
     Builds the observation ``s_t`` from the blackboard, asks the policy for the 8-D action and
-    requests it. Always RUNNING: the coarse phase is the fallback and ends only when a guard of
-    a higher-priority phase takes over. Before the first estimate it holds still. The policy is
-    reset each time the phase is entered. Safe on stop: hold.
+    requests it. A pull with both pads may lengthen the pad distance up to the rest length of
+    the grasped fabric between them (:func:`~control.grasp_span.grasp_span` on the estimate), so
+    pulling a wrinkle out is not held to the servo phase's fixed-distance band. Always RUNNING:
+    the coarse phase is the fallback and ends only when a guard of a higher-priority phase takes
+    over. Before the first estimate it holds still. The policy is reset each time the phase is
+    entered. Safe on stop: hold.
 
     Blackboard: reads ``/time/now``, ``/arms/state``, ``/camera/frame``, ``/fabric/estimate``,
     ``/task/target``; writes ``/command/request``.
 
     Setup keyword arguments:
         coarse_policy: the :class:`~control.policies.base.CoarsePolicy`.
+        template: the :class:`~perception.template.TemplateMesh` (rest lengths of the grasp span).
     """
 
     def __init__(self, name: str = "RunCoarsePolicy") -> None:
         super().__init__(name, "coarse", reads=(keys.TIME, keys.FRAME, keys.ESTIMATE, keys.TARGET))
         self.policy: CoarsePolicy | None = None
+        self.template: TemplateMesh | None = None
 
     def setup(self, **kwargs) -> None:  # noqa: D102
         self.policy = kwargs["coarse_policy"]
+        self.template = kwargs["template"]
 
     def initialise(self) -> None:  # noqa: D102
         self.policy.reset()
@@ -51,7 +60,9 @@ class RunCoarsePolicy(CommandingLeaf):
             time=keys.read(bb, keys.TIME),
         )
         action = self.policy.act(observation)
-        self.request(action)
+        arms = observation.arms
+        pads = np.stack([arms.left.position[:2], arms.right.position[:2]])
+        self.request(action, grasp_span(self.template, estimate.vertices, pads))
         self.feedback_message = (
             f"coarse: ‖ē‖={estimate.mean_error_norm:.3f} m, Φ={estimate.flatness:.2f}, "
             f"F_z^d=({action.left.fz:.1f}, {action.right.fz:.1f}) N"

@@ -15,7 +15,8 @@ Status = py_trees.common.Status
 class SendArmCommand(py_trees.behaviour.Behaviour):
     """Filter and smooth this tick's request with the DualArmController and send it.
 
-    Runs after ``Tasks`` every tick. Without a request (no action leaf asked for anything) the
+    Runs after ``Tasks`` every tick; the request's grasp span (if any) bounds the pad distance
+    while both pads grasp. Without a request (no action leaf asked for anything) the
     arms hold: zero twists with the previously sent forces. The request is consumed, so every
     tick starts without one. Always SUCCESS.
 
@@ -47,7 +48,8 @@ class SendArmCommand(py_trees.behaviour.Behaviour):
         request: CommandRequest | None = keys.read(self.blackboard, keys.REQUEST)
         if request is None:
             request = CommandRequest(hold(self.sent), self.name, "idle")
-        step = self.controller.step(request.command, keys.read(self.blackboard, keys.ARMS))
+        arms = keys.read(self.blackboard, keys.ARMS)
+        step = self.controller.step(request.command, arms, grasp_span=request.grasp_span)
         self.arms.send(step.command)
         self.sent = step.command
         keys.write(self.blackboard, keys.SENT, step.command)

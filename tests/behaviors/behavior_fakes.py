@@ -150,10 +150,13 @@ class PassThroughController:
 
     def __init__(self) -> None:
         self.requests: list[DualArmCommand] = []
+        self.grasp_spans: list[tuple[float, float] | None] = []
 
     def reset(self) -> None:
         self.requests.clear()
+        self.grasp_spans.clear()
 
-    def step(self, requested: DualArmCommand, state: DualArmState) -> _Step:
+    def step(self, requested: DualArmCommand, state: DualArmState, grasp_span=None) -> _Step:
         self.requests.append(requested)
+        self.grasp_spans.append(grasp_span)
         return _Step(requested)

@@ -194,3 +194,19 @@ def test_every_tick_goes_through_the_dual_arm_controller(template):
         "ServoToTarget"
         in next(node for node in h.root.iterate() if node.name == "SendArmCommand").feedback_message
     )
+
+
+def test_coarse_pulls_are_bounded_by_the_grasped_fabric_and_servoing_by_the_filter_band(template):
+    from control.grasp_span import grasp_span
+
+    h = TreeHarness(template)
+    h.fabric(0.5, 0.2)
+    h.pads(3.0, 3.0)
+    assert h.tick() == COARSE
+    pads = np.array([[-0.1, 0.05], [0.1, -0.05]])
+    expected = grasp_span(template, h.read(keys.ESTIMATE).vertices, pads)
+    assert h.controller.grasp_spans[-1] == pytest.approx(expected)
+    assert expected[1] > np.linalg.norm(pads[1] - pads[0])  # rest length + stretch allowance
+    h.fabric(0.96, 0.03)
+    assert h.tick() == SERVO
+    assert h.controller.grasp_spans[-1] is None
