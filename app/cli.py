@@ -76,6 +76,27 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     return run(args)
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from app.run_command import run
+
+    return run(args)
+
+
+def _cmd_view_tree(args: argparse.Namespace) -> int:
+    from app.view_tree import draw_tree
+    from behaviors.config import TreeConfig
+
+    drawing = draw_tree(
+        args.out, TreeConfig(visual_servo=not args.no_vs), blackboard=args.blackboard
+    )
+    print(drawing.ascii)
+    for kind, path in drawing.files.items():
+        print(f"{kind:<4} {path}")
+    if drawing.missing:
+        print(drawing.missing)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``rtff`` command."""
     parser = argparse.ArgumentParser(
@@ -115,6 +136,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_evaluate_arguments(evaluate)
     evaluate.set_defaults(handler=_cmd_evaluate)
+
+    from app.run_command import add_arguments as add_run_arguments
+
+    run = commands.add_parser(
+        "run",
+        help="run one RTFF episode in simulation",
+        description="Random wrinkled start, random (or given) target, estimator, coarse policy and "
+        "the behaviour tree at 20 Hz of sim time until Done, a safety stop or the timeout; prints "
+        "a progress line and a summary, writes a rerun recording.",
+    )
+    add_run_arguments(run)
+    run.set_defaults(handler=_cmd_run)
+
+    view_tree = commands.add_parser(
+        "view-tree",
+        help="draw the behaviour tree (ASCII, dot, SVG/PNG with Graphviz)",
+        description="Draw the RTFF behaviour tree without any robot or model.",
+    )
+    view_tree.add_argument(
+        "--out", type=Path, default=Path("outputs/tree"), help="folder (default: outputs/tree)"
+    )
+    view_tree.add_argument("--no-vs", action="store_true", help="the w/o VS variant")
+    view_tree.add_argument(
+        "--blackboard", action="store_true", help="draw the blackboard keys each node uses"
+    )
+    view_tree.set_defaults(handler=_cmd_view_tree)
     return parser
 
 
