@@ -29,7 +29,6 @@ from behaviors.config import TreeConfig
 from behaviors.tree import create_root
 from control.controller import DualArmController
 from control.impedance import ImpedanceController
-from control.policies.base import CoarsePolicy
 from control.policies.expert import ScriptedExpert
 from control.safety_filter import Rectangle
 from control.visual_servo import VisualServo
@@ -315,31 +314,35 @@ def sample_target(
     )
 
 
+def _require_available(spec: EpisodeSpec) -> None:
+    """Raise :class:`NotAvailableError` before anything is built if a component is missing."""
+    if spec.coarse == "mact":
+        raise NotAvailableError("the MACT coarse policy is not available yet; use --coarse expert")
+    if spec.estimator == "learned":
+        try:
+            from perception.learned_estimator import load_learned_estimator  # noqa: F401
+        except ImportError as error:
+            raise NotAvailableError(
+                "the learned estimator is not available yet (perception.learned_estimator."
+                "load_learned_estimator is missing); use --estimator oracle"
+            ) from error
+
+
 def _estimator(
     spec: EpisodeSpec, world: SimWorld, template: TemplateMesh, target: np.ndarray
 ) -> FabricStateEstimator:
     if spec.estimator == "oracle":
         return OracleEstimator(world.truth.vertices, target, OracleConfig(seed=spec.seed))
-    try:
-        from perception.learned_estimator import load_learned_estimator
-    except ImportError as error:
-        raise NotAvailableError(
-            "the learned estimator is not available yet (perception.learned_estimator."
-            "load_learned_estimator is missing); use --estimator oracle"
-        ) from error
+    from perception.learned_estimator import load_learned_estimator
+
     return load_learned_estimator(template=template, target=target)
-
-
-def _coarse_policy(spec: EpisodeSpec, template: TemplateMesh) -> CoarsePolicy:
-    if spec.coarse == "mact":
-        raise NotAvailableError("the MACT coarse policy is not available yet; use --coarse expert")
-    return ScriptedExpert(template)
 
 
 class _Episode:
     """The built world, tree and readers of one episode."""
 
     def __init__(self, spec: EpisodeSpec) -> None:
+        _require_available(spec)
         py_trees.blackboard.Blackboard.clear()
         self.template = template = load_template(spec)
         world_config = SimWorldConfig(material=spec.fabric, seed=spec.seed)
@@ -355,7 +358,7 @@ class _Episode:
         x, y, yaw = self.target_pose
         self.target = place_mesh(template.vertices, x, y, math.radians(yaw))
         estimator = _estimator(spec, self.world, template, self.target)
-        coarse = _coarse_policy(spec, template)
+        coarse = ScriptedExpert(template)
         self.config = TreeConfig(
             control_rate_hz=world_config.control_rate_hz, visual_servo=spec.visual_servo
         )
