@@ -97,6 +97,18 @@ def _cmd_view_tree(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_generate_data(args: argparse.Namespace) -> int:
+    from app.generate_data import run_generate
+
+    return run_generate(args)
+
+
+def _cmd_show_data(args: argparse.Namespace) -> int:
+    from app.show_data import run_show
+
+    return run_show(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``rtff`` command."""
     parser = argparse.ArgumentParser(
@@ -162,6 +174,28 @@ def build_parser() -> argparse.ArgumentParser:
         "--blackboard", action="store_true", help="draw the blackboard keys each node uses"
     )
     view_tree.set_defaults(handler=_cmd_view_tree)
+
+    from app.generate_data import add_generate_arguments
+    from app.show_data import add_show_arguments
+
+    generate_data = commands.add_parser(
+        "generate-data",
+        help="generate the synthetic depth-mesh dataset",
+        description="Randomised manipulations of the simulated panel (pinned pinch-drags, "
+        "compression, shearing, drops, one- and two-pad drags), each final state rendered "
+        "through the camera, segmentation, point cloud and rasteriser; sharded, resumable, "
+        "deterministic per seed, 80/10/10 split.",
+    )
+    add_generate_arguments(generate_data)
+    generate_data.set_defaults(handler=_cmd_generate_data)
+
+    show_data = commands.add_parser(
+        "show-data",
+        help="draw a contact sheet of a dataset",
+        description="Write a PNG of samples: depth, fabric mask and the true mesh over the depth.",
+    )
+    add_show_arguments(show_data)
+    show_data.set_defaults(handler=_cmd_show_data)
     return parser
 
 

@@ -3,6 +3,7 @@
 On-disk format (``FORMAT`` version ``FORMAT_VERSION``), one directory::
 
     manifest.json
+    template.npz
     shard-00000.npz
     shard-00001.npz
     ...
@@ -16,6 +17,11 @@ way), ``count`` (samples), ``shard_size``, ``splits`` (samples per split), ``sha
 columns of ``material``), ``manipulations`` (the names ``manipulation`` indexes) and
 ``generator`` (the generation config and seed). Resuming a generation requires an identical
 header.
+
+``template.npz`` (written by the generator; :func:`read_template`) holds the template mesh the
+samples share: ``vertices`` (N, 3), ``faces`` (F, 3), ``edges`` (E, 2), ``rest_lengths`` (E,),
+``boundary`` (B,), ``outline`` (M, 2), ``keypoint_names`` and ``keypoint_indices``, ``name``.
+A sample of ``scale`` s is a deformation of the template scaled by s.
 
 Shard ``k`` holds samples ``k * shard_size`` up to ``(k + 1) * shard_size - 1`` as a compressed
 ``.npz`` with K samples:
@@ -68,6 +74,7 @@ from perception.template import TemplateMesh
 FORMAT = "rtff-depth-mesh"
 FORMAT_VERSION = 1
 MANIFEST = "manifest.json"
+TEMPLATE_FILE = "template.npz"
 SPLITS = ("train", "val", "test")
 
 
@@ -194,6 +201,55 @@ def read_manifest(root: str | Path) -> dict:
     return manifest
 
 
+def write_template(root: str | Path, template: TemplateMesh) -> Path:
+    """Store a dataset's template mesh as ``template.npz`` (atomically); returns its path."""
+    path = Path(root) / TEMPLATE_FILE
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(temporary, "wb") as handle:
+        np.savez(
+            handle,
+            vertices=template.vertices,
+            faces=template.faces,
+            edges=template.edges,
+            rest_lengths=template.rest_lengths,
+            boundary=template.boundary,
+            outline=template.outline,
+            keypoint_names=np.array(list(template.keypoints), dtype=str),
+            keypoint_indices=np.array(list(template.keypoints.values()), dtype=np.int64),
+            name=np.array(template.name),
+        )
+    os.replace(temporary, path)
+    return path
+
+
+def read_template(root: str | Path) -> TemplateMesh:
+    """The template mesh of a dataset directory.
+
+    Raises:
+        DatasetFormatError: no ``template.npz``, or it is not the template of the manifest.
+    """
+    path = Path(root) / TEMPLATE_FILE
+    if not path.is_file():
+        raise DatasetFormatError(f"{root} has no {TEMPLATE_FILE}")
+    with np.load(path) as data:
+        template = TemplateMesh(
+            vertices=data["vertices"],
+            faces=data["faces"],
+            edges=data["edges"],
+            rest_lengths=data["rest_lengths"],
+            boundary=data["boundary"],
+            keypoints={
+                str(k): int(i)
+                for k, i in zip(data["keypoint_names"], data["keypoint_indices"], strict=True)
+            },
+            outline=data["outline"],
+            name=str(data["name"]),
+        )
+    if template_header(template) != read_manifest(root)["header"]["template"]:
+        raise DatasetFormatError(f"{path} is not the template the manifest describes")
+    return template
+
+
 class DatasetWriter:
     """Writes a dataset shard by shard, so that an interrupted generation can resume.
 
@@ -203,12 +259,20 @@ class DatasetWriter:
             ``root`` must have the same header and shard size.
         count: total number of samples.
         shard_size: samples per shard.
+        template: the samples' template mesh, stored as ``template.npz`` when given.
 
     Raises:
         DatasetFormatError: ``root`` holds a dataset with another header or shard size.
     """
 
-    def __init__(self, root: str | Path, header: dict, count: int, shard_size: int) -> None:
+    def __init__(
+        self,
+        root: str | Path,
+        header: dict,
+        count: int,
+        shard_size: int,
+        template: TemplateMesh | None = None,
+    ) -> None:
         if count < 1 or shard_size < 1:
             raise ValueError(f"need count >= 1 and shard_size >= 1, got {count}, {shard_size}")
         self.root = Path(root)
@@ -223,7 +287,11 @@ class DatasetWriter:
                     f"{self.root} holds a dataset made with another configuration; "
                     "use a new directory or the same settings to resume"
                 )
+        if template is not None and template_header(template) != self.header["template"]:
+            raise ValueError("template does not match the header's template description")
         self._write_manifest(complete=False)
+        if template is not None:
+            write_template(self.root, template)
 
     @property
     def n_shards(self) -> int:

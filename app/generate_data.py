@@ -1,0 +1,114 @@
+"""``rtff generate-data``: the command line of the synthetic dataset generator.
+
+The generator itself is :mod:`app.synthetic_data` (imported when the command runs, so that the
+``rtff`` command starts fast); the on-disk format is documented in :mod:`perception.datasets`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh
+
+if TYPE_CHECKING:
+    from app.synthetic_data import GenerateDataConfig
+
+DEFAULT_RESOLUTION = 128
+"""``D^SIM`` pixels per side: the mesh predictor trains at 128 x 128 on a CPU."""
+
+
+def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``rtff generate-data``."""
+    parser.add_argument("--out", type=Path, required=True, help="dataset directory")
+    parser.add_argument(
+        "--samples", "--count", dest="count", type=int, default=1000, help="number of samples"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="dataset seed (default: 0)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    parser.add_argument(
+        "--shard-size", type=int, help="samples per shard file (default: 100; test size 50)"
+    )
+    parser.add_argument(
+        "--resolution",
+        type=int,
+        help=f"D^SIM pixels per side (default: {DEFAULT_RESOLUTION}; test size 32)",
+    )
+    parser.add_argument(
+        "--materials",
+        nargs="+",
+        metavar="MATERIAL",
+        help="presets or YAML files whose parameter ranges are sampled (default: the method's "
+        "range of fabrics, 0.23-0.40 mm, 0.14-0.23 kg/m^2, 12.43-21.81 MPa)",
+    )
+    parser.add_argument(
+        "--material-widen",
+        type=float,
+        default=0.0,
+        help="widen the --materials ranges by this fraction at each end (default: 0)",
+    )
+    parser.add_argument(
+        "--scale-range",
+        nargs=2,
+        type=float,
+        metavar=("MIN", "MAX"),
+        help="uniform range of the panel scale (default: 0.95 1.05)",
+    )
+    parser.add_argument(
+        "--manipulations",
+        nargs="+",
+        help="manipulation kinds to draw from (default: all of "
+        "pinch_drag compress shear lift_drop pad_drag two_pad_drag)",
+    )
+    parser.add_argument(
+        "--template", type=Path, help="panel outline, .dxf or .json (default: the shipped panel)"
+    )
+    parser.add_argument(
+        "--vertices", type=int, help=f"template vertices (default: {DEFAULT_VERTEX_COUNT})"
+    )
+    parser.add_argument(
+        "--test-size",
+        action="store_true",
+        help="the cheap configuration of the tests (60-vertex panel, coarse physics, 32x32)",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def config_from_arguments(args: argparse.Namespace) -> GenerateDataConfig:
+    """The generation config of parsed ``rtff generate-data`` arguments."""
+    from app.synthetic_data import GenerateDataConfig, MaterialRanges
+
+    base = GenerateDataConfig.test_size() if args.test_size else GenerateDataConfig()
+    changes: dict = {"count": args.count, "seed": args.seed, "workers": args.workers}
+    if args.shard_size is not None:
+        changes["shard_size"] = args.shard_size
+    if args.resolution is not None:
+        changes["raster"] = dataclasses.replace(base.raster, resolution=args.resolution)
+    if args.materials:
+        changes["materials"] = MaterialRanges.spanning(args.materials, args.material_widen)
+    if args.scale_range is not None:
+        changes["scale_range"] = tuple(args.scale_range)
+    if args.manipulations:
+        changes["manipulations"] = tuple(args.manipulations)
+    if args.vertices is not None:
+        changes["template_vertices"] = args.vertices
+    return dataclasses.replace(base, **changes)
+
+
+def run_generate(args: argparse.Namespace) -> int:
+    """Run ``rtff generate-data`` from parsed arguments; prints a summary line."""
+    from app.synthetic_data import generate_data
+
+    config = config_from_arguments(args)
+    template = None
+    if args.template is not None:
+        template = TemplateMesh.load(args.template, n_vertices=config.template_vertices)
+    summary = generate_data(args.out, config, template, progress=not args.no_progress)
+    print(
+        f"{summary.count} samples in {summary.root} ({summary.generated} made in "
+        f"{summary.seconds:.1f} s, {summary.samples_per_second:.2f} samples/s; "
+        f"{summary.bytes_per_1000_samples / 1e6:.1f} MB per 1,000 samples)"
+    )
+    return 0

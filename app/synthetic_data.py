@@ -1,0 +1,586 @@
+"""The synthetic depth–mesh dataset of the mesh predictor (made by ``rtff generate-data``).
+
+Each sample is made in a fresh :class:`~hardware.sim.world.SimWorld` and goes through the same
+perception code as a real frame:
+
+1. Domain randomisation: a material drawn from :class:`MaterialRanges`, a template scale from
+   ``scale_range``, a panel position and a neckline orientation, and one manipulation kind
+   (:data:`MANIPULATIONS`).
+2. The panel is manipulated. The kinds of :mod:`hardware.sim.initial_states` pin patches of the
+   cloth: ``pinch_drag`` (one hand, lifted), ``compress`` and ``shear`` (two hands, on the
+   table) and ``lift_drop`` (a random drop). The pad kinds, ``pad_drag`` (one pad) and
+   ``two_pad_drag`` (both pads moving together, towards or away from each other, or shearing),
+   start from such a wrinkled state and drag it with the robot's pads through the
+   :class:`~hardware.interfaces.DualArm` interface, as on the robot: the pads press with a random
+   force, drag, and then either keep pressing (the state mid-manipulation) or lift off.
+   After a pinning kind each pad is placed over the fabric (pressing on it or hovering above
+   it) with probability ``pad_over_fabric``, otherwise at home, so the pads and arms occlude the
+   view as on the robot.
+3. The world's camera renders an RGB-D frame (with its sensor noise) and the arms' states are
+   read through the interfaces.
+4. :class:`~perception.segmentation.GeometricSegmenter` masks the fabric (removing the pads by
+   their poses), :func:`~perception.pointcloud.segmented_cloud` builds ``Q^SIM`` and
+   :func:`~perception.rasterize.rasterize_points` renders ``D^SIM``; the true mesh ``M^SIM`` is
+   stored in the same local frame.
+
+Sample ``i`` is drawn from its own seed ``SeedSequence([seed, i, attempt])`` (an attempt whose
+state generation, segmentation or framing fails moves on to the next), so a dataset is the same
+for any number of workers, and a resumed or extended generation continues exactly. The on-disk
+format is documented in :mod:`perception.datasets`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from app.generate_data import DEFAULT_RESOLUTION
+from control.impedance import ImpedanceController
+from hardware.interfaces import ArmCommand, DualArmCommand
+from hardware.sim import initial_states
+from hardware.sim.camera import CameraConfig
+from hardware.sim.initial_states import InitialStateConfig
+from hardware.sim.materials import FabricMaterial, load_material
+from hardware.sim.physics import PhysicsConfig
+from hardware.sim.world import SimWorld, SimWorldConfig
+from perception.datasets import DatasetWriter, Sample, raster_header, template_header
+from perception.pointcloud import CloudConfig, EmptyCloudError, segmented_cloud
+from perception.rasterize import RasterConfig, rasterize_points
+from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig, PadFootprint
+from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh, default_template
+
+PAD_MANIPULATIONS = ("pad_drag", "two_pad_drag")
+MANIPULATIONS = (*initial_states.MANIPULATIONS, *PAD_MANIPULATIONS)
+TWO_PAD_MODES = ("together", "towards", "apart", "shear")
+MATERIAL_FIELDS = (
+    "thickness_m",
+    "areal_density_kg_m2",
+    "youngs_modulus_pa",
+    "poisson_ratio",
+    "bending_stiffness_nm",
+)
+RANDOMISED_FIELDS = MATERIAL_FIELDS[:4]
+MAX_ATTEMPTS = 5
+
+
+def _bounds(value: tuple[float, float], name: str, low: float = 0.0, strict: bool = True) -> None:
+    ok = len(value) == 2 and value[0] <= value[1]
+    ok = ok and (value[0] > low if strict else value[0] >= low)
+    if not ok:
+        relation = ">" if strict else ">="
+        raise ValueError(f"{name} must be (min, max) with min <= max and min {relation} {low}")
+
+
+@dataclass(frozen=True)
+class MaterialRanges:
+    """Uniform ranges of the randomised material parameters.
+
+    The defaults are the method's range of fabrics (thickness 0.23–0.40 mm, areal density
+    0.14–0.23 kg/m², Young's modulus 12.43–21.81 MPa). Friction and damping are those of ``base``;
+    bending stiffness follows from the drawn thickness, modulus and Poisson ratio.
+
+    Attributes:
+        thickness_m: thickness range, m.
+        areal_density_kg_m2: areal density range, kg/m².
+        youngs_modulus_pa: Young's modulus range, Pa.
+        poisson_ratio: Poisson ratio range, within [0, 0.5).
+        base: preset name or YAML path of the material the other parameters come from.
+    """
+
+    thickness_m: tuple[float, float] = (0.00023, 0.00040)
+    areal_density_kg_m2: tuple[float, float] = (0.14, 0.23)
+    youngs_modulus_pa: tuple[float, float] = (12.43e6, 21.81e6)
+    poisson_ratio: tuple[float, float] = (0.3, 0.3)
+    base: str = "default"
+
+    def __post_init__(self) -> None:
+        for name in RANDOMISED_FIELDS:
+            object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
+        for name in ("thickness_m", "areal_density_kg_m2", "youngs_modulus_pa"):
+            _bounds(getattr(self, name), name)
+        _bounds(self.poisson_ratio, "poisson_ratio", strict=False)
+        if not self.poisson_ratio[1] < 0.5:
+            raise ValueError(f"poisson_ratio must lie in [0, 0.5), got {self.poisson_ratio}")
+
+    @classmethod
+    def spanning(
+        cls, materials: Sequence[str | FabricMaterial], widen: float = 0.0
+    ) -> MaterialRanges:
+        """The ranges spanned by some materials, each end moved out by a fraction ``widen``.
+
+        Args:
+            materials: preset names, YAML paths or materials; the first is the ``base``.
+            widen: relative widening of every range (0.1: 10 % below the least and above the
+                largest value); the Poisson ratio stays below 0.5.
+
+        Raises:
+            ValueError: no material, or a negative ``widen``.
+        """
+        if not materials:
+            raise ValueError("spanning needs at least one material")
+        if widen < 0.0:
+            raise ValueError(f"widen must be >= 0, got {widen}")
+        loaded = [load_material(m) for m in materials]
+        ranges = {}
+        for name in RANDOMISED_FIELDS:
+            values = [getattr(m, name) for m in loaded]
+            ranges[name] = (min(values) * (1.0 - widen), max(values) * (1.0 + widen))
+        low, high = ranges["poisson_ratio"]
+        ranges["poisson_ratio"] = (low, min(high, 0.49))
+        base = materials[0]
+        return cls(**ranges, base=base if isinstance(base, str) else base.name)
+
+    def draw(self, rng: np.random.Generator) -> FabricMaterial:
+        """A random material within the ranges."""
+        values = {name: float(rng.uniform(*getattr(self, name))) for name in RANDOMISED_FIELDS}
+        return dataclasses.replace(
+            load_material(self.base), name="randomised", bending_stiffness_nm=None, **values
+        )
+
+
+@dataclass(frozen=True)
+class PadDragConfig:
+    """The robot-pad manipulations ``pad_drag`` and ``two_pad_drag``.
+
+    Attributes:
+        press_force_n: range of the pressing force ``F_z^d``, N.
+        speed_m_s: range of the planar drag speed of each pad, m/s.
+        press_s: time the pads press before they move, s.
+        drag_s: range of the drag duration, s.
+        pad_distance_m: range of the distance between the two pads of ``two_pad_drag``, m.
+        release_probability: probability that the pads lift off after the drag (else the
+            sample shows them pressing, mid-manipulation).
+        release_s: time from lift-off to the saved state, s.
+    """
+
+    press_force_n: tuple[float, float] = (2.0, 8.0)
+    speed_m_s: tuple[float, float] = (0.02, 0.08)
+    press_s: float = 0.3
+    drag_s: tuple[float, float] = (0.4, 1.5)
+    pad_distance_m: tuple[float, float] = (0.1, 0.3)
+    release_probability: float = 0.5
+    release_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("press_force_n", "speed_m_s", "drag_s", "pad_distance_m"):
+            _bounds(getattr(self, name), name)
+        if self.press_s <= 0.0 or self.release_s <= 0.0:
+            raise ValueError(
+                f"press_s and release_s must be > 0, got {self.press_s}, {self.release_s}"
+            )
+        if not 0.0 <= self.release_probability <= 1.0:
+            raise ValueError(
+                f"release_probability must be a probability, got {self.release_probability}"
+            )
+
+
+@dataclass(frozen=True)
+class GenerateDataConfig:
+    """What ``rtff generate-data`` makes.
+
+    Attributes:
+        count: number of samples.
+        seed: dataset seed.
+        workers: worker processes.
+        shard_size: samples per shard file.
+        template_vertices: vertices of the default panel's template (when no template is given).
+        scale_range: uniform range of the template scale.
+        materials: material randomisation.
+        manipulations: manipulation kinds to draw from (:data:`MANIPULATIONS`).
+        pad_drag: parameters of the pad manipulations.
+        position_range_m: the panel centroid is uniform in ``[-a, a] x [-b, b]``, metres.
+        pad_over_fabric: after a pinning manipulation, probability that a pad is placed over the
+            fabric (else at home).
+        pad_pressing: probability that a pad placed over the fabric rests on it (else it hovers).
+        world: the simulated world (camera, physics, initial-state generator); its material and
+            seed are replaced by drawn ones.
+        segmenter: segmentation parameters (its pad footprint is set from the world's pads).
+        cloud: point-cloud parameters.
+        raster: image size, extent and normalisation of ``D^SIM`` (the resolution is stored in
+            the manifest).
+    """
+
+    count: int = 1000
+    seed: int = 0
+    workers: int = 1
+    shard_size: int = 100
+    template_vertices: int = DEFAULT_VERTEX_COUNT
+    scale_range: tuple[float, float] = (0.95, 1.05)
+    materials: MaterialRanges = field(default_factory=MaterialRanges)
+    manipulations: tuple[str, ...] = MANIPULATIONS
+    pad_drag: PadDragConfig = field(default_factory=PadDragConfig)
+    position_range_m: tuple[float, float] = (0.1, 0.08)
+    pad_over_fabric: float = 0.8
+    pad_pressing: float = 0.5
+    world: SimWorldConfig = field(default_factory=SimWorldConfig)
+    segmenter: GeometricSegmenterConfig = field(default_factory=GeometricSegmenterConfig)
+    cloud: CloudConfig = field(default_factory=CloudConfig)
+    raster: RasterConfig = field(default_factory=lambda: RasterConfig(DEFAULT_RESOLUTION))
+
+    def __post_init__(self) -> None:
+        if self.count < 1 or self.workers < 1 or self.shard_size < 1:
+            raise ValueError(
+                "count, workers and shard_size must be >= 1, got "
+                f"{self.count}, {self.workers}, {self.shard_size}"
+            )
+        object.__setattr__(self, "scale_range", tuple(float(v) for v in self.scale_range))
+        object.__setattr__(self, "manipulations", tuple(self.manipulations))
+        _bounds(self.scale_range, "scale_range")
+        unknown = sorted(set(self.manipulations) - set(MANIPULATIONS))
+        if not self.manipulations or unknown:
+            raise ValueError(
+                f"manipulations must be a non-empty subset of {MANIPULATIONS}, "
+                f"got {self.manipulations}"
+            )
+        if len(self.position_range_m) != 2 or min(self.position_range_m) < 0:
+            raise ValueError(
+                f"position_range_m must be two values >= 0, got {self.position_range_m}"
+            )
+        for name in ("pad_over_fabric", "pad_pressing"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must be a probability, got {getattr(self, name)}")
+
+    @classmethod
+    def test_size(cls, count: int = 200, seed: int = 0, workers: int = 1) -> GenerateDataConfig:
+        """A cheap configuration for tests: a 60-vertex panel, coarse physics, small images.
+
+        ``pinch_drag`` and ``shear`` are left out: on so coarse a panel they leave it flat,
+        which the initial-state generator rejects.
+        """
+        physics = PhysicsConfig(low_level_rate_hz=200.0)
+        world = SimWorldConfig(
+            physics=physics,
+            camera=CameraConfig(width=160, height=120),
+            initial_state=InitialStateConfig(
+                min_manipulations=1,
+                max_manipulations=1,
+                settle_s=0.05,
+                final_settle_s=0.2,
+                max_flatness=0.995,
+                min_flatness=0.0,
+                pinch_radius_m=0.1,
+                physics=physics,
+            ),
+        )
+        return cls(
+            count=count,
+            seed=seed,
+            workers=workers,
+            shard_size=50,
+            template_vertices=60,
+            manipulations=("compress", "lift_drop", *PAD_MANIPULATIONS),
+            pad_drag=PadDragConfig(drag_s=(0.2, 0.4), press_s=0.1, release_s=0.1),
+            world=world,
+            segmenter=GeometricSegmenterConfig(plane_iterations=20, plane_sample_points=300),
+            cloud=CloudConfig(max_points=800, voxel_size_m=0.01, min_points=10),
+            raster=RasterConfig(resolution=32, fill_radius_m=0.03),
+        )
+
+    def header(self, template: TemplateMesh) -> dict:
+        """The dataset manifest's header of this configuration (count and workers excluded)."""
+        generator = dataclasses.asdict(self)
+        for name in ("count", "workers"):
+            generator.pop(name)
+        camera = self.world.camera
+        return {
+            "template": template_header(template),
+            "raster": raster_header(self.raster),
+            "camera": {
+                **dataclasses.asdict(camera.intrinsics),
+                "camera_to_world": np.asarray(camera.camera_to_world).tolist(),
+            },
+            "material_fields": list(MATERIAL_FIELDS),
+            "manipulations": list(MANIPULATIONS),
+            "generator": generator,
+        }
+
+
+def sample_seed(seed: int, index: int, attempt: int = 0) -> int:
+    """The seed of attempt ``attempt`` at sample ``index`` of a dataset seeded ``seed``."""
+    state = np.random.SeedSequence([seed, index, attempt]).generate_state(2, dtype=np.uint32)
+    return int(state[0]) << 31 | int(state[1]) >> 1
+
+
+def make_sample(index: int, config: GenerateDataConfig, template: TemplateMesh) -> Sample:
+    """Generate sample ``index`` (deterministic; see the module docstring).
+
+    Raises:
+        RuntimeError: none of ``MAX_ATTEMPTS`` attempts gave a usable sample.
+    """
+    errors = []
+    for attempt in range(MAX_ATTEMPTS):
+        seed = sample_seed(config.seed, index, attempt)
+        try:
+            return _attempt(index, seed, config, template)
+        except _RejectedError as error:
+            errors.append(f"seed {seed}: {error}")
+    raise RuntimeError(f"sample {index} failed {MAX_ATTEMPTS} times: " + "; ".join(errors))
+
+
+class _RejectedError(Exception):
+    """An attempt gave no usable sample (the next attempt draws anew)."""
+
+
+def _attempt(index: int, seed: int, config: GenerateDataConfig, template: TemplateMesh) -> Sample:
+    rng = np.random.default_rng(seed)
+    material = config.materials.draw(rng)
+    scale = float(rng.uniform(*config.scale_range))
+    kind = config.manipulations[int(rng.integers(len(config.manipulations)))]
+    pinning = (kind,) if kind in initial_states.MANIPULATIONS else _pinning_kinds(config)
+    world_config = dataclasses.replace(
+        config.world,
+        material=material,
+        seed=int(rng.integers(2**31)),
+        initial_state=dataclasses.replace(config.world.initial_state, manipulations=pinning),
+    )
+    panel = template.scaled(scale) if scale != 1.0 else template
+    world = SimWorld(world_config, panel, (ImpedanceController(), ImpedanceController()))
+    a, b = config.position_range_m
+    try:
+        vertices = world.reset(
+            position=(float(rng.uniform(-a, a)), float(rng.uniform(-b, b))),
+            neckline_deg=float(rng.uniform(0.0, 360.0)),
+        )
+    except (RuntimeError, ValueError) as error:  # no acceptable state, or out of view
+        raise _RejectedError(str(error)) from error
+    world.arms.connect()
+    if kind in PAD_MANIPULATIONS:
+        _drag_with_pads(world, vertices, 1 if kind == "pad_drag" else 2, config.pad_drag, rng)
+    else:
+        world.reset(vertices, pad_positions=_placed_pads(world, vertices, config, rng))
+    truth = world.truth.vertices()
+    _check_in_view(truth, world_config.initial_state)
+    world.camera.connect()
+    frame = world.camera.read()
+    arms = world.arms.read()
+    pad = PadFootprint(world_config.physics.pad_radius_m, config.segmenter.pad.margin_m)
+    segmenter = GeometricSegmenter(dataclasses.replace(config.segmenter, pad=pad))
+    mask = segmenter.segment(frame, [arms.left, arms.right])
+    try:
+        cloud = segmented_cloud(frame, mask, config.cloud)
+    except EmptyCloudError as error:
+        raise _RejectedError(str(error)) from error
+    mesh = cloud.centralisation.to_local(truth)
+    half = config.raster.extent_m / 2.0
+    if np.abs(mesh[:, :2]).max() >= half:
+        raise _RejectedError(f"the mesh leaves the {config.raster.extent_m} m image window")
+    return Sample(
+        index=index,
+        seed=seed,
+        depth=rasterize_points(cloud.points, config.raster),
+        mesh=mesh,
+        points=cloud.points,
+        offset=cloud.centralisation.offset,
+        material=np.array([getattr(material, name) for name in MATERIAL_FIELDS]),
+        scale=scale,
+        manipulation=kind,
+    )
+
+
+def _pinning_kinds(config: GenerateDataConfig) -> tuple[str, ...]:
+    """The pinning kinds that make the wrinkled start of a pad manipulation."""
+    chosen = tuple(k for k in config.manipulations if k in initial_states.MANIPULATIONS)
+    return chosen or initial_states.MANIPULATIONS
+
+
+def _check_in_view(vertices: np.ndarray, config: InitialStateConfig) -> None:
+    half_x, half_y = config.field_of_view_half_extent_m
+    if np.abs(vertices[:, 0]).max() > half_x or np.abs(vertices[:, 1]).max() > half_y:
+        raise _RejectedError("the manipulated panel left the field of view")
+
+
+def _pad_on(vertices: np.ndarray, centre: np.ndarray, world: SimWorld) -> float:
+    """Height of a pad's bottom face resting on the fabric top around ``centre``."""
+    radius = world.config.physics.pad_radius_m
+    near = np.hypot(*(vertices[:, :2] - centre[:2]).T) <= radius
+    top = vertices[near, 2].max() if near.any() else 0.0
+    return float(top + world.config.material.thickness_m)
+
+
+def _placed_pads(world: SimWorld, vertices: np.ndarray, config: GenerateDataConfig, rng):
+    """(2, 4) pad poses: over the fabric (pressing on it or hovering) or at home."""
+    physics = world.config.physics
+    interior = np.flatnonzero(~world.template.is_boundary)
+    poses = np.zeros((2, 4))
+    for side in range(2):
+        poses[side, 3] = rng.uniform(-np.pi, np.pi)
+        if rng.uniform() < config.pad_over_fabric:
+            centre = vertices[interior[int(rng.integers(len(interior)))]]
+            poses[side, :3] = [centre[0], centre[1], _pad_on(vertices, centre, world)]
+            if rng.uniform() >= config.pad_pressing:
+                poses[side, 2] = max(poses[side, 2], physics.hover_height_m)
+        else:
+            poses[side, :2] = physics.home_positions[side]
+            poses[side, 2] = physics.hover_height_m
+    return poses
+
+
+def _drag_with_pads(
+    world: SimWorld, vertices: np.ndarray, n_pads: int, config: PadDragConfig, rng
+) -> None:
+    """Press ``n_pads`` pads on the fabric, drag, and lift them off or keep them pressing."""
+    physics = world.config.physics
+    interior = np.flatnonzero(~world.template.is_boundary)
+    first = vertices[interior[int(rng.integers(len(interior)))], :2]
+    centres = [first]
+    if n_pads == 2:
+        gaps = np.linalg.norm(vertices[interior, :2] - first, axis=1)
+        low, high = config.pad_distance_m
+        candidates = interior[(gaps >= low) & (gaps <= high)]
+        if len(candidates) == 0:
+            raise _RejectedError("no second grasp point at the requested distance")
+        centres.append(vertices[candidates[int(rng.integers(len(candidates)))], :2])
+    poses = np.zeros((2, 4))
+    poses[:, :2] = physics.home_positions
+    poses[:, 2] = physics.hover_height_m
+    sides = rng.permutation(2)[:n_pads]
+    for side, centre in zip(sides, centres, strict=True):
+        poses[side, :3] = [*centre, _pad_on(vertices, np.asarray(centre), world)]
+        poses[side, 3] = rng.uniform(-np.pi, np.pi)
+    world.reset(vertices, pad_positions=poses)
+    speed = rng.uniform(*config.speed_m_s)
+    heading = rng.uniform(0.0, 2.0 * np.pi)
+    direction = np.array([np.cos(heading), np.sin(heading)])
+    velocities = np.zeros((2, 2))
+    velocities[sides[0]] = speed * direction
+    if n_pads == 2:
+        mode = TWO_PAD_MODES[int(rng.integers(len(TWO_PAD_MODES)))]
+        join = (centres[1] - centres[0]) / np.linalg.norm(centres[1] - centres[0])
+        across = np.array([-join[1], join[0]])
+        first_velocity, second_velocity = {
+            "together": (direction, direction),
+            "towards": (join, -join),
+            "apart": (-join, join),
+            "shear": (across, -across),
+        }[mode]
+        velocities[sides[0]] = speed * first_velocity
+        velocities[sides[1]] = speed * second_velocity
+    force = rng.uniform(*config.press_force_n)
+    forces = np.zeros(2)
+    forces[sides] = force
+    period = world.control_period_s
+
+    def run(seconds: float, moving: bool, pressing: bool) -> None:
+        commands = [
+            ArmCommand(
+                *(velocities[side] if moving else (0.0, 0.0)),
+                0.0,
+                forces[side] if pressing else 0.0,
+            )
+            for side in range(2)
+        ]
+        for _ in range(max(1, round(seconds / period))):
+            world.arms.send(DualArmCommand(*commands))
+            world.step()
+
+    run(config.press_s, moving=False, pressing=True)
+    run(rng.uniform(*config.drag_s), moving=True, pressing=True)
+    if rng.uniform() < config.release_probability:
+        run(config.release_s, moving=False, pressing=False)
+
+
+@dataclass(frozen=True)
+class GenerationSummary:
+    """What a generation run did.
+
+    Attributes:
+        root: the dataset directory.
+        count: samples in the dataset.
+        generated: samples made by this run (the rest were on disk already).
+        seconds: wall time of this run.
+        bytes: total size of the shard files.
+    """
+
+    root: Path
+    count: int
+    generated: int
+    seconds: float
+    bytes: int
+
+    @property
+    def samples_per_second(self) -> float:
+        """Samples made per second of this run."""
+        return self.generated / self.seconds if self.seconds > 0 else 0.0
+
+    @property
+    def bytes_per_1000_samples(self) -> float:
+        """Disk size per 1,000 samples."""
+        return 1000.0 * self.bytes / self.count
+
+
+_WORKER: dict = {}
+
+
+def _init_worker(config: GenerateDataConfig, template: TemplateMesh) -> None:
+    _WORKER["config"], _WORKER["template"] = config, template
+
+
+def _work(index: int) -> Sample:
+    return make_sample(index, _WORKER["config"], _WORKER["template"])
+
+
+def generate_data(
+    out: str | Path,
+    config: GenerateDataConfig,
+    template: TemplateMesh | None = None,
+    progress: bool = True,
+) -> GenerationSummary:
+    """Generate, resume or extend a dataset in ``out``; see the module docstring.
+
+    Complete shards already in ``out`` are kept when the configuration is the same (a larger
+    ``count`` extends the dataset); a shard is written when all its samples are made, so an
+    interrupted run loses at most the shards in progress.
+
+    Args:
+        out: the dataset directory.
+        config: what to generate.
+        template: the panel (default: the shipped panel with ``config.template_vertices``).
+        progress: show a tqdm progress bar.
+
+    Raises:
+        perception.datasets.DatasetFormatError: ``out`` holds a dataset of another configuration.
+    """
+    from tqdm import tqdm
+
+    template = template or default_template(n_vertices=config.template_vertices)
+    writer = DatasetWriter(out, config.header(template), config.count, config.shard_size, template)
+    pending = [k for k in range(writer.n_shards) if not writer.is_done(k)]
+    todo = [i for k in pending for i in writer.shard_range(k)]
+    start = time.perf_counter()
+    with tqdm(
+        total=config.count,
+        initial=config.count - len(todo),
+        desc="generate-data",
+        unit="sample",
+        disable=not progress,
+    ) as bar:
+        buffer: dict[int, list[Sample]] = {}
+        for sample in _samples(todo, config, template):
+            shard = sample.index // config.shard_size
+            buffer.setdefault(shard, []).append(sample)
+            if len(buffer[shard]) == len(writer.shard_range(shard)):
+                writer.write(shard, sorted(buffer.pop(shard), key=lambda s: s.index))
+            bar.update(1)
+    seconds = time.perf_counter() - start
+    writer.finish()
+    size = sum(p.stat().st_size for p in Path(out).glob("shard-*.npz"))
+    return GenerationSummary(Path(out), config.count, len(todo), seconds, size)
+
+
+def _samples(
+    indices: list[int], config: GenerateDataConfig, template: TemplateMesh
+) -> Iterator[Sample]:
+    if config.workers == 1 or len(indices) <= 1:
+        for index in indices:
+            yield make_sample(index, config, template)
+        return
+    methods = multiprocessing.get_all_start_methods()
+    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    with context.Pool(config.workers, _init_worker, (config, template)) as pool:
+        yield from pool.imap(_work, indices, chunksize=1)
