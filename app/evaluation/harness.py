@@ -11,7 +11,7 @@ from __future__ import annotations
 import multiprocessing
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from tqdm import tqdm
@@ -81,7 +81,6 @@ def run_trial(job: TrialJob) -> dict:
         "trial": t.index,
         "neckline_deg": t.neckline_deg,
         "wrinkle_seed": t.wrinkle_seed,
-        "target": asdict(t.target),
         **result.to_json(),
     }
 

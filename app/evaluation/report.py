@@ -57,7 +57,7 @@ def summarise(run: VariantRun) -> dict:
     errors = np.array([t["terminal_error_m"] for t in trials], dtype=float)
     ok = [t for t in trials if not t["failed"]]
     ious = np.array([t["iou"] for t in ok], dtype=float)
-    times = [t["time_to_converge_s"] for t in trials if t["converged"]]
+    times = [t["time_to_converge_s"] for t in trials if t["time_to_converge_s"] is not None]
     return {
         "variant": run.variant.name,
         "trials": len(trials),

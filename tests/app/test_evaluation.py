@@ -155,3 +155,14 @@ def test_report_files_have_the_right_columns(tmp_path, template):
     assert "| Full |" in table and "stopped after 5 failures" in table
     assert (tmp_path / "plots" / "variants.png").stat().st_size > 0
     assert (tmp_path / "plots" / "full_trial05.png").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_real_episodes_are_bit_identical_with_one_or_two_workers(template):
+    trials = protocol_trials(sample_targets(template, 2, seed=1))
+    kwargs = dict(show_progress=False, timeout_s=1.5)
+    one = run_variants([Variant()], trials, 1, workers=1, **kwargs)
+    two = run_variants([Variant()], trials, 1, workers=2, **kwargs)
+    assert one[0].trials == two[0].trials
+    assert [t["trial"] for t in one[0].trials] == [0, 1]
+    assert one[0].trials[0]["sim_time_s"] == pytest.approx(1.5)
