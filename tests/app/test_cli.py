@@ -30,3 +30,11 @@ def test_demo_prints_every_metric(capsys):
 def test_unknown_command_exits_with_usage():
     with pytest.raises(SystemExit):
         main(["fly"])
+
+
+def test_view_tree_draws_the_tree_without_a_robot(tmp_path, capsys):
+    assert main(["view-tree", "--out", str(tmp_path), "--no-vs"]) == 0
+    out = capsys.readouterr().out
+    assert "HasTimeElapsed" in out and "ServoPhase" not in out
+    assert (tmp_path / "rtff_tree.dot").read_text().startswith("digraph")
+    assert "RunCoarsePolicy" in (tmp_path / "rtff_tree.txt").read_text()
