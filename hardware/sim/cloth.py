@@ -4,7 +4,8 @@ The panel is the template's triangle mesh with lumped vertex masses (areal densi
 each adjacent triangle). Each substep of length ``h`` (small-step XPBD, Macklin et al. 2019):
 
 1. predict ``x = x + h v`` after gravity and velocity damping; pinned vertices jump to their
-   kinematic targets;
+   kinematic targets; a vertex that stuck to a pressing pad in the previous substep moves with
+   the pad and is kinematic during the solve (step 3 checks that the pad can hold it);
 2. ``iterations`` Gauss–Seidel sweeps (fixed order, so results are bit-identical for equal
    inputs; constraints ordered by a greedy colouring for speed) over
 
@@ -18,10 +19,11 @@ each adjacent triangle). Each substep of length ``h`` (small-step XPBD, Macklin 
      further sweeps without a multiplier would stiffen this soft constraint;
    * **self-collision**: vertex–vertex repulsion to a distance ``r`` (about half an edge, so a
      layer cannot slip between the vertices of another one) between candidate pairs found by a
-     sweep-and-prune on x, rebuilt every few substeps with a margin for motion; a pair is never
-     pushed beyond its flat rest distance;
-   * **pads**: a vertex under a pad's disc footprint and inside the pad's body slab is pushed
-     below the pad's bottom face (less the fabric thickness);
+     sweep-and-prune on x within ``r`` plus a margin, rebuilt once a vertex has moved half the
+     margin (so no pair is missed); a pair is never pushed beyond its flat rest distance;
+   * **pads**: a vertex inside a pad's body (a cylinder standing on the pad's bottom face, less
+     the fabric thickness) leaves it the shorter way: down below the bottom face, or sideways
+     through the wall (so a ridge next to a pad is pushed aside, not swallowed under it);
    * **table**: ``z >= f_i``. Vertex positions are the fabric's mid-surface and rest *on* the
      table plane, so a flat panel coincides with the flat target mesh up to a per-vertex
      roughness ``0 <= f_i < roughness`` (a fraction of a millimetre: the weave and the table are
@@ -39,8 +41,12 @@ each adjacent triangle). Each substep of length ``h`` (small-step XPBD, Macklin 
    A vertex under a pressing pad is sandwiched: it sticks to the pad if the pad's static
    friction can supply the force that moving with the pad needs (its inertia and internal forces
    plus the table's kinetic friction), else it sticks to the table if the table can hold it
-   against the pad's kinetic friction, else it slides under both kinetic forces. The pad
-   friction forces are summed into the pad's reaction (force and yaw torque on the pad).
+   against the pad's kinetic friction, else it slides under both kinetic forces (the table's
+   opposing the motion the other forces drive). For a vertex that was stuck, and so kinematic in
+   the solve, the internal force is read from the multipliers of its edges, ``-λ ∇C / h²``;
+   making it kinematic lets the pad's pull reach the rest of the panel at full strength instead
+   of half of it being undone by the pad every substep. The pad friction forces are summed into
+   the pad's reaction (force and yaw torque on the pad).
 4. ``v = (x - x_prev) / h``.
 
 Everything runs in ``numba.njit(cache=True)`` kernels on plain arrays; :class:`ClothModel` holds
@@ -312,11 +318,20 @@ def _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness, push):
         if w[i] == 0.0:
             continue
         for p in range(pads.shape[0]):
-            if not _in_footprint(x[i, 0], x[i, 1], pads[p, PAD_X], pads[p, PAD_Y], pad_radius):
+            rx = x[i, 0] - pads[p, PAD_X]
+            ry = x[i, 1] - pads[p, PAD_Y]
+            r2 = rx * rx + ry * ry
+            if r2 > pad_radius * pad_radius:
                 continue
             ceiling = max(pads[p, PAD_Z] - thickness, floor[i])
             if ceiling < x[i, 2] < ceiling + pad_height:
-                x[i, 2] = ceiling
+                r = np.sqrt(r2)
+                if pad_radius - r < x[i, 2] - ceiling and r > _TINY:
+                    # nearer the side wall than the bottom face: out through the side
+                    x[i, 0] = pads[p, PAD_X] + rx * pad_radius / r
+                    x[i, 1] = pads[p, PAD_Y] + ry * pad_radius / r
+                else:
+                    x[i, 2] = ceiling
         if x[i, 2] < floor[i]:
             push[i] += floor[i] - x[i, 2]
             x[i, 2] = floor[i]
@@ -355,6 +370,58 @@ def build_collision_pairs(x, rest_positions, search_radius, contact_radius, pair
 
 
 @numba.njit(**_JIT)
+def _carried(pads, p, x, y):
+    """The xy step of a point at (x, y) carried by pad ``p`` over the substep (rotate, shift)."""
+    cx = pads[p, PAD_X] - pads[p, PAD_DX]
+    cy = pads[p, PAD_Y] - pads[p, PAD_DY]
+    rx = x - cx
+    ry = y - cy
+    cs = np.cos(pads[p, PAD_DYAW])
+    sn = np.sin(pads[p, PAD_DYAW])
+    return cs * rx - sn * ry + pads[p, PAD_X] - x, sn * rx + cs * ry + pads[p, PAD_Y] - y
+
+
+@numba.njit(**_JIT)
+def _stuck_steps(x, stuck, edges, lam, mass, free_step):
+    """Add the stretch forces on each stuck vertex, as a step ``h² F / m``, to ``free_step``.
+
+    A stuck vertex took no part in the solve, so the multipliers ``λ`` of its edges hold the
+    force it felt: ``F = -λ ∇C / h²`` (the ``h²`` cancels in the step).
+    """
+    for e in range(edges.shape[0]):
+        i = edges[e, 0]
+        j = edges[e, 1]
+        if stuck[i] < 0 and stuck[j] < 0:
+            continue
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        dz = x[j, 2] - x[i, 2]
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if length < _TINY:
+            continue
+        s = lam[e] / length
+        if stuck[i] >= 0:
+            free_step[i, 0] -= s * dx / mass[i]
+            free_step[i, 1] -= s * dy / mass[i]
+        if stuck[j] >= 0:
+            free_step[j, 0] += s * dx / mass[j]
+            free_step[j, 1] += s * dy / mass[j]
+
+
+@numba.njit(**_JIT)
+def _moved_beyond(x, reference, distance):
+    """Whether a vertex moved farther than ``distance`` from ``reference``."""
+    limit = distance * distance
+    for i in range(x.shape[0]):
+        dx = x[i, 0] - reference[i, 0]
+        dy = x[i, 1] - reference[i, 1]
+        dz = x[i, 2] - reference[i, 2]
+        if dx * dx + dy * dy + dz * dz > limit:
+            return True
+    return False
+
+
+@numba.njit(**_JIT)
 def _in_footprint(px, py, cx, cy, radius):
     dx = px - cx
     dy = py - cy
@@ -380,6 +447,7 @@ def cloth_substep(
     pair_distance,
     pin_targets,
     pinned,
+    stuck,
     pads,
     pad_radius,
     pad_height,
@@ -414,6 +482,8 @@ def cloth_substep(
         pair_distance: (P_max,) contact distance of each candidate, m.
         pin_targets: (N, 3) kinematic positions of pinned vertices at the end of the substep.
         pinned: (N,) bool, vertices moved kinematically.
+        stuck: (N,) int, the pad each vertex stuck to at the end of the previous substep, or -1
+            (updated).
         pads: (P, PAD_COLUMNS) pad poses, substep motions and loads.
         pad_radius: pad disc radius, m.
         pad_height: pad body height, m.
@@ -431,11 +501,16 @@ def cloth_substep(
     """
     n = x.shape[0]
     keep = max(0.0, 1.0 - damping * h)
+    w = inv_mass.copy()
+    free_step = np.zeros((n, 2))  # a stuck vertex's own (inertial) xy step
+    any_stuck = False
     for i in range(n):
         x_prev[i, 0] = x[i, 0]
         x_prev[i, 1] = x[i, 1]
         x_prev[i, 2] = x[i, 2]
         if pinned[i]:
+            stuck[i] = -1
+            w[i] = 0.0
             x[i, 0] = pin_targets[i, 0]
             x[i, 1] = pin_targets[i, 1]
             x[i, 2] = pin_targets[i, 2]
@@ -443,11 +518,21 @@ def cloth_substep(
         v[i, 2] -= gravity * h
         for k in range(3):
             v[i, k] *= keep
-            x[i, k] += h * v[i, k]
-    w = inv_mass.copy()
-    for i in range(n):
-        if pinned[i]:
+        p = stuck[i]
+        if p >= pads.shape[0]:
+            stuck[i] = p = -1
+        if p >= 0:
+            # kinematic with its pad during the solve, pressed where it lies
+            any_stuck = True
             w[i] = 0.0
+            free_step[i, 0] = h * v[i, 0]
+            free_step[i, 1] = h * v[i, 1]
+            mx, my = _carried(pads, p, x_prev[i, 0], x_prev[i, 1])
+            x[i, 0] += mx
+            x[i, 1] += my
+            continue
+        for k in range(3):
+            x[i, k] += h * v[i, k]
 
     h2 = h * h
     lam = np.zeros(edges.shape[0])
@@ -458,6 +543,8 @@ def cloth_substep(
             _solve_bending(x, w, bend_stencils, bend_weights, bend_compliance / h2)
         _solve_pairs(x, w, pairs, n_pairs, pair_distance)
         _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness, push)
+    if any_stuck:
+        _stuck_steps(x, stuck, edges, lam, mass, free_step)
 
     _friction(
         x,
@@ -465,7 +552,10 @@ def cloth_substep(
         floor,
         push,
         mass,
-        w,
+        pinned,
+        stuck,
+        free_step,
+        gravity,
         pads,
         pad_radius,
         thickness,
@@ -489,7 +579,10 @@ def _friction(
     floor,
     push,
     mass,
-    w,
+    pinned,
+    stuck,
+    free_step,
+    gravity,
     pads,
     pad_radius,
     thickness,
@@ -505,7 +598,7 @@ def _friction(
     holder = np.full(n, -1, dtype=np.int64)
     held_mass = np.zeros(n_pads)
     for i in range(n):
-        if w[i] == 0.0 or x[i, 2] > floor[i] + TABLE_CONTACT_TOLERANCE_M:
+        if pinned[i] or x[i, 2] > floor[i] + TABLE_CONTACT_TOLERANCE_M:
             continue
         for p in range(n_pads):
             if (
@@ -518,13 +611,21 @@ def _friction(
                 held_mass[p] += mass[i]
                 break
     for i in range(n):
-        if w[i] == 0.0 or x[i, 2] > floor[i] + TABLE_CONTACT_TOLERANCE_M:
+        if pinned[i] or x[i, 2] > floor[i] + TABLE_CONTACT_TOLERANCE_M:
+            stuck[i] = -1
             continue
         scale = mass[i] / h2  # force per metre of substep displacement
-        dx = x[i, 0] - x_prev[i, 0]
-        dy = x[i, 1] - x_prev[i, 1]
-        weight = scale * push[i]  # the table's normal force: weight, impacts and loads
+        if stuck[i] >= 0:
+            # the step it would have made on its own: inertia plus the constraint forces on it
+            dx = free_step[i, 0]
+            dy = free_step[i, 1]
+            weight = mass[i] * gravity
+        else:
+            dx = x[i, 0] - x_prev[i, 0]
+            dy = x[i, 1] - x_prev[i, 1]
+            weight = scale * push[i]  # the table's normal force: weight, impacts and loads
         p = holder[i]
+        stuck[i] = -1
         if p < 0:
             d = np.sqrt(dx * dx + dy * dy)
             if scale * d <= mu_ts * weight:
@@ -538,15 +639,7 @@ def _friction(
 
         load = pads[p, PAD_LOAD] * mass[i] / held_mass[p]
         normal = load + weight
-        # The pad's motion carried to this vertex: rotate about the pad centre, then translate.
-        cx = pads[p, PAD_X] - pads[p, PAD_DX]
-        cy = pads[p, PAD_Y] - pads[p, PAD_DY]
-        rx = x_prev[i, 0] - cx
-        ry = x_prev[i, 1] - cy
-        cs = np.cos(pads[p, PAD_DYAW])
-        sn = np.sin(pads[p, PAD_DYAW])
-        px = cs * rx - sn * ry + pads[p, PAD_X] - x_prev[i, 0]
-        py = sn * rx + cs * ry + pads[p, PAD_Y] - x_prev[i, 1]
+        px, py = _carried(pads, p, x_prev[i, 0], x_prev[i, 1])
         pad_step = np.sqrt(px * px + py * py)
         ux = px / pad_step if pad_step > _TINY else 0.0
         uy = py / pad_step if pad_step > _TINY else 0.0
@@ -562,6 +655,7 @@ def _friction(
             fy = -scale * dy * (1.0 - table_part / need) if need > _TINY else 0.0
         if np.sqrt(fx * fx + fy * fy) <= mu_ps * load:
             new_dx, new_dy = px, py
+            stuck[i] = p
         else:
             # 2. stick to the table while the pad slides over the vertex
             gx = -scale * dx - mu_pk * load * ux
@@ -577,11 +671,13 @@ def _friction(
                 rel = np.sqrt(rel_x * rel_x + rel_y * rel_y)
                 fx = mu_pk * load * rel_x / rel if rel > _TINY else 0.0
                 fy = mu_pk * load * rel_y / rel if rel > _TINY else 0.0
-                d = np.sqrt(dx * dx + dy * dy)
-                tx = -mu_tk * normal * dx / d if d > _TINY else 0.0
-                ty = -mu_tk * normal * dy / d if d > _TINY else 0.0
-                new_dx = dx + (fx + tx) / scale
-                new_dy = dy + (fy + ty) / scale
+                # the table's kinetic friction opposes the motion the other forces drive
+                drive_x = scale * dx + fx
+                drive_y = scale * dy + fy
+                drive = np.sqrt(drive_x * drive_x + drive_y * drive_y)
+                left = max(0.0, 1.0 - mu_tk * normal / drive) if drive > _TINY else 0.0
+                new_dx = left * drive_x / scale
+                new_dy = left * drive_y / scale
         x[i, 0] = x_prev[i, 0] + new_dx
         x[i, 1] = x_prev[i, 1] + new_dy
         pad_reaction[p, 0] -= fx
@@ -633,10 +729,12 @@ def run_ticks(
     pairs,
     pair_distance,
     counters,
+    rebuilt_at,
     collision_radius,
     search_radius,
     rebuild_substeps,
     pinned,
+    stuck,
     pin_from,
     pin_to,
     pad_state,
@@ -711,10 +809,13 @@ def run_ticks(
                 if pinned[i]:
                     for k in range(3):
                         pin_targets[i, k] = pin_from[i, k] + frac * (pin_to[i, k] - pin_from[i, k])
-            if counters[1] >= rebuild_substeps:
+            if counters[1] >= rebuild_substeps or _moved_beyond(
+                x, rebuilt_at, 0.5 * (search_radius - collision_radius)
+            ):
                 counters[0] = build_collision_pairs(
                     x, rest_positions, search_radius, collision_radius, pairs, pair_distance
                 )
+                rebuilt_at[:] = x
                 counters[1] = 0
             counters[1] += 1
             cloth_substep(
@@ -735,6 +836,7 @@ def run_ticks(
                 pair_distance,
                 pin_targets,
                 pinned,
+                stuck,
                 pads,
                 pad_radius,
                 pad_height,

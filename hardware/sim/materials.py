@@ -122,27 +122,37 @@ class FabricMaterial:
 
         See :meth:`drag_force_threshold`; ``inf`` when the pad grips no better than the table.
         """
-        margin = self.pad_static_friction - self.table_static_friction
-        return math.inf if margin <= 0 else self.table_static_friction / margin
+        return _ratio(self.table_static_friction, self.pad_static_friction)
 
-    def drag_force_threshold(self, panel_weight_n: float) -> float:
-        """Smallest pressing force with which a pad drags the whole panel along, N.
+    def drag_force_threshold(self, panel_weight_n: float, sliding: bool = False) -> float:
+        """Smallest pressing force ``F*`` with which one pad drags the whole panel along, N.
 
-        A pad pressing with ``F_z`` on the patch under it can pull with at most ``μ_p,s F_z``.
-        The patch itself is pressed onto the table with ``F_z`` plus its weight, and before the
-        patch can travel with the pad the rest of the panel must slide too, so the pad has to
-        overcome ``μ_t,s (F_z + W)`` with ``W`` the panel weight:
+        A pad pressing with ``F_z`` can pull the patch under it with at most ``μ_p,s F_z``
+        before it slips over the fabric. The patch is pressed onto the table with ``F_z`` plus
+        its own weight, and it can only travel with the pad if the rest of the panel (weight
+        ``W`` in all: the panel's resistance) slides too, so from rest the pad must overcome the
+        table's static friction ``μ_t,s (F_z + W)``:
 
-            μ_p,s F_z >= μ_t,s (F_z + W)   <=>   F_z >= μ_t,s W / (μ_p,s - μ_t,s).
+            μ_p,s F_z >= μ_t,s (F_z + W)   <=>   F_z >= F* = μ_t,s W / (μ_p,s - μ_t,s).
 
-        Below it the pad slips over the fabric (it can still shift a small region near it
-        before slipping); when ``μ_p,s <= μ_t,s`` it never drags.
+        Once the panel slides, the table resists with its kinetic coefficient, so keeping it
+        going takes only ``F_k = μ_t,k W / (μ_p,s - μ_t,k)`` (``sliding=True``). Above ``F*``
+        the fabric under the pad moves with it; below ``F_k`` the pad slips over the panel,
+        which stays (up to the elastic give of the fabric next to the pad); in between the pad
+        stick-slips and the panel creeps after it by a part of its travel, more the closer to
+        ``F*``. When the pad grips no better than the table a pad never drags (``inf``). For
+        the default material (``μ_t,s = 0.5``, ``μ_t,k = 0.4``, ``μ_p,s = 1``) and the default
+        0.188 m² panel (``W = 0.39 N``): ``F* = W = 0.39 N`` and ``F_k = 0.26 N``; the pads
+        press with several newtons, far above both.
 
         Args:
             panel_weight_n: weight ``W`` of the panel, N.
+            sliding: the threshold ``F_k`` that keeps an already sliding panel going.
         """
         if panel_weight_n < 0:
             raise ValueError(f"panel_weight_n must be >= 0, got {panel_weight_n}")
+        if sliding:
+            return _ratio(self.table_kinetic_friction, self.pad_static_friction) * panel_weight_n
         return self.slip_threshold_ratio * panel_weight_n
 
     @classmethod
@@ -172,10 +182,26 @@ class FabricMaterial:
                 f"material file {path}: unknown fields {unknown}; known: {sorted(known)}"
             )
         data.setdefault("name", path.stem)
+        for key, value in data.items():
+            if key != "name" and isinstance(value, str):
+                data[key] = _number(value, key, path)
         try:
             return cls(**data)
         except (TypeError, ValueError) as error:
             raise ValueError(f"material file {path}: {error}") from error
+
+
+def _number(text: str, field: str, path: Path) -> float:
+    """A numeric field written as text (YAML 1.1 reads ``2.0e7``, no exponent sign, as text)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"material file {path}: {field} must be a number, got {text!r}") from None
+
+
+def _ratio(table_friction: float, pad_friction: float) -> float:
+    margin = pad_friction - table_friction
+    return math.inf if margin <= 0 else table_friction / margin
 
 
 MATERIAL_PRESETS: dict[str, FabricMaterial] = {

@@ -86,7 +86,8 @@ class PhysicsConfig:
         max_torque_nm: largest yaw torque applied to a pad, N m.
         collision_radius_m: self-collision distance; ``None`` uses 0.55 mean edge lengths.
         collision_margin_m: extra search radius for the self-collision candidates, m.
-        collision_rebuild_substeps: substeps between rebuilds of the candidates.
+        collision_rebuild_substeps: most substeps between rebuilds of the candidates; they are
+            rebuilt sooner once a vertex moved half the margin, so no pair can be missed.
         surface_roughness_m: largest per-vertex rest height above the table (seeded; see
             :mod:`hardware.sim.cloth` for why it is needed), m.
         force_noise_std_n: standard deviation of the wrist sensor's force noise, N (seeded).
@@ -111,7 +112,7 @@ class PhysicsConfig:
     max_torque_nm: float = 2.0
     collision_radius_m: float | None = None
     collision_margin_m: float = 0.006
-    collision_rebuild_substeps: int = 10
+    collision_rebuild_substeps: int = 100
     surface_roughness_m: float = 3e-4
     force_noise_std_n: float = 0.0
 
@@ -250,11 +251,13 @@ class FabricTablePhysics:
         self._x_prev = np.zeros((n, 3))
         self._v = np.zeros((n, 3))
         self._pinned = np.zeros(n, dtype=np.bool_)
+        self._stuck = np.full(n, -1, dtype=np.int64)
         self._pin_from = np.zeros((n, 3))
         self._pin_to = np.zeros((n, 3))
         self._pairs = np.zeros((_MAX_PAIRS, 2), dtype=np.int64)
         self._pair_distance = np.zeros(_MAX_PAIRS)
         self._counters = np.zeros(2, dtype=np.int64)  # [n_pairs, substeps since rebuild]
+        self._rebuilt_at = np.zeros((n, 3))  # positions at the last rebuild of the pairs
         self._pads = np.zeros((2, _STATE_COLUMNS))
         self._setpoints = np.zeros((2, 3))
         self._commands = [ArmCommand(), ArmCommand()]
@@ -315,6 +318,7 @@ class FabricTablePhysics:
         self._x_prev[:] = x
         self._v[:] = 0.0
         self._pinned[:] = False
+        self._stuck[:] = -1
         poses = self._pad_poses_from(pad_positions)
         self._pads[:] = 0.0
         self._pads[:, _S_POSE] = poses
@@ -547,10 +551,12 @@ class FabricTablePhysics:
             self._pairs,
             self._pair_distance,
             self._counters,
+            self._rebuilt_at,
             m.collision_radius,
             m.collision_radius + c.collision_margin_m,
             c.collision_rebuild_substeps,
             self._pinned,
+            self._stuck,
             self._pin_from,
             self._pin_to,
             self._pads,
