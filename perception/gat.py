@@ -1,0 +1,466 @@
+"""``MeshGAT``: the graph-attention mesh predictor ``M̂^GAT = G(D^SEG, T)`` and its checkpoints.
+
+The model follows TRTM (Wang et al., ICRA 2024) as section IV-A of the method describes it:
+
+1. A depth encoder reads the height image ``D^SEG`` of :mod:`perception.rasterize`: torchvision's
+   ResNet-18 layout (its ``BasicBlock``, two blocks per stage, four stages) on one input channel,
+   with a configurable base width. Width 64 is torchvision's ResNet-18 (11.2 M weights, 45 MB in
+   float32); the default width 16 keeps the layout at a sixteenth of the weights and of the
+   FLOPs, which is what trains on a 2-core CPU in an hour and ships as a ~1.5 MB checkpoint.
+2. Every template node gets a feature vector: the image's pooled global feature, its rest
+   position, its boundary flag, its current position estimate and local features sampled
+   bilinearly from the encoder's stride-4, 8 and 16 maps at that estimate.
+3. GATv2 attention layers (Brody et al., 2022) pass messages over the template's edges (both
+   directions and a self loop per node), with a softmax over each node's incoming edges. They are
+   written on plain torch ops (``index_select``, ``index_add_`` and ``scatter_reduce`` over the
+   edge list).
+4. A rigid stage first turns and shifts the whole template in the table plane by a pose
+   regressed from the global feature. Then ``iterations`` rounds (Pixel2Mesh-style) each sample
+   the local features where the previous stage put the nodes, pass messages, and decode a
+   per-vertex xyz correction with an MLP. The output is the mesh in the image's local frame,
+   metres, in the template's vertex order; training supervises every stage.
+
+Any template works: its rest positions, edges and boundary flags are buffers of the model, so the
+vertex count is never hard-coded. Checkpoints are safetensors files whose metadata holds the
+model config and the template's identity; :func:`load_checkpoint` raises
+:class:`CheckpointError` with a clear message for a corrupt file, another format, or a model
+made for another template or configuration.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+from torch import nn
+from torch.nn import functional
+from torchvision.models.resnet import BasicBlock
+
+from perception.template import TemplateMesh
+
+CHECKPOINT_FORMAT = "rtff-meshgat"
+CHECKPOINT_VERSION = 2
+
+
+@dataclass(frozen=True)
+class MeshGATConfig:
+    """Sizes of :class:`MeshGAT` and the image geometry it was made for.
+
+    Attributes:
+        image_size: side of the square input image, pixels (128 on a CPU; 256 or 512 on a GPU).
+        extent_m: side of the image window in the local frame, metres (that of the
+            :class:`~perception.rasterize.RasterConfig` of the images).
+        encoder_width: channels of the first ResNet-18 stage (the others double it); 64 is
+            torchvision's ResNet-18.
+        global_features: width of the projected pooled image feature per node.
+        local_features: width of the projected local image features per node.
+        hidden: channels per attention head.
+        heads: attention heads per layer (their outputs are concatenated).
+        layers: GATv2 layers per round.
+        iterations: prediction rounds (local features resampled at the last estimate).
+        negative_slope: slope of the LeakyReLU inside the attention score.
+    """
+
+    image_size: int = 128
+    extent_m: float = 0.8
+    encoder_width: int = 16
+    global_features: int = 128
+    local_features: int = 64
+    hidden: int = 16
+    heads: int = 4
+    layers: int = 3
+    iterations: int = 2
+    negative_slope: float = 0.2
+
+    def __post_init__(self) -> None:
+        if self.image_size < 32 or self.image_size % 32:
+            raise ValueError(
+                f"image_size must be a multiple of 32 and >= 32, got {self.image_size}"
+            )
+        if not self.extent_m > 0.0:
+            raise ValueError(f"extent_m must be > 0, got {self.extent_m}")
+        for name in (
+            "encoder_width",
+            "global_features",
+            "local_features",
+            "hidden",
+            "heads",
+            "layers",
+            "iterations",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.negative_slope < 1.0:
+            raise ValueError(f"negative_slope must lie in [0, 1), got {self.negative_slope}")
+
+
+def template_identity(template: TemplateMesh) -> dict:
+    """What identifies a template to a checkpoint: name, sizes and a SHA-1 of vertices and edges."""
+    digest = hashlib.sha1(np.ascontiguousarray(template.vertices, dtype=np.float64))
+    digest.update(np.ascontiguousarray(template.edges, dtype=np.int64))
+    return {
+        "name": template.name,
+        "n_vertices": int(template.n_vertices),
+        "n_edges": int(len(template.edges)),
+        "sha1": digest.hexdigest(),
+    }
+
+
+def message_edges(n_vertices: int, edges: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(source, target)`` of the attention messages: every edge both ways plus self loops."""
+    edges = torch.as_tensor(np.asarray(edges), dtype=torch.long).reshape(-1, 2)
+    loops = torch.arange(n_vertices)
+    source = torch.cat([edges[:, 0], edges[:, 1], loops])
+    target = torch.cat([edges[:, 1], edges[:, 0], loops])
+    return source, target
+
+
+def segment_softmax(scores: torch.Tensor, target: torch.Tensor, n_nodes: int) -> torch.Tensor:
+    """Softmax of edge scores over the edges that share a target node.
+
+    Args:
+        scores: (B, E, H) scores of the edges.
+        target: (E,) target node of each edge.
+        n_nodes: number of nodes.
+
+    Returns:
+        (B, E, H) weights that sum to one over each target's incoming edges.
+    """
+    batch, n_edges, heads = scores.shape
+    index = target.view(1, n_edges, 1).expand(batch, n_edges, heads)
+    peak = scores.new_full((batch, n_nodes, heads), -torch.inf)
+    peak = peak.scatter_reduce(1, index, scores.detach(), reduce="amax", include_self=True)
+    weights = torch.exp(scores - peak.gather(1, index))
+    total = weights.new_zeros((batch, n_nodes, heads)).index_add_(1, target, weights)
+    return weights / total.gather(1, index)
+
+
+class GATv2Layer(nn.Module):
+    """One GATv2 attention layer over a fixed edge list, on batched node features.
+
+    ``e_ij = aᵀ LeakyReLU(W_s x_j + W_t x_i)`` for a message from ``j`` to ``i``; the weights
+    ``α_ij`` are a softmax over ``i``'s incoming edges and ``x_i' = Σ_j α_ij W_s x_j + b`` per
+    head, the heads concatenated.
+
+    Args:
+        in_features: width of the input node features.
+        hidden: channels per head.
+        heads: number of heads.
+        negative_slope: LeakyReLU slope of the score.
+    """
+
+    def __init__(self, in_features: int, hidden: int, heads: int, negative_slope: float) -> None:
+        super().__init__()
+        self.hidden, self.heads, self.negative_slope = hidden, heads, negative_slope
+        self.source = nn.Linear(in_features, hidden * heads, bias=False)
+        self.target = nn.Linear(in_features, hidden * heads, bias=False)
+        self.attention = nn.Parameter(torch.empty(heads, hidden))
+        self.bias = nn.Parameter(torch.zeros(hidden * heads))
+        nn.init.xavier_uniform_(self.attention)
+
+    def forward(self, x: torch.Tensor, source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """(B, N, F) node features -> (B, N, heads * hidden)."""
+        batch, n_nodes, _ = x.shape
+        from_source = self.source(x).view(batch, n_nodes, self.heads, self.hidden)
+        to_target = self.target(x).view(batch, n_nodes, self.heads, self.hidden)
+        # index_select, not fancy indexing: its backward is index_add_, several times faster
+        messages = from_source.index_select(1, source)
+        mixed = functional.leaky_relu(
+            messages + to_target.index_select(1, target), self.negative_slope
+        )
+        scores = (mixed * self.attention).sum(-1)
+        weights = segment_softmax(scores, target, n_nodes)
+        out = from_source.new_zeros(from_source.shape)
+        out = out.index_add_(1, target, messages * weights.unsqueeze(-1))
+        return out.reshape(batch, n_nodes, self.heads * self.hidden) + self.bias
+
+
+def _resnet_stage(in_channels: int, channels: int, stride: int) -> nn.Sequential:
+    """Two torchvision ``BasicBlock``s, the first with a projection shortcut when needed."""
+    downsample = None
+    if stride != 1 or in_channels != channels:
+        downsample = nn.Sequential(
+            nn.Conv2d(in_channels, channels, 1, stride=stride, bias=False),
+            nn.BatchNorm2d(channels),
+        )
+    return nn.Sequential(
+        BasicBlock(in_channels, channels, stride, downsample), BasicBlock(channels, channels)
+    )
+
+
+class DepthEncoder(nn.Module):
+    """ResNet-18 layout on one channel: multi-scale maps and a pooled vector.
+
+    Args:
+        width: channels of the first stage; stages have ``width * (1, 2, 4, 8)``.
+    """
+
+    def __init__(self, width: int = 16) -> None:
+        super().__init__()
+        self.stem = nn.Sequential(
+            nn.Conv2d(1, width, kernel_size=7, stride=2, padding=3, bias=False),
+            nn.BatchNorm2d(width),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(kernel_size=3, stride=2, padding=1),
+        )
+        widths = [width, 2 * width, 4 * width, 8 * width]
+        self.stages = nn.ModuleList(
+            _resnet_stage(c_in, c_out, 1 if k == 0 else 2)
+            for k, (c_in, c_out) in enumerate(zip([width, *widths[:-1]], widths, strict=True))
+        )
+        for module in self.modules():
+            if isinstance(module, nn.Conv2d):
+                nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
+        self.local_channels = sum(widths[:3])
+        self.global_channels = widths[3]
+
+    def forward(self, image: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
+        """(B, 1, R, R) -> (stride-4, 8 and 16 maps, (B, C) pooled global feature)."""
+        x = self.stem(image)
+        maps = []
+        for stage in self.stages:
+            x = stage(x)
+            maps.append(x)
+        return maps[:3], x.mean(dim=(2, 3))
+
+
+class MeshGAT(nn.Module):
+    """``G(D^SEG, T)``: the deformed template mesh from a height image.
+
+    Args:
+        template: the template mesh ``T`` whose vertex order and edges the model uses.
+        config: sizes and image geometry.
+    """
+
+    def __init__(self, template: TemplateMesh, config: MeshGATConfig | None = None) -> None:
+        super().__init__()
+        self.config = config or MeshGATConfig()
+        self.template_identity = template_identity(template)
+        cfg = self.config
+        source, target = message_edges(template.n_vertices, template.edges)
+        self.register_buffer("rest", torch.as_tensor(template.vertices, dtype=torch.float32))
+        self.register_buffer("boundary", torch.as_tensor(template.is_boundary, dtype=torch.float32))
+        self.register_buffer(
+            "keypoints", torch.as_tensor(template.keypoint_indices, dtype=torch.long)
+        )
+        self.register_buffer("source", source)
+        self.register_buffer("target", target)
+        self.encoder = DepthEncoder(cfg.encoder_width)
+        self.global_projection = nn.Linear(self.encoder.global_channels, cfg.global_features)
+        self.local_projection = nn.Linear(self.encoder.local_channels, cfg.local_features)
+        self.pose = nn.Linear(cfg.global_features, 4)
+        nn.init.zeros_(self.pose.weight)
+        with torch.no_grad():
+            self.pose.bias.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
+        width = cfg.hidden * cfg.heads
+        node_features = cfg.global_features + cfg.local_features + 7
+        self.rounds = nn.ModuleList(
+            _Round(node_features, width, cfg) for _ in range(cfg.iterations)
+        )
+
+    @property
+    def n_vertices(self) -> int:
+        """Number of template vertices N."""
+        return int(self.rest.shape[0])
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 1, R, R) height images -> (B, N, 3) meshes in the image's local frame, metres."""
+        return self.forward_rounds(image)[-1]
+
+    def forward_rounds(self, image: torch.Tensor) -> list[torch.Tensor]:
+        """The (B, N, 3) meshes of the rigid stage and of every round; the last is the prediction.
+
+        The rigid stage turns and shifts the template in the table plane by a pose regressed
+        from the global feature (``(cos, sin)`` normalised, and an xy shift); the rounds add
+        per-vertex corrections.
+        """
+        size = self.config.image_size
+        if image.ndim != 4 or image.shape[1:] != (1, size, size):
+            raise ValueError(
+                f"expected images of shape (B, 1, {size}, {size}), got {tuple(image.shape)}"
+            )
+        batch = image.shape[0]
+        maps, pooled = self.encoder(image)
+        global_feature = functional.elu(self.global_projection(pooled))
+        constant = torch.cat(
+            [
+                global_feature.unsqueeze(1).expand(-1, self.n_vertices, -1),
+                self.rest.expand(batch, -1, -1),
+                self.boundary.view(1, -1, 1).expand(batch, -1, -1),
+            ],
+            dim=-1,
+        )
+        mesh = self._rigid(self.pose(global_feature))
+        meshes = [mesh]
+        for round_ in self.rounds:
+            local = self.local_projection(self._sample(maps, mesh.detach()))
+            nodes = torch.cat([constant, local, mesh], dim=-1)
+            mesh = mesh + round_(nodes, self.source, self.target)
+            meshes.append(mesh)
+        return meshes
+
+    def _rigid(self, pose: torch.Tensor) -> torch.Tensor:
+        """(B, 4) ``(cos, sin, x, y)`` -> (B, N, 3) the template turned and shifted."""
+        direction = pose[:, :2] / torch.linalg.vector_norm(pose[:, :2], dim=1, keepdim=True).clamp(
+            min=1e-6
+        )
+        c, s = direction[:, 0:1], direction[:, 1:2]
+        x, y = self.rest[:, 0], self.rest[:, 1]
+        return torch.stack(
+            [
+                c * x - s * y + pose[:, 2:3],
+                s * x + c * y + pose[:, 3:4],
+                self.rest[:, 2].expand_as(c * x),
+            ],
+            dim=-1,
+        )
+
+    def _sample(self, maps: list[torch.Tensor], mesh: torch.Tensor) -> torch.Tensor:
+        """(B, N, C) bilinear features of the maps at the mesh's xy (x right, y up the image)."""
+        scale = 2.0 / self.config.extent_m
+        grid = torch.stack([mesh[..., 0], -mesh[..., 1]], dim=-1).unsqueeze(1) * scale
+        features = [
+            functional.grid_sample(m, grid, align_corners=False, padding_mode="border")
+            for m in maps
+        ]
+        return torch.cat(features, dim=1).squeeze(2).transpose(1, 2)
+
+    def predict(self, image: np.ndarray) -> np.ndarray:
+        """(R, R) height image -> (N, 3) mesh in the local frame (no gradients, eval mode)."""
+        was_training = self.training
+        self.eval()
+        device = self.rest.device
+        with torch.no_grad():
+            batch = torch.as_tensor(np.asarray(image, dtype=np.float32), device=device)[None, None]
+            mesh = self(batch)[0].double().cpu().numpy()
+        self.train(was_training)
+        return mesh
+
+
+class _Round(nn.Module):
+    """One prediction round: embed node features, GATv2 layers with residuals, decode xyz."""
+
+    def __init__(self, in_features: int, width: int, cfg: MeshGATConfig) -> None:
+        super().__init__()
+        self.embed = nn.Linear(in_features, width)
+        self.layers = nn.ModuleList(
+            GATv2Layer(width, cfg.hidden, cfg.heads, cfg.negative_slope) for _ in range(cfg.layers)
+        )
+        self.norms = nn.ModuleList(nn.LayerNorm(width) for _ in range(cfg.layers))
+        self.decode = nn.Sequential(nn.Linear(width, width), nn.ELU(), nn.Linear(width, 3))
+        nn.init.zeros_(self.decode[-1].weight)
+        nn.init.zeros_(self.decode[-1].bias)
+
+    def forward(self, nodes: torch.Tensor, source: torch.Tensor, target: torch.Tensor):
+        x = functional.elu(self.embed(nodes))
+        for layer, norm in zip(self.layers, self.norms, strict=True):
+            x = norm(x + functional.elu(layer(x, source, target)))
+        return self.decode(x)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be read, or that was made for another model or template."""
+
+
+def save_checkpoint(
+    path: str | Path, model: MeshGAT, card: dict | None = None, half: bool = False
+) -> Path:
+    """Write the model's weights and buffers as safetensors, with its config in the metadata.
+
+    Args:
+        path: the ``.safetensors`` file to write (parent folders are created).
+        model: the model.
+        card: JSON-serialisable facts stored in the metadata too (metrics, epoch, ...).
+        half: store the weights as float16 (half the size; loading restores float32). The
+            template's buffers stay float32.
+
+    Returns:
+        The path written.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    if half:
+        weights = {name for name, _ in model.named_parameters()}
+        tensors = {k: v.half() if k in weights else v for k, v in tensors.items()}
+    metadata = {
+        "format": CHECKPOINT_FORMAT,
+        "version": str(CHECKPOINT_VERSION),
+        "config": json.dumps(asdict(model.config)),
+        "template": json.dumps(model.template_identity),
+        "card": json.dumps(card or {}),
+    }
+    temporary = path.with_name(f".{path.name}.tmp")
+    save_file(tensors, str(temporary), metadata=metadata)
+    temporary.replace(path)
+    return path
+
+
+def read_checkpoint_metadata(path: str | Path) -> dict:
+    """The metadata of a checkpoint: ``config`` (dict), ``template`` (dict) and ``card`` (dict).
+
+    Raises:
+        CheckpointError: missing or unreadable file, or not a MeshGAT checkpoint of this version.
+    """
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        with safe_open(str(path), framework="pt") as handle:
+            metadata = handle.metadata() or {}
+    except (SafetensorError, OSError, ValueError) as error:
+        raise CheckpointError(
+            f"checkpoint {path} is corrupt or not safetensors: {error}"
+        ) from error
+    if metadata.get("format") != CHECKPOINT_FORMAT or metadata.get("version") != str(
+        CHECKPOINT_VERSION
+    ):
+        raise CheckpointError(
+            f"checkpoint {path} is not a {CHECKPOINT_FORMAT} v{CHECKPOINT_VERSION} checkpoint "
+            f"(format {metadata.get('format')!r}, version {metadata.get('version')!r})"
+        )
+    try:
+        return {key: json.loads(metadata[key]) for key in ("config", "template", "card")}
+    except (KeyError, json.JSONDecodeError) as error:
+        raise CheckpointError(f"checkpoint {path} has broken metadata: {error}") from error
+
+
+def load_checkpoint(
+    path: str | Path, template: TemplateMesh, device: str | torch.device = "cpu"
+) -> tuple[MeshGAT, dict]:
+    """Rebuild a model from a checkpoint for ``template``.
+
+    Returns:
+        ``(model in eval mode, card)``.
+
+    Raises:
+        CheckpointError: corrupt file, another format, a model for another template, or weights
+            that do not fit the stored config.
+    """
+    metadata = read_checkpoint_metadata(path)
+    expected = template_identity(template)
+    if metadata["template"] != expected:
+        raise CheckpointError(
+            f"checkpoint {path} was trained for template {metadata['template']}, not for {expected}"
+        )
+    try:
+        config = MeshGATConfig(**metadata["config"])
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(f"checkpoint {path} has an invalid model config: {error}") from error
+    model = MeshGAT(template, config)
+    try:
+        state = load_file(str(path))
+        model.load_state_dict(state, strict=True)
+    except (SafetensorError, RuntimeError, OSError) as error:
+        raise CheckpointError(
+            f"checkpoint {path} does not fit its model config: {error}"
+        ) from error
+    return model.to(device).eval(), metadata["card"]
