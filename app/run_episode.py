@@ -492,7 +492,7 @@ def _run(
         converged=converged,
         sim_time_s=world.time,
         time_to_converge_s=converged_at,
-        phase_time_s={phase: ticks * period for phase, ticks in phase_ticks.items()},
+        phase_time_s={phase: round(ticks * period, 9) for phase, ticks in phase_ticks.items()},
         phase_switches=switches,
         max_force_n=max_force,
         ended_by=("safety" if fault else "done") if finished else "timeout",

@@ -6,7 +6,7 @@
     ├── Sense2BB (Sequence): ReadArms, EstimateFabric
     ├── Tasks (Selector without memory: every guard is re-checked every tick)
     │   ├── Safety (EternalGuard IsSafetyStopRequired) ─ StopAndLift
-    │   ├── Done: HasConverged ▸ ReleaseAndGoHome
+    │   ├── Done: IsFabricFlat ▸ HasConverged ▸ ReleaseAndGoHome
     │   ├── ServoPhase: IsEstimateFresh ▸ IsFabricFlat ▸ IsRoughlyAligned ▸ AreBothArmsGrasping
     │   │               ▸ ServoToTarget
     │   ├── HandoffPhase: IsEstimateFresh ▸ IsFabricFlat ▸ IsRoughlyAligned ▸ GraspForHandoff
@@ -14,8 +14,10 @@
     └── SendArmCommand
 
 Re-wrinkling while servoing drops ``IsFabricFlat`` and the coarse phase takes over by
-construction. In the ablation "w/o VS" (``TreeConfig.visual_servo=False``) Tasks is Safety ▸
-Done (HasTimeElapsed ▸ ReleaseAndGoHome) ▸ CoarsePhase. The action leaves only request
+construction. Done needs a flat panel too: a wrinkled panel's centroid and least-squares yaw can
+match the target's (‖ē‖ and θ within tolerance) while it is far from the flat target. In the
+ablation "w/o VS" (``TreeConfig.visual_servo=False``) Tasks is Safety ▸ Done (HasTimeElapsed ▸
+ReleaseAndGoHome) ▸ CoarsePhase. The action leaves only request
 commands; ``SendArmCommand`` passes the tick's request through the dual-arm controller.
 Hardware and models arrive through ``setup`` keyword arguments: ``arms``, ``camera``, ``clock``,
 ``estimator``, ``controller``, ``coarse_policy``, ``visual_servo``, ``template`` and optionally
@@ -58,7 +60,11 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
     release = ReleaseAndGoHome(cfg.home, cfg.transfer)
     coarse = Sequence("CoarsePhase", memory=False, children=[RunCoarsePolicy()])
     if cfg.visual_servo:
-        done = Sequence("Done", memory=False, children=[HasConverged(th.convergence), release])
+        done = Sequence(
+            "Done",
+            memory=False,
+            children=[IsFabricFlat(th.flatness), HasConverged(th.convergence), release],
+        )
         servo = Sequence(
             "ServoPhase",
             memory=False,

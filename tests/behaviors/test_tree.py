@@ -210,3 +210,12 @@ def test_coarse_pulls_are_bounded_by_the_grasped_fabric_and_servoing_by_the_filt
     h.fabric(0.96, 0.03)
     assert h.tick() == SERVO
     assert h.controller.grasp_spans[-1] is None
+
+
+def test_a_wrinkled_panel_on_the_target_centroid_is_not_done(template):
+    h = TreeHarness(template)
+    h.fabric(0.80, 0.004, 0.001)  # ‖ē‖ and θ within tolerance, but wrinkled
+    assert [h.tick() for _ in range(6)] == [COARSE] * 6
+    h.fabric(0.99, 0.004, 0.001)  # flattened in place: converged after K = 3 ticks
+    h.pads(3.0, 3.0)
+    assert [h.tick() for _ in range(4)] == [SERVO, SERVO, RELEASE, RELEASE]
