@@ -265,6 +265,7 @@ class FabricTablePhysics:
         self._limit_flags = np.zeros((2, 2), dtype=np.bool_)
         self._time = 0.0
         self._carry_s = 0.0
+        self._kernel_args: tuple[tuple, tuple] | None = None
         self.reset(template.vertices)
 
     # ------------------------------------------------------------------ state
@@ -484,40 +485,39 @@ class FabricTablePhysics:
     def _wrenches(self) -> np.ndarray:
         c = self.config
         tick = c.tick_s
-        low, high = c.workspace_min, c.workspace_max
+        (low_x, low_y, _), (high_x, high_y, _) = c.workspace_min, c.workspace_max
         wrenches = np.zeros((2, 4))
         for p in range(2):
             command = self._commands[p]
             if command.profile is not None and len(command.profile):
                 index = min(self._profile_index[p], len(command.profile) - 1)
-                twist = command.profile[index]
                 self._profile_index[p] += 1
-                vx, vy, wz = float(twist[0]), float(twist[1]), float(twist[2])
+                vx, vy, wz = command.profile[index, :3].tolist()
             else:
                 vx, vy, wz = command.vx, command.vy, command.wz
-            sp = self._setpoints[p]
-            sx, sy = sp[0] + vx * tick, sp[1] + vy * tick
+            sx, sy, syaw = self._setpoints[p].tolist()
+            sx, sy, syaw = sx + vx * tick, sy + vy * tick, syaw + wz * tick
             clamped = False
-            if not low[0] <= sx <= high[0]:
-                sx, vx, clamped = min(max(sx, low[0]), high[0]), 0.0, True
-            if not low[1] <= sy <= high[1]:
-                sy, vy, clamped = min(max(sy, low[1]), high[1]), 0.0, True
-            sp[0], sp[1], sp[2] = sx, sy, sp[2] + wz * tick
+            if not low_x <= sx <= high_x:
+                sx, vx, clamped = min(max(sx, low_x), high_x), 0.0, True
+            if not low_y <= sy <= high_y:
+                sy, vy, clamped = min(max(sy, low_y), high_y), 0.0, True
+            self._setpoints[p] = (sx, sy, syaw)
             desired = command.fz
             if desired > c.max_force_n:
                 desired = c.max_force_n
                 self._limit_flags[p, 1] = True
             self._limit_flags[p, 0] |= clamped
             row = self._pads[p]
-            measured = row[_S_CONTACT]
+            measured = float(row[_S_CONTACT])
             if c.force_noise_std_n > 0:
                 measured += self._rng.normal(0.0, c.force_noise_std_n)
             wrenches[p] = self.pad_controllers[p].wrench(
                 row[_S_POSE].copy(),
                 row[_S_TWIST].copy(),
-                np.array([sx, sy, c.hover_height_m, sp[2]]),
-                np.array([vx, vy, 0.0, wz]),
-                float(measured),
+                np.array((sx, sy, c.hover_height_m, syaw)),
+                np.array((vx, vy, 0.0, wz)),
+                measured,
                 float(desired),
             )
         return wrenches
@@ -525,13 +525,21 @@ class FabricTablePhysics:
     def _run(
         self, n_ticks: int, first_tick: int, total_ticks: int, wrenches: np.ndarray, active: bool
     ):
+        if self._kernel_args is None:
+            self._kernel_args = self._static_kernel_args()
+        before, after = self._kernel_args
+        per = self.config.substeps_per_tick
+        run_ticks(n_ticks, first_tick * per, total_ticks * per, *before, wrenches, active, *after)
+
+    def _static_kernel_args(self) -> tuple[tuple, tuple]:
+        """The arguments of :func:`run_ticks` around ``(wrenches, active)``, built once.
+
+        The arrays among them are updated in place, never replaced, so the tuples stay valid.
+        """
         c = self.config
         m = self.model
         mat = self.material
-        run_ticks(
-            n_ticks,
-            first_tick * c.substeps_per_tick,
-            total_ticks * c.substeps_per_tick,
+        before = (
             c.substeps_per_tick,
             c.tick_s,
             c.iterations,
@@ -560,8 +568,8 @@ class FabricTablePhysics:
             self._pin_from,
             self._pin_to,
             self._pads,
-            wrenches,
-            active,
+        )
+        after = (
             self._limit_flags,
             np.asarray(c.workspace_min, dtype=np.float64),
             np.asarray(c.workspace_max, dtype=np.float64),
@@ -581,6 +589,7 @@ class FabricTablePhysics:
             self._mu_ps,
             self._mu_pk,
         )
+        return before, after
 
 
 def side_index(side: str) -> int:
