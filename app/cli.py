@@ -109,6 +109,18 @@ def _cmd_show_data(args: argparse.Namespace) -> int:
     return run_show(args)
 
 
+def _cmd_train_gat(args: argparse.Namespace) -> int:
+    from app.train_gat import run_train
+
+    return run_train(args)
+
+
+def _cmd_eval_perception(args: argparse.Namespace) -> int:
+    from app.eval_perception import run_eval
+
+    return run_eval(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``rtff`` command."""
     parser = argparse.ArgumentParser(
@@ -196,6 +208,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_show_arguments(show_data)
     show_data.set_defaults(handler=_cmd_show_data)
+
+    from app.gat_cli import add_eval_arguments, add_train_arguments
+
+    train_gat = commands.add_parser(
+        "train-gat",
+        help="train the MeshGAT mesh predictor on a generated dataset",
+        description="L_Vtx + λ_k L_Key + λ_c L_Cham with the dataset's augmentations, "
+        "validation every epoch, best/last safetensors checkpoints, a model card, resume.",
+    )
+    add_train_arguments(train_gat)
+    train_gat.set_defaults(handler=_cmd_train_gat)
+
+    eval_perception = commands.add_parser(
+        "eval-perception",
+        help="MVE/MKE under occlusion and Chamfer before/after refinement on the test split",
+        description="Evaluate a MeshGAT checkpoint on the held-out test split at controlled "
+        "occlusion levels; writes a table, JSON and a plot.",
+    )
+    add_eval_arguments(eval_perception)
+    eval_perception.set_defaults(handler=_cmd_eval_perception)
     return parser
 
 

@@ -1,0 +1,246 @@
+"""Tests of ``rtff train-gat`` (losses, training, resume, card) and ``rtff eval-perception``."""
+
+import argparse
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import shapely
+import torch
+from safetensors import safe_open
+from shapely import contains_xy
+
+from app import gat_cli
+from app.eval_perception import EvalConfig, run_evaluation
+from app.train_gat import (
+    DepthPoints,
+    LossWeights,
+    TrainConfig,
+    chamfer_loss,
+    keypoint_loss,
+    learning_rate_at,
+    train,
+    training_loss,
+    vertex_loss,
+)
+from perception.datasets import DatasetWriter, Sample, raster_header, template_header
+from perception.gat import MeshGATConfig, load_checkpoint
+from perception.metrics import place_mesh
+from perception.rasterize import RasterConfig, image_to_points
+from perception.refine import RefineConfig
+
+RASTER = RasterConfig(resolution=32, extent_m=0.8)
+TINY = MeshGATConfig(
+    encoder_width=4, global_features=8, local_features=8, hidden=4, heads=2, layers=1
+)
+
+
+def _sample(template, index, rng):
+    mesh = place_mesh(template.vertices, 0.0, 0.0, rng.uniform(-np.pi, np.pi))
+    mesh[:, 2] = 0.02 * np.exp(-np.sum((mesh[:, :2] - rng.uniform(-0.1, 0.1, 2)) ** 2, 1) / 0.003)
+    footprint = shapely.union_all(shapely.polygons(mesh[template.faces][:, :, :2]))
+    centres = RASTER.pixel_centres()
+    inside = contains_xy(footprint, centres[..., 0], centres[..., 1])
+    depth = np.zeros(inside.shape, np.float32)
+    depth[inside] = RASTER.floor
+    return Sample(
+        index=index,
+        seed=index,
+        depth=depth,
+        mesh=mesh.astype(np.float32),
+        points=image_to_points(depth, RASTER),
+        offset=np.zeros(3),
+        material=np.zeros(1),
+        scale=1.0,
+        manipulation="drop",
+    )
+
+
+@pytest.fixture(scope="module")
+def dataset(rectangle, tmp_path_factory):
+    root = tmp_path_factory.mktemp("gat_data")
+    header = {
+        "template": template_header(rectangle),
+        "raster": raster_header(RASTER),
+        "camera": {},
+        "material_fields": ["thickness_m"],
+        "manipulations": ["drop"],
+        "generator": {"seed": 5},
+    }
+    writer = DatasetWriter(root, header, count=20, shard_size=10)
+    rng = np.random.default_rng(0)
+    for shard in range(writer.n_shards):
+        writer.write(shard, [_sample(rectangle, i, rng) for i in writer.shard_range(shard)])
+    writer.finish()
+    return root
+
+
+def test_vertex_and_keypoint_losses_are_mean_l1_norms():
+    predicted = torch.tensor([[[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.0, 0.0, 0.0]]])
+    truth = torch.tensor([[[1.0, 0.0, 0.0], [1.0, 1.0, -1.0], [0.0, -3.0, 0.0]]])
+    assert float(vertex_loss(predicted, truth)) == pytest.approx((1 + 2 + 3) / 3)
+    assert float(keypoint_loss(predicted, truth, torch.tensor([1, 2]))) == pytest.approx(2.5)
+    assert float(keypoint_loss(predicted, truth, torch.tensor([], dtype=torch.long))) == 0.0
+
+
+def test_chamfer_loss_is_the_mean_distance_to_the_nearest_vertex_of_valid_images():
+    vertices = torch.tensor([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]] * 2, requires_grad=True)
+    points = torch.tensor([[[0.0, 0.0, 1.0], [1.0, 2.0, 0.0]], [[9.0, 9.0, 9.0]] * 2])
+    loss = chamfer_loss(points, torch.tensor([True, False]), vertices)
+    assert float(loss.detach()) == pytest.approx((1.0 + 2.0) / 2)
+    loss.backward()
+    np.testing.assert_allclose(vertices.grad[0].numpy(), [[0, 0, -0.5], [0, -0.5, 0]])
+    assert float(vertices.grad[1].abs().sum()) == 0.0
+
+
+def test_training_loss_weights_the_terms_and_sums_the_rounds():
+    truth = torch.zeros(1, 2, 3)
+    mesh = torch.tensor([[[0.1, 0.0, 0.0], [0.0, 0.0, 0.2]]])
+    points = torch.tensor([[[0.1, 0.0, 0.05]]])
+    valid = torch.tensor([True])
+    weights = LossWeights(keypoint=2.0, chamfer=0.5)
+    one = training_loss([mesh], truth, torch.tensor([0]), points, valid, weights)
+    assert one.vertex == pytest.approx(0.15)
+    assert one.keypoint == pytest.approx(0.1)
+    assert one.chamfer == pytest.approx(0.05, abs=1e-6)
+    assert float(one.total) == pytest.approx(0.15 + 2.0 * 0.1 + 0.5 * 0.05, abs=1e-6)
+    two = training_loss([mesh, mesh], truth, torch.tensor([0]), points, valid, weights)
+    assert float(two.total) == pytest.approx(2 * float(one.total))
+
+
+def test_depth_points_sit_on_occupied_pixels_at_their_decoded_heights():
+    image = torch.zeros(2, 1, 32, 32)
+    image[0, 0, 3, 4] = RASTER.floor
+    image[0, 0, 10, 20] = RASTER.encode(0.05)
+    points, valid = DepthPoints(RASTER, 64)(image, torch.Generator().manual_seed(0))
+    assert points.shape == (2, 64, 3) and valid.tolist() == [True, False]
+    centres = RASTER.pixel_centres()
+    expected = {
+        (round(centres[3, 4, 0], 6), round(centres[3, 4, 1], 6), 0.0),
+        (round(centres[10, 20, 0], 6), round(centres[10, 20, 1], 6), 0.05),
+    }
+    drawn = {tuple(round(float(v), 6) for v in p) for p in points[0]}
+    assert drawn == expected
+
+
+def test_learning_rate_schedules():
+    config = TrainConfig(data=".", out=".", epochs=11, learning_rate=1e-3)
+    assert learning_rate_at(config, 7) == 1e-3
+    cosine = replace(config, lr_schedule="cosine")
+    assert learning_rate_at(cosine, 0) == pytest.approx(1e-3)
+    assert learning_rate_at(cosine, 10) == pytest.approx(1e-5)
+    assert learning_rate_at(cosine, 5) == pytest.approx(0.505e-3)
+
+
+def test_train_config_validation_names_the_broken_constraint():
+    with pytest.raises(ValueError, match="epochs"):
+        TrainConfig(data=".", out=".", epochs=0)
+    with pytest.raises(ValueError, match="lr_schedule"):
+        TrainConfig(data=".", out=".", lr_schedule="step")
+    with pytest.raises(ValueError, match="loss weights"):
+        LossWeights(keypoint=-1.0)
+
+
+def test_command_line_defaults_are_the_config_defaults():
+    parser = argparse.ArgumentParser()
+    gat_cli.add_train_arguments(parser)
+    args = parser.parse_args(["--data", "d", "--out", "o"])
+    config, model = TrainConfig(data="d", out="o"), MeshGATConfig()
+    assert (args.epochs, args.batch_size, args.lr, args.lr_schedule) == (
+        config.epochs,
+        config.batch_size,
+        config.learning_rate,
+        config.lr_schedule,
+    )
+    assert (args.lambda_key, args.lambda_cham, args.seed, args.threads) == (
+        config.weights.keypoint,
+        config.weights.chamfer,
+        config.seed,
+        config.threads,
+    )
+    assert (args.encoder_width, args.hidden, args.heads, args.layers, args.iterations) == (
+        model.encoder_width,
+        model.hidden,
+        model.heads,
+        model.layers,
+        model.iterations,
+    )
+    evaluation = argparse.ArgumentParser()
+    gat_cli.add_eval_arguments(evaluation)
+    eval_args = evaluation.parse_args(["--data", "d", "--checkpoint", "c"])
+    eval_config = EvalConfig(data="d", checkpoint="c", out="o")
+    assert tuple(eval_args.levels) == eval_config.levels
+    assert eval_args.refine_steps == eval_config.refine.steps
+    assert (eval_args.seed, eval_args.threads) == (eval_config.seed, eval_config.threads)
+
+
+def test_training_writes_checkpoints_and_a_card_and_resumes(dataset, rectangle, tmp_path):
+    out = tmp_path / "run"
+    config = TrainConfig(
+        data=dataset,
+        out=out,
+        epochs=1,
+        batch_size=4,
+        learning_rate=1e-3,
+        threads=1,
+        model=TINY,
+        progress=False,
+        chamfer_points=64,
+    )
+    state = train(config, rectangle, command="rtff train-gat (test)")
+    assert state["epoch"] == 1 and state["best_epoch"] == 1
+    for name in ("best.safetensors", "last.safetensors", "last.optimizer.safetensors"):
+        assert (out / name).is_file()
+    model, card = load_checkpoint(out / "best.safetensors", rectangle)
+    assert model.config.image_size == 32 and card["raster"]["resolution"] == 32
+    assert np.isfinite(card["val"]["mve_m"])
+    resumed = train(replace(config, epochs=2, resume=True), rectangle, command="resumed")
+    assert resumed["epoch"] == 2 and resumed["commands"] == ["rtff train-gat (test)", "resumed"]
+    history = json.loads((out / "history.json").read_text())
+    assert [r["epoch"] for r in history] == [1, 2]
+    with safe_open(str(out / "last.optimizer.safetensors"), framework="pt") as handle:
+        steps = handle.get_tensor("pose.weight/step")
+    assert int(steps) == 2 * (16 // 4)  # both epochs' Adam steps: the moments were restored
+    text = (out / "model_card.md").read_text()
+    assert "epochs run: 2 of 2" in text and "`resumed` (from epoch 2)" in text
+
+    evaluation = EvalConfig(
+        data=dataset,
+        checkpoint=out / "best.safetensors",
+        out=tmp_path / "eval",
+        levels=(0.0, 0.3),
+        threads=1,
+        refine=RefineConfig(steps=5),
+    )
+    card_path = out / "model_card.md"
+    results = run_evaluation(evaluation, card_path, rectangle)
+    run_evaluation(evaluation, card_path, rectangle)
+    assert [r.occlusion for r in results] == [0.0, 0.3] and results[0].samples == 2
+    assert all(r.chamfer_after < r.chamfer_before for r in results)
+    assert all(r.mve > 0 and r.mke > 0 for r in results)
+    for name in ("eval_perception.json", "eval_perception.md", "eval_perception.png"):
+        assert (tmp_path / "eval" / name).is_file()
+    assert card_path.read_text().count("## Evaluation (test split)") == 1
+
+
+def test_resume_without_a_checkpoint_and_a_dataset_of_another_template_are_refused(
+    dataset, template, rectangle, tmp_path
+):
+    from perception.gat import CheckpointError
+
+    config = TrainConfig(data=dataset, out=tmp_path, model=TINY, progress=False, resume=True)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        train(config, rectangle)
+    with pytest.raises(ValueError, match="made for template"):
+        train(replace(config, resume=False), template)
+
+
+def test_the_rtff_parser_has_both_commands():
+    from app.cli import build_parser
+
+    parser = build_parser()
+    train_args = parser.parse_args(["train-gat", "--data", "d", "--out", "o", "--resume"])
+    assert train_args.handler.__name__ == "_cmd_train_gat" and train_args.resume
+    eval_args = parser.parse_args(["eval-perception", "--data", "d", "--checkpoint", "c"])
+    assert eval_args.handler.__name__ == "_cmd_eval_perception"
