@@ -1,13 +1,13 @@
 """``rtff train-gat``: train :class:`~perception.gat.MeshGAT` on a synthetic depth–mesh dataset.
 
-The loss is that of section IV-A of the method (eq. 4 to 6), applied to the mesh of every
-prediction round of the model and summed:
+The loss is that of section IV-A of the method (eq. 4 to 6) on the predicted mesh,
 
-    ``L = L_Vtx + λ_k L_Key + λ_c L_Cham``
+    ``L = L_Vtx + λ_k L_Key + λ_c L_Cham``,
 
-with ``L_Vtx`` the mean ℓ1 norm of the vertex errors, ``L_Key`` the same over the template's
-keypoints and ``L_Cham`` the one-sided Chamfer distance from ``Q^SIM`` (points of the augmented
-height image, so occluded pixels give none) to the predicted vertices. Training uses the
+plus ``L_Vtx + λ_k L_Key`` of the model's earlier stages (its rigid stage and intermediate
+rounds), with ``L_Vtx`` the mean ℓ1 norm of the vertex errors, ``L_Key`` the same over the
+template's keypoints and ``L_Cham`` the one-sided Chamfer distance from ``Q^SIM`` (points of the
+augmented height image, so occluded pixels give none) to the predicted vertices. Training uses the
 augmentations of :func:`perception.datasets.training_augmentation`; validation runs every epoch
 on the validation split under a fixed draw of occlusions (0–40 %) and depth noise, and picks
 the best checkpoint by its mean vertex error. The test split is never read here.
@@ -204,15 +204,27 @@ def training_loss(
     valid: torch.Tensor,
     weights: LossWeights,
 ) -> LossTerms:
-    """``Σ_rounds (L_Vtx + λ_k L_Key + λ_c L_Cham)`` and the last round's terms."""
+    """The training loss of a batch: the method's loss of the prediction, deep supervision before.
+
+    ``L_Vtx + λ_k L_Key + λ_c L_Cham`` of the last stage plus ``L_Vtx + λ_k L_Key`` of each
+    earlier one (the rigid stage and the intermediate rounds).
+
+    Returns:
+        The total and the prediction's (last stage's) three terms.
+    """
     total = truth.new_zeros(())
-    for mesh in rounds:
-        terms = (
-            vertex_loss(mesh, truth),
-            keypoint_loss(mesh, truth, keypoints),
-            chamfer_loss(points, valid, mesh),
+    for mesh in rounds[:-1]:
+        total = (
+            total
+            + vertex_loss(mesh, truth)
+            + weights.keypoint * keypoint_loss(mesh, truth, keypoints)
         )
-        total = total + terms[0] + weights.keypoint * terms[1] + weights.chamfer * terms[2]
+    terms = (
+        vertex_loss(rounds[-1], truth),
+        keypoint_loss(rounds[-1], truth, keypoints),
+        chamfer_loss(points, valid, rounds[-1]),
+    )
+    total = total + terms[0] + weights.keypoint * terms[1] + weights.chamfer * terms[2]
     return LossTerms(total, *(float(term.detach()) for term in terms))
 
 

@@ -94,7 +94,7 @@ def test_chamfer_loss_is_the_mean_distance_to_the_nearest_vertex_of_valid_images
     assert float(vertices.grad[1].abs().sum()) == 0.0
 
 
-def test_training_loss_weights_the_terms_and_sums_the_rounds():
+def test_training_loss_weights_the_terms_and_supervises_the_earlier_stages():
     truth = torch.zeros(1, 2, 3)
     mesh = torch.tensor([[[0.1, 0.0, 0.0], [0.0, 0.0, 0.2]]])
     points = torch.tensor([[[0.1, 0.0, 0.05]]])
@@ -106,7 +106,8 @@ def test_training_loss_weights_the_terms_and_sums_the_rounds():
     assert one.chamfer == pytest.approx(0.05, abs=1e-6)
     assert float(one.total) == pytest.approx(0.15 + 2.0 * 0.1 + 0.5 * 0.05, abs=1e-6)
     two = training_loss([mesh, mesh], truth, torch.tensor([0]), points, valid, weights)
-    assert float(two.total) == pytest.approx(2 * float(one.total))
+    earlier = 0.15 + 2.0 * 0.1  # no Chamfer term for the earlier stage
+    assert float(two.total) == pytest.approx(earlier + float(one.total), abs=1e-6)
 
 
 def test_depth_points_sit_on_occupied_pixels_at_their_decoded_heights():
