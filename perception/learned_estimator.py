@@ -1,0 +1,210 @@
+"""The learned fabric-state estimator: segmentation → ``Q^SEG`` → ``D^SEG`` → MeshGAT → refinement.
+
+:class:`LearnedEstimator` implements :class:`~perception.estimator.FabricStateEstimator` on what
+a robot observes (section III-C.1 of the method):
+
+1. a :class:`~perception.segmentation.Segmenter` masks the fabric in the RGB-D frame (removing
+   the pads at the arms' poses);
+2. :func:`~perception.pointcloud.segmented_cloud` back-projects, denoises, down-samples and
+   centralises the fabric's points into ``Q^SEG``;
+3. :func:`~perception.rasterize.rasterize_points` renders the height image ``D^SEG`` with the
+   geometry the model was trained on;
+4. :class:`~perception.gat.MeshGAT` predicts ``M̂^GAT`` in the local frame;
+5. :class:`~perception.refine.MeshRefiner` adds the residual ``δM̂`` against ``Q^SEG``;
+6. the mesh goes back to Σw, and the errors, flatness and pose against the target follow
+   (:meth:`~perception.estimator.FabricEstimate.from_vertices`), with the fraction of vertices
+   under the pads as the occlusion fraction (as for the oracle).
+
+A frame whose mask leaves too few points yields None (the caller keeps the last estimate).
+:func:`load_learned_estimator` builds one from a checkpoint and raises
+:class:`~perception.gat.CheckpointError` for a missing, corrupt or mismatched one.
+"""
+
+from __future__ import annotations
+
+import time as clock
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hardware.interfaces import DualArmState, RgbdFrame
+from perception.estimator import FabricEstimate, occlusion_fraction
+from perception.gat import CheckpointError, MeshGAT, load_checkpoint
+from perception.metrics import DEFAULT_FLATNESS_TOLERANCE_M
+from perception.pointcloud import CloudConfig, EmptyCloudError, segmented_cloud
+from perception.rasterize import RasterConfig, rasterize_points
+from perception.refine import MeshRefiner, RefineConfig
+from perception.segmentation import GeometricSegmenter, Segmenter
+from perception.template import TemplateMesh
+
+STAGES = ("segmentation", "point_cloud", "rasterisation", "gat", "refinement")
+
+
+@dataclass(frozen=True)
+class LearnedEstimatorConfig:
+    """Settings of :class:`LearnedEstimator` besides the model.
+
+    Attributes:
+        cloud: how the masked frame becomes ``Q^SEG`` (as for the training data).
+        refine: the refinement (``steps=0`` skips it).
+        pad_radius_m: vertices within this xy distance of a pad count as occluded.
+        flatness_tolerance_m: height tolerance of the flatness ``Φ``.
+        threads: torch CPU threads of the model (None: leave torch's setting).
+    """
+
+    cloud: CloudConfig = field(default_factory=CloudConfig)
+    refine: RefineConfig = field(default_factory=RefineConfig)
+    pad_radius_m: float = 0.04
+    flatness_tolerance_m: float = DEFAULT_FLATNESS_TOLERANCE_M
+    threads: int | None = None
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.pad_radius_m) and self.pad_radius_m >= 0.0):
+            raise ValueError(f"pad_radius_m must be finite and >= 0, got {self.pad_radius_m}")
+        if not self.flatness_tolerance_m > 0.0:
+            raise ValueError(f"flatness_tolerance_m must be > 0, got {self.flatness_tolerance_m}")
+        if self.threads is not None and self.threads < 1:
+            raise ValueError(f"threads must be >= 1 or None, got {self.threads}")
+
+
+@dataclass(frozen=True)
+class StageTimes:
+    """Seconds spent in each stage of one estimate (:data:`STAGES`)."""
+
+    segmentation: float = 0.0
+    point_cloud: float = 0.0
+    rasterisation: float = 0.0
+    gat: float = 0.0
+    refinement: float = 0.0
+
+    @property
+    def total(self) -> float:
+        """Seconds of the whole pipeline."""
+        return sum(getattr(self, name) for name in STAGES)
+
+
+class LearnedEstimator:
+    """The learned estimator; implements :class:`~perception.estimator.FabricStateEstimator`.
+
+    Args:
+        model: the trained mesh predictor (its template is that of ``template``).
+        template: the panel template (edges and rest lengths for the refinement).
+        target: (N, 3) target mesh ``V*`` in Σw.
+        raster: the image geometry the model was trained on.
+        segmenter: the fabric segmenter (default: :class:`GeometricSegmenter`).
+        config: the other settings.
+    """
+
+    def __init__(
+        self,
+        model: MeshGAT,
+        template: TemplateMesh,
+        target: np.ndarray,
+        raster: RasterConfig,
+        segmenter: Segmenter | None = None,
+        config: LearnedEstimatorConfig | None = None,
+    ) -> None:
+        self.config = config or LearnedEstimatorConfig()
+        self.target = np.asarray(target, dtype=float)
+        if self.target.shape != (template.n_vertices, 3):
+            raise ValueError(
+                f"target must be ({template.n_vertices}, 3) for this template, "
+                f"got {self.target.shape}"
+            )
+        if model.n_vertices != template.n_vertices:
+            raise ValueError(
+                f"model has {model.n_vertices} vertices, the template {template.n_vertices}"
+            )
+        if (raster.resolution, raster.extent_m) != (
+            model.config.image_size,
+            model.config.extent_m,
+        ):
+            raise ValueError(
+                f"raster {raster.resolution} px over {raster.extent_m} m does not match the "
+                f"model's {model.config.image_size} px over {model.config.extent_m} m"
+            )
+        self.model = model.eval()
+        self.raster = raster
+        self.segmenter = segmenter or GeometricSegmenter()
+        self.refiner = MeshRefiner(template, self.config.refine)
+        self.last_times = StageTimes()
+
+    def reset(self) -> None:
+        """Nothing carries over between frames; kept for the interface."""
+        self.last_times = StageTimes()
+
+    def estimate(self, frame: RgbdFrame, arms: DualArmState, time: float) -> FabricEstimate | None:
+        """The estimate of ``frame``, or None when the mask leaves too few fabric points.
+
+        Args:
+            frame: the latest RGB-D frame.
+            arms: both arms' states (their pads are removed from the mask).
+            time: current time, s; the estimate describes the frame's capture time.
+        """
+        if self.config.threads is not None:
+            torch.set_num_threads(self.config.threads)
+        marks = [clock.perf_counter()]
+        mask = self.segmenter.segment(frame, [arms.left, arms.right])
+        marks.append(clock.perf_counter())
+        try:
+            cloud = segmented_cloud(frame, mask, self.config.cloud)
+        except EmptyCloudError:
+            return None
+        marks.append(clock.perf_counter())
+        image = rasterize_points(cloud.points, self.raster)
+        marks.append(clock.perf_counter())
+        predicted = self.model.predict(image)
+        marks.append(clock.perf_counter())
+        if self.config.refine.steps > 0:
+            predicted = self.refiner.refine(predicted, cloud.points).vertices
+        marks.append(clock.perf_counter())
+        self.last_times = StageTimes(*np.diff(marks))
+        vertices = cloud.centralisation.to_world(predicted)
+        return FabricEstimate.from_vertices(
+            vertices,
+            self.target,
+            float(frame.timestamp),
+            occlusion_fraction(vertices, arms, self.config.pad_radius_m),
+            self.config.flatness_tolerance_m,
+        )
+
+
+def checkpoint_raster(card: dict, model: MeshGAT) -> RasterConfig:
+    """The image geometry of a checkpoint: its card's ``raster``, else the model's size."""
+    stored = card.get("raster")
+    if stored is None:
+        return RasterConfig(resolution=model.config.image_size, extent_m=model.config.extent_m)
+    try:
+        return RasterConfig(**stored)
+    except (TypeError, ValueError) as error:
+        raise CheckpointError(f"the checkpoint's raster config is invalid: {error}") from error
+
+
+def load_learned_estimator(
+    checkpoint_path: str | Path,
+    template: TemplateMesh,
+    target: np.ndarray,
+    segmenter: Segmenter | None = None,
+    config: LearnedEstimatorConfig | None = None,
+    device: str | torch.device = "cpu",
+) -> LearnedEstimator:
+    """A :class:`LearnedEstimator` from a MeshGAT checkpoint.
+
+    Args:
+        checkpoint_path: a ``.safetensors`` file written by ``rtff train-gat``.
+        template: the panel template the checkpoint was trained for.
+        target: (N, 3) target mesh ``V*`` in Σw.
+        segmenter: the fabric segmenter (default: :class:`GeometricSegmenter`).
+        config: the other settings.
+        device: where the model runs.
+
+    Raises:
+        perception.gat.CheckpointError: the checkpoint is missing, corrupt, not a MeshGAT
+            checkpoint, or made for another template.
+    """
+    model, card = load_checkpoint(checkpoint_path, template, device)
+    return LearnedEstimator(
+        model, template, target, checkpoint_raster(card, model), segmenter, config
+    )

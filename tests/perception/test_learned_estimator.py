@@ -1,0 +1,110 @@
+"""Tests of the learned estimator (segmentation -> cloud -> D^SEG -> MeshGAT -> refinement)."""
+
+from dataclasses import asdict, replace
+
+import numpy as np
+import pytest
+from perception_fixtures import Pad, render
+
+from hardware.interfaces import ArmState, DualArmState
+from perception.estimator import FabricEstimate, FabricStateEstimator
+from perception.gat import CheckpointError, MeshGAT, MeshGATConfig, save_checkpoint
+from perception.learned_estimator import (
+    STAGES,
+    LearnedEstimator,
+    LearnedEstimatorConfig,
+    load_learned_estimator,
+)
+from perception.metrics import place_mesh
+from perception.rasterize import RasterConfig
+from perception.refine import RefineConfig
+
+RASTER = RasterConfig(resolution=32, extent_m=0.8)
+TINY = MeshGATConfig(
+    image_size=32,
+    encoder_width=4,
+    global_features=8,
+    local_features=8,
+    hidden=4,
+    heads=2,
+    layers=1,
+    iterations=1,
+)
+CENTRE = np.array([0.05, -0.03])
+PAD = Pad(0.12, 0.05)
+ARMS = DualArmState(ArmState([PAD.x, PAD.y, PAD.top]), ArmState([5.0, 0.0, 0.3]))
+
+
+@pytest.fixture(scope="module")
+def frame(rectangle):
+    frame, _ = render(rectangle.outline + CENTRE, pads=[PAD])
+    return replace(frame, timestamp=1.25)
+
+
+@pytest.fixture(scope="module")
+def checkpoint(rectangle, tmp_path_factory):
+    path = tmp_path_factory.mktemp("ckpt") / "gat.safetensors"
+    return save_checkpoint(path, MeshGAT(rectangle, TINY), {"raster": asdict(RASTER)})
+
+
+def test_the_estimator_implements_the_interface_and_estimates_in_the_world_frame(
+    rectangle, frame, checkpoint
+):
+    target = place_mesh(rectangle.vertices, 0.0, 0.0, 0.0)
+    estimator = load_learned_estimator(checkpoint, rectangle, target)
+    assert isinstance(estimator, FabricStateEstimator)
+    estimate = estimator.estimate(frame, ARMS, time=2.0)
+    assert isinstance(estimate, FabricEstimate) and estimate.is_finite()
+    assert estimate.vertices.shape == (rectangle.n_vertices, 3)
+    assert estimate.timestamp == 1.25
+    # an untrained model predicts the flat template about the cloud's centroid: the fabric's
+    # centre, shifted a little away from the pad that hides part of it
+    centroid = estimate.vertices[:, :2].mean(axis=0)
+    assert np.linalg.norm(centroid - CENTRE) < 0.03
+    np.testing.assert_allclose(estimate.mean_error, (estimate.vertices - target).mean(axis=0))
+    assert 0.0 < estimate.occlusion_fraction < 0.5
+    times = estimator.last_times
+    assert all(getattr(times, stage) > 0.0 for stage in STAGES)
+    assert times.total == pytest.approx(sum(getattr(times, s) for s in STAGES))
+
+
+def test_refinement_pulls_the_mesh_towards_the_observed_points(rectangle, frame, checkpoint):
+    target = rectangle.vertices
+    plain = load_learned_estimator(
+        checkpoint, rectangle, target, config=LearnedEstimatorConfig(refine=RefineConfig(steps=0))
+    )
+    refined = load_learned_estimator(
+        checkpoint, rectangle, target, config=LearnedEstimatorConfig(refine=RefineConfig(steps=20))
+    )
+    a, b = plain.estimate(frame, ARMS, 0.0), refined.estimate(frame, ARMS, 0.0)
+    assert plain.last_times.refinement < refined.last_times.refinement
+    assert not np.allclose(a.vertices, b.vertices)
+
+
+def test_a_frame_without_fabric_yields_no_estimate(rectangle, checkpoint):
+    empty, _ = render(np.array([[5.0, 5.0], [5.1, 5.0], [5.1, 5.1]]))
+    estimator = load_learned_estimator(checkpoint, rectangle, rectangle.vertices)
+    assert estimator.estimate(empty, ARMS, 0.0) is None
+
+
+def test_missing_corrupt_and_mismatched_checkpoints_raise_clear_errors(
+    rectangle, template, checkpoint, tmp_path
+):
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_learned_estimator(tmp_path / "missing.safetensors", rectangle, rectangle.vertices)
+    corrupt = tmp_path / "corrupt.safetensors"
+    corrupt.write_bytes(b"garbage")
+    with pytest.raises(CheckpointError, match="corrupt"):
+        load_learned_estimator(corrupt, rectangle, rectangle.vertices)
+    with pytest.raises(CheckpointError, match="trained for template"):
+        load_learned_estimator(checkpoint, template, template.vertices)
+
+
+def test_inconsistent_parts_are_refused(rectangle):
+    model = MeshGAT(rectangle, TINY)
+    with pytest.raises(ValueError, match="target"):
+        LearnedEstimator(model, rectangle, np.zeros((3, 3)), RASTER)
+    with pytest.raises(ValueError, match="does not match"):
+        LearnedEstimator(model, rectangle, rectangle.vertices, RasterConfig(resolution=64))
+    with pytest.raises(ValueError, match="pad_radius_m"):
+        LearnedEstimatorConfig(pad_radius_m=-1.0)
