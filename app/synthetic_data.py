@@ -32,6 +32,7 @@ format is documented in :mod:`perception.datasets`.
 from __future__ import annotations
 
 import dataclasses
+import gc
 import multiprocessing
 import time
 from collections.abc import Iterator, Sequence
@@ -320,6 +321,11 @@ def make_sample(index: int, config: GenerateDataConfig, template: TemplateMesh) 
             return _attempt(index, seed, config, template)
         except _RejectedError as error:
             errors.append(f"seed {seed}: {error}")
+        finally:
+            # A SimWorld holds reference cycles (world <-> ground truth, camera scene) whose
+            # frame buffers would otherwise pile up, tens of MB a sample, until a full
+            # collection happens to run.
+            gc.collect()
     raise RuntimeError(f"sample {index} failed {MAX_ATTEMPTS} times: " + "; ".join(errors))
 
 
