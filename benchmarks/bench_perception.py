@@ -1,0 +1,106 @@
+"""The learned estimator's per-frame time, split by stage, on simulated RGB-D frames.
+
+Frames come from :class:`~hardware.sim.world.SimWorld` (default camera, 562-vertex panel, random
+wrinkled states with both pads hovering over the fabric). The model is the shipped checkpoint
+``models/gat_default.safetensors`` when present, else an untrained MeshGAT of the default
+configuration (same architecture, same cost). Stages: segmentation, point cloud, rasterisation,
+GAT and refinement (the target is < 50 ms per frame on 2 CPU cores), wall time, and the CPU time
+of the whole call (less sensitive to other jobs on a shared machine). Also the model alone at
+batch 1 and one training step at batch 16.
+"""
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from benchmarks.timing import median_ms
+from control.impedance import ImpedanceController
+from hardware.sim.world import SimWorld, SimWorldConfig
+from perception.gat import MeshGAT, MeshGATConfig
+from perception.learned_estimator import (
+    STAGES,
+    LearnedEstimator,
+    checkpoint_raster,
+    load_learned_estimator,
+)
+from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig, PadFootprint
+from perception.template import default_template
+
+CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "gat_default.safetensors"
+FRAMES = 6
+REPEATS = 5
+
+
+def _frames(template, count: int):
+    config = SimWorldConfig()
+    world = SimWorld(config, template, (ImpedanceController(), ImpedanceController()))
+    world.arms.connect()
+    world.camera.connect()
+    frames = []
+    for seed in range(count):
+        vertices = world.reset(seed=seed, neckline_deg=90.0 * seed)
+        centre = vertices[:, :2].mean(axis=0)
+        pads = np.array([[centre[0] - 0.08, centre[1], 0.03], [centre[0] + 0.08, centre[1], 0.03]])
+        world.reset(vertices, pad_positions=pads)
+        frames.append((world.camera.read(), world.arms.read()))
+    return frames, config.physics.pad_radius_m
+
+
+def main() -> None:
+    torch.set_num_threads(2)
+    template = default_template()
+    frames, pad_radius = _frames(template, FRAMES)
+    segmenter = GeometricSegmenter(
+        dataclasses.replace(GeometricSegmenterConfig(), pad=PadFootprint(pad_radius))
+    )
+    if CHECKPOINT.is_file():
+        estimator = load_learned_estimator(
+            CHECKPOINT, template, template.vertices, segmenter=segmenter
+        )
+        print(f"model: {CHECKPOINT.name}")
+    else:
+        model = MeshGAT(template, MeshGATConfig())
+        raster = checkpoint_raster({}, model)
+        estimator = LearnedEstimator(model, template, template.vertices, raster, segmenter)
+        print("model: untrained MeshGAT, default config (no shipped checkpoint found)")
+    print(f"{FRAMES} simulated frames x {REPEATS} repeats, torch threads 2; median per frame")
+    per_stage = {stage: [] for stage in STAGES}
+    totals, cpu = [], []
+    for _ in range(REPEATS):
+        for frame, arms in frames:
+            start, start_cpu = time.perf_counter(), time.process_time()
+            estimate = estimator.estimate(frame, arms, 0.0)
+            totals.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
+            if estimate is None:
+                raise RuntimeError("a benchmark frame gave no estimate")
+            for stage in STAGES:
+                per_stage[stage].append(getattr(estimator.last_times, stage))
+    for stage in STAGES:
+        print(f"  {stage:<36} {1e3 * np.median(per_stage[stage]):9.2f} ms")
+    print(f"  {'whole estimate() call':<36} {1e3 * np.median(totals):9.2f} ms")
+    print(f"  {'  its CPU time (all threads)':<36} {1e3 * np.median(cpu):9.2f} ms")
+
+    model = estimator.model
+    size = model.config.image_size
+    image = torch.rand(1, 1, size, size)
+    with torch.no_grad():
+        print(f"  {'MeshGAT forward, batch 1':<36} {median_ms(lambda: model(image), 11):9.2f} ms")
+    model.train()
+    batch = torch.rand(16, 1, size, size)
+    optimizer = torch.optim.Adam(model.parameters(), lr=0.0)
+
+    def step():
+        optimizer.zero_grad()
+        model.forward_rounds(batch)[-1].abs().mean().backward()
+        optimizer.step()
+
+    print(f"  {'training step, batch 16':<36} {median_ms(step, 3, 1):9.2f} ms")
+    model.eval()
+
+
+if __name__ == "__main__":
+    main()
