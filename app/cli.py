@@ -121,6 +121,12 @@ def _cmd_eval_perception(args: argparse.Namespace) -> int:
     return run_eval(args)
 
 
+def _cmd_expert_trials(args: argparse.Namespace) -> int:
+    from app.expert_trials import run
+
+    return run(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``rtff`` command."""
     parser = argparse.ArgumentParser(
@@ -228,6 +234,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_eval_arguments(eval_perception)
     eval_perception.set_defaults(handler=_cmd_eval_perception)
+
+    from app.expert_trials import add_arguments as add_expert_trials_arguments
+
+    expert_trials = commands.add_parser(
+        "expert-trials",
+        help="the scripted expert alone on the 20-episode protocol (issue 5's acceptance)",
+        description="4 neckline orientations x 5 wrinkle seeds with 20 pre-sampled targets: "
+        "oracle estimate -> scripted expert -> dual-arm controller -> simulator at 20 Hz; prints "
+        "when each episode first reaches the handoff condition (Φ >= 0.95, ‖ē‖ <= 0.05 m).",
+    )
+    add_expert_trials_arguments(expert_trials)
+    expert_trials.set_defaults(handler=_cmd_expert_trials)
     return parser
 
 

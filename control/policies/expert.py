@@ -14,17 +14,19 @@ Each time a primitive finishes it chooses the next from the state:
    rigid motion towards the target, in bounded steps;
 3. **wait lifted** when flat and aligned: the tree's handoff takes over.
 
-A wrinkle that survives ``max_attempts`` pulls (recognised by its location on the template, which
-does not move with the panel) is tried across a turned direction, then set aside until a
-different primitive has run, so the expert never loops on one wrinkle.
+A wrinkle that survives a pull (recognised by its location on the template, which does not move
+with the panel) is tried again with a different grasp pair, at most ``max_attempts`` times, then
+set aside until a different primitive has run, so the expert never loops on one wrinkle.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from control.grasp_span import grasped_vertex
 from control.policies.base import CoarseObservation
 from control.policies.pad_script import (
     PadMotionConfig,
@@ -54,18 +56,33 @@ class ExpertConfig:
         flat_enough: flatness ``Φ`` above which the expert stops flattening (keep it above the
             tree's handoff threshold so the handoff sees a margin).
         min_wrinkle_height: raised regions lower than this are left alone, m.
-        grasp_margin: how far beyond a wrinkle's edge the pads grasp, m.
+        grasp_margin: a flattening grasp keeps this distance from every raised vertex, m (the
+            pad's radius and a little more, so the pad lands on flat fabric).
         edge_margin: grasp points stay this far inside the panel boundary, m.
+        crossing_tolerance: a pull's grasp pair must pass this close to a raised vertex of the
+            wrinkle, m.
+        separation_cost: score a grasp pair loses per metre of separation (m of excess per m).
+        excess_per_height: a pull across a wrinkle must win back at least this many metres of
+            fabric per metre of the wrinkle's height (else the pair misses what holds it up).
+        retry_distance: a pair with both grasps this close to a tried pair's counts as the
+            same grasp, m.
         pull_overshoot: pull this much beyond the missing length, m.
         max_pull: longest pull of one flattening, m.
         min_pull: shortest pull worth making, m.
+        align_flatness: once ``Φ`` reaches this, a pose error beyond ``coarse_translation`` or
+            ``coarse_angle`` is corrected before the last wrinkles (the handoff needs both).
+        coarse_translation: see ``align_flatness``, m.
+        coarse_angle: see ``align_flatness``, rad.
         align_tolerance: ``‖ē‖`` below which the expert stops aligning, m.
         angle_tolerance: ``|θ|`` below which the expert stops aligning, rad.
         max_translation_step: longest rigid translation per alignment step, m.
         max_rotation_step: largest rigid rotation per alignment step, rad.
         min_grasp_separation: two grasp points are at least this far apart, m.
         max_grasp_separation: and at most this far (arm reach), m.
-        max_attempts: pulls at one wrinkle before it is tried another way.
+        max_attempts: pulls at one wrinkle (each with a different grasp pair) before it is set
+            aside until another primitive has run.
+        workspace: (x_min, x_max, y_min, y_max) where the pads may go, m (the safety filter's
+            workspace: table and camera view less its margin).
         control_period: tick length used until two observations give one, s.
     """
 
@@ -73,18 +90,26 @@ class ExpertConfig:
     height_tolerance: float = 0.005
     flat_enough: float = 0.98
     min_wrinkle_height: float = 0.006
-    grasp_margin: float = 0.03
-    edge_margin: float = 0.04
+    grasp_margin: float = 0.025
+    edge_margin: float = 0.015
+    crossing_tolerance: float = 0.01
+    separation_cost: float = 0.05
+    excess_per_height: float = 0.3
+    retry_distance: float = 0.03
     pull_overshoot: float = 0.005
     max_pull: float = 0.12
     min_pull: float = 0.005
+    align_flatness: float = 0.95
+    coarse_translation: float = 0.03
+    coarse_angle: float = np.radians(10.0)
     align_tolerance: float = 0.008
     angle_tolerance: float = np.radians(1.0)
     max_translation_step: float = 0.15
     max_rotation_step: float = np.radians(45.0)
     min_grasp_separation: float = 0.12
     max_grasp_separation: float = 0.45
-    max_attempts: int = 3
+    max_attempts: int = 4
+    workspace: tuple[float, float, float, float] = (-0.47, 0.47, -0.37, 0.37)
     control_period: float = 0.05
 
     def __post_init__(self) -> None:
@@ -92,25 +117,54 @@ class ExpertConfig:
             "height_tolerance", "min_wrinkle_height", "grasp_margin", "edge_margin", "max_pull",
             "min_pull", "align_tolerance", "angle_tolerance", "max_translation_step",
             "max_rotation_step", "min_grasp_separation", "max_grasp_separation", "control_period",
+            "crossing_tolerance", "retry_distance", "coarse_translation", "coarse_angle",
         )  # fmt: skip
         for name in positive:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {value}")
-        if not 0.0 < self.flat_enough <= 1.0:
-            raise ValueError(f"flat_enough must lie in (0, 1], got {self.flat_enough}")
+        for name in ("flat_enough", "align_flatness"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in (0, 1], got {getattr(self, name)}")
+        if not (np.isfinite(self.excess_per_height) and self.excess_per_height >= 0):
+            raise ValueError(
+                f"excess_per_height must be finite and >= 0, got {self.excess_per_height}"
+            )
         if self.min_pull >= self.max_pull:
             raise ValueError(f"min_pull ({self.min_pull}) must be below max_pull ({self.max_pull})")
         if self.min_grasp_separation >= self.max_grasp_separation:
             raise ValueError("min_grasp_separation must be below max_grasp_separation")
         if self.max_attempts < 1:
             raise ValueError(f"max_attempts must be >= 1, got {self.max_attempts}")
+        if not (np.isfinite(self.separation_cost) and self.separation_cost >= 0):
+            raise ValueError(f"separation_cost must be finite and >= 0, got {self.separation_cost}")
+        x_min, x_max, y_min, y_max = self.workspace
+        if not (x_max - x_min > self.max_pull and y_max - y_min > self.max_pull):
+            raise ValueError(
+                f"workspace {self.workspace} must be wider than max_pull on both axes "
+                "(x_min < x_max, y_min < y_max)"
+            )
+
+    @property
+    def workspace_lower(self) -> np.ndarray:
+        """(2,) lower-left corner of the pads' workspace, m."""
+        return np.array([self.workspace[0], self.workspace[2]])
+
+    @property
+    def workspace_upper(self) -> np.ndarray:
+        """(2,) upper-right corner of the pads' workspace, m."""
+        return np.array([self.workspace[1], self.workspace[3]])
 
 
 @dataclass
 class _WrinkleRecord:
     rest_centre: np.ndarray
     attempts: int = 0
+    tried: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+
+
+def _nearest(vertices: np.ndarray, point: np.ndarray) -> int:
+    return int(np.argmin(np.linalg.norm(np.asarray(vertices)[:, :2] - point, axis=1)))
 
 
 class ScriptedExpert:
@@ -167,23 +221,36 @@ class ScriptedExpert:
             for w in find_wrinkles(self.geometry, vertices, cfg.height_tolerance)
             if w.peak_height >= cfg.min_wrinkle_height
         ]
-        if wrinkles and flatness(vertices, cfg.height_tolerance) < cfg.flat_enough:
+        phi = flatness(vertices, cfg.height_tolerance)
+        pose = planar_pose_error(vertices, target)
+        far = pose.translation_norm > cfg.coarse_translation or abs(pose.theta) > cfg.coarse_angle
+        if phi >= cfg.align_flatness and far:
+            script = self._align(vertices, target, arms)
+            if script is not None:
+                return script
+        if wrinkles and phi < cfg.flat_enough:
             for wrinkle in wrinkles:
                 record = self._record(wrinkle)
-                if record.attempts >= 2 * cfg.max_attempts:
+                if record.attempts >= cfg.max_attempts:
                     continue
-                turn = 0.0 if record.attempts < cfg.max_attempts else np.radians(35.0)
-                script = plan_flatten(self.geometry, vertices, wrinkle, arms, cfg, turn)
+                script = plan_flatten(self.geometry, vertices, wrinkle, arms, cfg, record.tried)
+                if script is None:
+                    script = plan_unfold(self.geometry, vertices, wrinkle, arms, cfg, record.tried)
                 if script is not None:
                     record.attempts += 1
+                    rest = self.geometry.template.vertices[:, :2]
+                    grasped = [_nearest(vertices, point) for point in script.grasps]
+                    record.tried.append((rest[grasped[0]], rest[grasped[1]]))
                     return script
-        pose = planar_pose_error(vertices, target)
         if pose.translation_norm > cfg.align_tolerance or abs(pose.theta) > cfg.angle_tolerance:
-            script = plan_alignment(self.geometry, vertices, target, arms, cfg)
-            if script is not None:
-                self._records = []  # the panel moved: wrinkles get fresh chances
-                return script
+            return self._align(vertices, target, arms)
         return None
+
+    def _align(self, vertices: np.ndarray, target: np.ndarray, arms: DualArmState):
+        script = plan_alignment(self.geometry, vertices, target, arms, self.config)
+        if script is not None:
+            self._records = []  # the panel moved: wrinkles get fresh chances
+        return script
 
     def _record(self, wrinkle: Wrinkle) -> _WrinkleRecord:
         for record in self._records:
@@ -207,36 +274,153 @@ def flatten_grasps(
     vertices: np.ndarray,
     wrinkle: Wrinkle,
     config: ExpertConfig,
-    turn: float = 0.0,
+    avoid: Sequence[tuple[np.ndarray, np.ndarray]] = (),
 ) -> tuple[int, int] | None:
-    """Two flat vertices on opposite sides of a wrinkle's ridge, or None if a side has none.
+    """Two flat vertices across a wrinkle with the most fabric missing between them.
+
+    Every pair of grasp candidates (flat, inside the panel, clear of raised fabric by
+    ``grasp_margin`` and within reach) whose connecting segment passes over the wrinkle is scored
+    by its excess length (rest distance minus current distance: the fabric bunched up between
+    them), less ``separation_cost`` per metre of separation, so of two pairs that span the same
+    bunched fabric the closer one wins. A branched ridge network is handled one branch at a time:
+    the best pair crosses the branch whose removal gives back the most length.
 
     Args:
         geometry: rest-geometry look-ups.
         vertices: (N, 3) estimated mesh.
         wrinkle: the wrinkle to flatten.
-        config: margins.
-        turn: rotate the pull direction by this angle from the ridge normal, rad.
+        config: margins and pull limits.
+        avoid: pairs already tried, as the two grasps' (2,) template positions; a pair whose
+            ends both lie within ``retry_distance`` of a tried pair's (either order) is skipped.
+
+    Returns:
+        The two vertex indices, or None when no pair spans the wrinkle with enough excess.
     """
-    c, s = np.cos(turn), np.sin(turn)
-    normal = np.array([[c, -s], [s, c]]) @ wrinkle.normal
-    xy = np.asarray(vertices, dtype=float)[:, :2]
-    candidates = flat_vertices(geometry, vertices, config.height_tolerance, config.edge_margin)
-    across = (xy - wrinkle.centre) @ normal
-    along = (xy - wrinkle.centre) @ np.array([-normal[1], normal[0]])
-    reach = wrinkle.half_width + config.grasp_margin
-    chosen = []
-    for side in (1.0, -1.0):
-        beyond = candidates & (side * across > wrinkle.half_width)
-        if not np.any(beyond):
-            return None
-        distance = np.hypot(side * across - reach, along)
-        distance[~beyond] = np.inf
-        chosen.append(int(np.argmin(distance)))
-    a, b = chosen
-    if np.linalg.norm(xy[a] - xy[b]) > config.max_grasp_separation:
+    vertices = np.asarray(vertices, dtype=float)
+    candidates = np.flatnonzero(grasp_candidates(geometry, vertices, config))
+    first, second = np.triu_indices(len(candidates), 1)
+    return _best_pair(
+        geometry,
+        vertices,
+        candidates[first],
+        candidates[second],
+        config,
+        avoid,
+        min_excess=max(config.min_pull, config.excess_per_height * wrinkle.peak_height),
+        crossing=vertices[wrinkle.vertices, :2],
+    )
+
+
+def unfold_grasps(
+    geometry: PanelGeometry,
+    vertices: np.ndarray,
+    wrinkle: Wrinkle,
+    config: ExpertConfig,
+    avoid: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+) -> tuple[int, int] | None:
+    """An anchor on flat fabric and a grasp on the wrinkle itself, for a wrinkle at the rim.
+
+    A ridge rolled over at the panel's edge has no flat fabric beyond it, so no pair spans it.
+    The fabric folded in there is still missing between flat fabric and the roll: of the pairs
+    (flat candidate, vertex of the wrinkle within reach) the one with the most excess length
+    (less ``separation_cost`` per metre) is chosen. Pressing on the roll pins its top layer,
+    which the pull then carries back out, so only vertices a pad pressed on them would hold
+    (the top layer there, see :func:`control.grasp_span.grasped_vertex`) qualify.
+
+    Returns:
+        ``(anchor, grasp)`` vertex indices, or None when no pair has enough excess.
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    anchors = np.flatnonzero(grasp_candidates(geometry, vertices, config))
+    xy = vertices[wrinkle.vertices, :2]
+    inset = 0.5 * config.max_pull
+    reachable = np.all(
+        (xy >= config.workspace_lower + inset) & (xy <= config.workspace_upper - inset), axis=1
+    )
+    held = np.array([grasped_vertex(vertices, point, 0.02, 0.003) for point in xy])
+    rolled = wrinkle.vertices[reachable & (held == wrinkle.vertices)]  # on top where pressed
+    first, second = (index.ravel() for index in np.meshgrid(anchors, rolled, indexing="ij"))
+    return _best_pair(geometry, vertices, first, second, config, avoid, config.min_pull)
+
+
+def _best_pair(
+    geometry: PanelGeometry,
+    vertices: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    config: ExpertConfig,
+    avoid: Sequence[tuple[np.ndarray, np.ndarray]],
+    min_excess: float,
+    crossing: np.ndarray | None = None,
+) -> tuple[int, int] | None:
+    """The pair ``(a[k], b[k])`` with the largest excess length less the separation cost.
+
+    Pairs with less than ``min_excess`` excess, outside the separation limits, near a tried pair
+    or (given ``crossing`` points) whose segment passes no nearer than ``crossing_tolerance`` to
+    any of them are left out.
+    """
+    if len(a) == 0:
         return None
-    return a, b
+    xy = vertices[:, :2]
+    now = np.linalg.norm(xy[a] - xy[b], axis=1)
+    rest = geometry.rest_distances[a, b]
+    excess = rest - now
+    keep = (
+        (now >= config.min_grasp_separation)
+        & (rest <= config.max_grasp_separation)
+        & (excess >= min_excess)
+    )
+    a, b, now, excess = a[keep], b[keep], now[keep], excess[keep]
+    if len(a) == 0:
+        return None
+    keep = np.ones(len(a), dtype=bool)
+    if crossing is not None:
+        keep = _segment_distance(xy[a], xy[b], crossing) <= config.crossing_tolerance
+    rest_xy = geometry.template.vertices[:, :2]
+    for tried_a, tried_b in avoid:
+        for one, other in ((tried_a, tried_b), (tried_b, tried_a)):
+            near = (np.linalg.norm(rest_xy[a] - one, axis=1) < config.retry_distance) & (
+                np.linalg.norm(rest_xy[b] - other, axis=1) < config.retry_distance
+            )
+            keep &= ~near
+    if not np.any(keep):
+        return None
+    score = np.minimum(excess, config.max_pull) - config.separation_cost * now
+    score[~keep] = -np.inf
+    best = int(np.argmax(score))
+    return int(a[best]), int(b[best])
+
+
+def grasp_candidates(
+    geometry: PanelGeometry, vertices: np.ndarray, config: ExpertConfig
+) -> np.ndarray:
+    """Mask of vertices a pad may press for a pull: flat, inside the rim, clear and in reach.
+
+    A pad's disc must not land on raised fabric, so a candidate keeps ``grasp_margin`` from
+    every raised vertex; it also stays ``max_pull / 2 + edge_margin`` inside the pads' workspace
+    so the pull cannot leave it.
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    xy = vertices[:, :2]
+    mask = flat_vertices(geometry, vertices, config.height_tolerance, config.edge_margin)
+    raised = xy[vertices[:, 2] > config.height_tolerance]
+    if len(raised):
+        clearance = np.min(np.linalg.norm(xy[:, None, :] - raised[None, :, :], axis=2), axis=1)
+        mask &= clearance >= config.grasp_margin
+    lower, upper = config.workspace_lower, config.workspace_upper
+    inset = 0.5 * config.max_pull
+    mask &= np.all((xy >= lower + inset) & (xy <= upper - inset), axis=1)
+    return mask
+
+
+def _segment_distance(start: np.ndarray, end: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(P,) distance from each segment ``start[p]``–``end[p]`` to the nearest of ``points``."""
+    direction = end - start
+    length2 = np.maximum(np.sum(direction**2, axis=1), 1e-12)
+    offset = points[None, :, :] - start[:, None, :]
+    t = np.clip(np.einsum("pmk,pk->pm", offset, direction) / length2[:, None], 0.0, 1.0)
+    nearest = start[:, None, :] + t[..., None] * direction[:, None, :]
+    return np.min(np.linalg.norm(points[None, :, :] - nearest, axis=2), axis=1)
 
 
 def plan_flatten(
@@ -245,17 +429,15 @@ def plan_flatten(
     wrinkle: Wrinkle,
     arms: DualArmState,
     config: ExpertConfig,
-    turn: float = 0.0,
+    avoid: Sequence[tuple[np.ndarray, np.ndarray]] = (),
 ) -> PadScript | None:
     """Grasp both sides of a wrinkle and pull them apart by the missing length, then release."""
-    grasps = flatten_grasps(geometry, vertices, wrinkle, config, turn)
+    grasps = flatten_grasps(geometry, vertices, wrinkle, config, avoid)
     if grasps is None:
         return None
     a, b = grasps
     missing = excess_length(geometry, vertices, a, b)
     pull = float(np.clip(missing + config.pull_overshoot, 0.0, config.max_pull))
-    if pull < config.min_pull:
-        return None
     points = assign_arms(np.asarray(vertices)[[a, b], :2], arms)
     apart = points[1] - points[0]
     apart /= np.linalg.norm(apart)
@@ -266,6 +448,42 @@ def plan_flatten(
         drag_duration=0.5 * pull / config.motion.drag_speed,
         config=config.motion,
         label=f"flatten {1000 * wrinkle.peak_height:.0f} mm wrinkle, pull {1000 * pull:.0f} mm",
+    )
+
+
+def plan_unfold(
+    geometry: PanelGeometry,
+    vertices: np.ndarray,
+    wrinkle: Wrinkle,
+    arms: DualArmState,
+    config: ExpertConfig,
+    avoid: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+) -> PadScript | None:
+    """Hold flat fabric with one pad, press the other on a rim wrinkle and pull it back out."""
+    grasps = unfold_grasps(geometry, vertices, wrinkle, config, avoid)
+    if grasps is None:
+        return None
+    anchor, grasp = grasps
+    xy = np.asarray(vertices, dtype=float)[:, :2]
+    pull = float(
+        np.clip(
+            excess_length(geometry, vertices, anchor, grasp) + config.pull_overshoot,
+            0.0,
+            config.max_pull,
+        )
+    )
+    outward = xy[grasp] - xy[anchor]
+    outward /= np.linalg.norm(outward)
+    points = assign_arms(xy[[anchor, grasp]], arms)
+    moving = int(np.argmin(np.linalg.norm(points - xy[grasp], axis=1)))
+    displacements = np.zeros((2, 2))
+    displacements[moving] = pull * outward
+    return PadScript(
+        points,
+        straight_pull(points, displacements),
+        drag_duration=pull / config.motion.drag_speed,
+        config=config.motion,
+        label=f"unfold {1000 * wrinkle.peak_height:.0f} mm rim wrinkle, pull {1000 * pull:.0f} mm",
     )
 
 

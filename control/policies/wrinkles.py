@@ -63,6 +63,9 @@ class PanelGeometry:
         self.boundary_distance = dijkstra(graph, indices=template.boundary, min_only=True)
         """(N,) geodesic rest distance of every vertex to the panel boundary, m."""
         self.vertex_areas = template.vertex_areas
+        rest = template.vertices[:, :2]
+        self.rest_distances = np.linalg.norm(rest[:, None, :] - rest[None, :, :], axis=2)
+        """(N, N) straight-line distances between the vertices on the flat template, m."""
 
     def components(self, mask: np.ndarray) -> list[np.ndarray]:
         """Connected components (over template edges) of the vertices where ``mask`` is set."""
@@ -75,8 +78,7 @@ class PanelGeometry:
 
     def rest_distance(self, a: int, b: int) -> float:
         """Straight-line distance between two vertices on the flat template, m."""
-        rest = self.template.vertices
-        return float(np.linalg.norm(rest[a, :2] - rest[b, :2]))
+        return float(self.rest_distances[a, b])
 
 
 def compression_direction(

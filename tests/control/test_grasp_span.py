@@ -49,3 +49,21 @@ def test_the_filter_lets_a_pull_reach_the_span_but_not_beyond():
 def test_negative_stretch_is_rejected(template):
     with pytest.raises(ValueError, match="max_stretch must be >= 0"):
         grasp_span(template, template.vertices, np.zeros((2, 2)), max_stretch=-0.1)
+
+
+def test_on_a_fold_the_span_uses_the_top_layer_the_pad_holds(template):
+    # fold the strip x > 0.1 back over the panel: mirrored to x < 0.1, one layer (1 cm) up
+    folded = template.vertices.copy()
+    flap = folded[:, 0] > 0.1
+    folded[flap, 0] = 0.2 - folded[flap, 0]
+    folded[flap, 2] = 0.01
+    a = template.keypoints["right_armhole"]  # on the flap
+    b = int(np.argmin(np.linalg.norm(template.vertices[:, :2] - [-0.15, -0.1], axis=1)))
+    below = np.flatnonzero(~flap)
+    lower = below[np.argmin(np.linalg.norm(folded[below, :2] - folded[a, :2], axis=1))]
+    # the pad sits over the flap vertex, but nearer (in the plane) to a vertex of the layer below
+    pads = folded[[a, b], :2]
+    pads[0] += 0.6 * (folded[lower, :2] - folded[a, :2])
+    assert np.linalg.norm(pads[0] - folded[lower, :2]) < np.linalg.norm(pads[0] - folded[a, :2])
+    rest = np.linalg.norm(template.vertices[a, :2] - template.vertices[b, :2])
+    assert grasp_span(template, folded, pads, max_stretch=0.0)[1] == pytest.approx(rest)

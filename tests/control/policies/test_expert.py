@@ -88,18 +88,26 @@ class _Observation:
 
 
 def test_the_expert_never_loops_forever_on_one_wrinkle(template):
-    """A wrinkle that never goes away is tried a bounded number of times, then left."""
+    """A wrinkle that never goes away is tried a bounded number of times, each time with another
+    grasp pair, then left."""
     local, _ = ridge(template.vertices)
     target = target_mesh(template, 0.0, 0.0, 0.0)
     expert = ScriptedExpert(template)
     arms = KinematicArms([-0.3, 0.0], [0.3, 0.0])
-    labels = []
-    for _ in range(2 * expert.config.max_attempts + 2):
-        script = expert.plan(local, target, arms.state())
-        labels.append(script.label if script else None)
-    flattens = [label for label in labels if label and label.startswith("flatten")]
-    assert len(flattens) == 2 * expert.config.max_attempts
-    assert labels[-1] is None  # flat enough to align? no: aligned already, wrinkle given up
+    scripts = [
+        expert.plan(local, target, arms.state()) for _ in range(expert.config.max_attempts + 2)
+    ]
+    pulls = [script for script in scripts if script is not None]
+    assert len(pulls) == expert.config.max_attempts
+    assert all(script.label.startswith("flatten") for script in pulls)
+    for i, first in enumerate(pulls):
+        for second in pulls[i + 1 :]:
+            moved = [
+                np.linalg.norm(first.grasps - order, axis=1).max()
+                for order in (second.grasps, second.grasps[::-1])
+            ]
+            assert min(moved) > expert.config.retry_distance / 2  # a different grasp each time
+    assert scripts[-1] is None  # aligned already, the wrinkle given up: wait for the handoff
 
 
 def test_the_expert_aligns_a_flat_panel_and_waits_when_done(template):
