@@ -62,6 +62,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--no-vs", action="store_true", help="ablation w/o VS: coarse policy only for 90 s"
     )
     parser.add_argument("--estimator", choices=ESTIMATORS, default="oracle")
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        metavar="PATH",
+        help="MeshGAT checkpoint (.safetensors) of --estimator learned",
+    )
     parser.add_argument("--coarse", choices=COARSE_POLICIES, default="expert")
     parser.add_argument(
         "--timeout", type=float, default=180.0, help="episode limit, sim seconds (default: 180)"
@@ -96,6 +102,7 @@ def spec_from_arguments(args: argparse.Namespace) -> EpisodeSpec:
         timeout_s=args.timeout,
         record=record,
         show_tree=args.show_tree,
+        checkpoint=args.checkpoint,
     )
 
 

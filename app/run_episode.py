@@ -91,11 +91,14 @@ class EpisodeSpec:
         fabric: material preset name or a YAML file (see :mod:`hardware.sim.materials`).
         scale: uniform scale of the panel.
         orientation_deg: neckline orientation of the wrinkled start, degrees.
-        estimator: ``"oracle"`` (the simulator's true mesh) or ``"learned"``.
+        estimator: ``"oracle"`` (the simulator's true mesh) or ``"learned"`` (segmentation,
+            MeshGAT and refinement on the camera's frames; needs ``checkpoint``).
         coarse: coarse policy, ``"expert"`` (the scripted expert) or ``"mact"``.
         visual_servo: False runs the ablation "w/o VS" (coarse policy only, 90 s).
         timeout_s: sim time after which the episode stops, s.
         record: where to write a rerun recording (.rrd), or None for none.
+        checkpoint: the MeshGAT checkpoint (.safetensors from ``rtff train-gat``) of the learned
+            estimator; unused by the oracle.
         show_tree: pass the tree's live ASCII snapshot to the progress callback on every change.
     """
 
@@ -111,6 +114,7 @@ class EpisodeSpec:
     timeout_s: float = 180.0
     record: Path | None = None
     show_tree: bool = False
+    checkpoint: Path | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):
@@ -126,6 +130,8 @@ class EpisodeSpec:
             object.__setattr__(self, "template", Path(self.template))
         if self.record is not None:
             object.__setattr__(self, "record", Path(self.record))
+        if self.checkpoint is not None:
+            object.__setattr__(self, "checkpoint", Path(self.checkpoint))
         load_material(self.fabric)  # a ValueError listing the presets if unknown
         if not (math.isfinite(self.scale) and self.scale > 0):
             raise ValueError(f"scale must be finite and > 0, got {self.scale}")
@@ -133,6 +139,11 @@ class EpisodeSpec:
             raise ValueError(f"orientation_deg must be finite, got {self.orientation_deg}")
         if self.estimator not in ESTIMATORS:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        if self.estimator == "learned" and self.checkpoint is None:
+            raise ValueError(
+                "the learned estimator needs a checkpoint (a MeshGAT .safetensors written by "
+                "rtff train-gat)"
+            )
         if self.coarse not in COARSE_POLICIES:
             raise ValueError(f"coarse must be one of {COARSE_POLICIES}, got {self.coarse!r}")
         if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
@@ -328,14 +339,18 @@ def _require_available(spec: EpisodeSpec) -> None:
             ) from error
 
 
-def _estimator(
-    spec: EpisodeSpec, world: SimWorld, template: TemplateMesh, target: np.ndarray
-) -> FabricStateEstimator:
-    if spec.estimator == "oracle":
-        return OracleEstimator(world.truth.vertices, target, OracleConfig(seed=spec.seed))
+def _learned_estimator(
+    spec: EpisodeSpec, template: TemplateMesh, target: np.ndarray
+) -> FabricStateEstimator | None:
+    """The learned estimator if the spec asks for it, else None.
+
+    Built before the simulator, so a bad checkpoint fails fast.
+    """
+    if spec.estimator != "learned":
+        return None
     from perception.learned_estimator import load_learned_estimator
 
-    return load_learned_estimator(template=template, target=target)
+    return load_learned_estimator(spec.checkpoint, template, target)
 
 
 class _Episode:
@@ -345,6 +360,12 @@ class _Episode:
         _require_available(spec)
         py_trees.blackboard.Blackboard.clear()
         self.template = template = load_template(spec)
+        controller = DualArmController()
+        view = camera_view(controller)
+        self.target_pose = spec.target or sample_target(template, spec.seed, view)
+        x, y, yaw = self.target_pose
+        self.target = place_mesh(template.vertices, x, y, math.radians(yaw))
+        learned = _learned_estimator(spec, template, self.target)
         world_config = SimWorldConfig(material=spec.fabric, seed=spec.seed)
         self.world = SimWorld(
             world_config, template, (ImpedanceController(), ImpedanceController())
@@ -352,12 +373,9 @@ class _Episode:
         self.world.reset(seed=spec.seed, neckline_deg=spec.orientation_deg)
         self.world.arms.connect()
         self.world.camera.connect()
-        controller = DualArmController()
-        view = camera_view(controller)
-        self.target_pose = spec.target or sample_target(template, spec.seed, view)
-        x, y, yaw = self.target_pose
-        self.target = place_mesh(template.vertices, x, y, math.radians(yaw))
-        estimator = _estimator(spec, self.world, template, self.target)
+        estimator = learned or OracleEstimator(
+            self.world.truth.vertices, self.target, OracleConfig(seed=spec.seed)
+        )
         coarse = ScriptedExpert(template)
         self.config = TreeConfig(
             control_rate_hz=world_config.control_rate_hz, visual_servo=spec.visual_servo

@@ -121,9 +121,16 @@ def test_rtff_run_rejects_bad_flags_with_exit_status_2(capsys):
     assert "scale must be finite and > 0" in capsys.readouterr().err
 
 
-def test_unavailable_components_are_refused_with_exit_status_2(capsys, monkeypatch):
+def test_unavailable_components_are_refused_with_exit_status_2(capsys, monkeypatch, tmp_path):
+    learned = ["run", "--estimator", "learned", "--no-record", "--timeout", "0.1"]
+    assert main(learned) == 2
+    assert "the learned estimator needs a checkpoint" in capsys.readouterr().err
+    checkpoint = ["--checkpoint", str(tmp_path / "missing.safetensors")]
     monkeypatch.setitem(sys.modules, "perception.learned_estimator", None)  # import fails
-    assert main(["run", "--estimator", "learned", "--no-record", "--timeout", "0.1"]) == 2
+    assert main(learned + checkpoint) == 2
     assert "learned estimator is not available yet" in capsys.readouterr().err
+    monkeypatch.undo()
+    assert main(learned + checkpoint) == 2  # the checkpoint does not exist
+    assert "missing.safetensors" in capsys.readouterr().err
     assert main(["run", "--coarse", "mact", "--no-record", "--timeout", "0.1"]) == 2
     assert "MACT coarse policy is not available yet" in capsys.readouterr().err
