@@ -80,23 +80,24 @@ def _cloth_only(config: PhysicsConfig) -> list[tuple[float, float]]:
     return factors
 
 
-def _frame_ms() -> float:
-    """Median time of one fresh RGB-D frame (``camera.read()`` after a world step), ms."""
+def _frame_ms() -> tuple[float, float]:
+    """Median (wall, CPU) time of one fresh RGB-D frame (``camera.read()`` after a step), ms."""
     template = default_template()
     world = SimWorld(SimWorldConfig(), template, (ImpedanceController(), ImpedanceController()))
     world.reset(template.vertices, pad_positions=np.array([[-0.12, 0.0], [0.12, 0.05]]))
     world.arms.connect()
     world.camera.connect()
     command = DualArmCommand(*DRAG)
-    times = []
+    wall, cpu = [], []
     for k in range(FRAMES + 2):
         world.arms.send(command)
         world.step()  # a new scene revision: the next read renders again
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         world.camera.read()
         if k >= 2:  # the first two include JIT compilation
-            times.append(time.perf_counter() - start)
-    return 1000.0 * statistics.median(times)
+            wall.append(time.perf_counter() - start)
+            cpu.append(time.process_time() - start_cpu)
+    return 1000.0 * statistics.median(wall), 1000.0 * statistics.median(cpu)
 
 
 def _report(label: str, factors: list[tuple[float, float]]) -> None:
@@ -114,8 +115,11 @@ def main() -> None:
     )
     _report("both pads pressing 4 N and dragging (target >= 20x)", _pressing_and_dragging(config))
     _report("cloth only, falling onto the table", _cloth_only(config))
-    frame = _frame_ms()
-    print(f"  RGB-D frame (640 x 480, render + noise): median {frame:.2f} ms (target <= 5 ms)")
+    wall, cpu = _frame_ms()
+    print(
+        f"  RGB-D frame (640 x 480, render + noise, target <= 5 ms): median {wall:.2f} ms wall, "
+        f"{cpu:.2f} ms CPU time"
+    )
 
 
 if __name__ == "__main__":
