@@ -18,6 +18,7 @@ from perception.datasets import (
     RandomRotation,
     Sample,
     occlude,
+    read_template,
     rotate,
     split_of,
     template_header,
@@ -119,6 +120,25 @@ def test_writer_resumes_and_refuses_another_configuration(tmp_path, rectangle):
         DatasetWriter(tmp_path, other, count=20, shard_size=10)
     with pytest.raises(ValueError, match="must hold samples"):
         resumed.write(1, _samples(rectangle, range(5)))
+
+
+def test_template_is_stored_with_the_dataset_and_checked(tmp_path, rectangle, template):
+    header = _header(rectangle)
+    DatasetWriter(tmp_path, header, count=5, shard_size=5, template=rectangle)
+    stored = read_template(tmp_path)
+    np.testing.assert_array_equal(stored.vertices, rectangle.vertices)
+    np.testing.assert_array_equal(stored.faces, rectangle.faces)
+    np.testing.assert_array_equal(stored.edges, rectangle.edges)
+    assert stored.keypoints == rectangle.keypoints and stored.name == rectangle.name
+    with pytest.raises(ValueError, match="does not match"):
+        DatasetWriter(tmp_path / "other", header, count=5, shard_size=5, template=template)
+    with pytest.raises(DatasetFormatError, match="no template.npz"):
+        read_template(tmp_path / "other")
+    mismatched = tmp_path / "mismatched"
+    DatasetWriter(mismatched, header, count=5, shard_size=5)
+    datasets.write_template(mismatched, rectangle.scaled(2.0))
+    with pytest.raises(DatasetFormatError, match="not the template"):
+        read_template(mismatched)
 
 
 def test_a_directory_without_manifest_is_a_clear_error(tmp_path):
