@@ -9,8 +9,8 @@ timeout passes. Metrics are measured on the simulator's *true* mesh, never on th
 
 The function is pure in its spec: the same spec gives the same :class:`EpisodeResult`, bit for
 bit (every random choice is seeded from ``spec.seed`` and the schedule runs on sim time), so
-episodes can run in worker processes. It clears the process-wide py_trees blackboard first; run
-one episode per process (or thread) at a time.
+episodes can run in worker processes. It clears the process-wide py_trees blackboard first, so
+a process runs one episode at a time (threads would share that blackboard).
 """
 
 from __future__ import annotations
