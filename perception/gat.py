@@ -7,7 +7,9 @@ The model follows TRTM (Wang et al., ICRA 2024) as section IV-A of the method de
    with a configurable base width. Width 64 is torchvision's ResNet-18 (11.2 M weights, 45 MB in
    float32); the default width 16 keeps the layout at a sixteenth of the weights and of the
    FLOPs, which is what trains on a 2-core CPU in an hour and ships as a ~1.5 MB checkpoint.
-2. Every template node gets a feature vector: the image's pooled global feature, its rest
+2. Every template node gets a feature vector: the image's global feature (the encoder's
+   stride-32 map flattened, not averaged, so that it keeps where things are: the panel's
+   orientation is what the rigid stage below needs most), its rest
    position, its boundary flag, its current position estimate and local features sampled
    bilinearly from the encoder's stride-4, 8 and 16 maps at that estimate.
 3. GATv2 attention layers (Brody et al., 2022) pass messages over the template's edges (both
@@ -45,7 +47,7 @@ from torchvision.models.resnet import BasicBlock
 from perception.template import TemplateMesh
 
 CHECKPOINT_FORMAT = "rtff-meshgat"
-CHECKPOINT_VERSION = 2
+CHECKPOINT_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,7 @@ class MeshGATConfig:
             :class:`~perception.rasterize.RasterConfig` of the images).
         encoder_width: channels of the first ResNet-18 stage (the others double it); 64 is
             torchvision's ResNet-18.
-        global_features: width of the projected pooled image feature per node.
+        global_features: width of the projected global image feature per node.
         local_features: width of the projected local image features per node.
         hidden: channels per attention head.
         heads: attention heads per layer (their outputs are concatenated).
@@ -195,13 +197,15 @@ def _resnet_stage(in_channels: int, channels: int, stride: int) -> nn.Sequential
 
 
 class DepthEncoder(nn.Module):
-    """ResNet-18 layout on one channel: multi-scale maps and a pooled vector.
+    """ResNet-18 layout on one channel: multi-scale maps and a flattened global map.
 
     Args:
         width: channels of the first stage; stages have ``width * (1, 2, 4, 8)``.
+        image_size: side of the input images (the global vector has ``8 width (R / 32)²``
+            entries).
     """
 
-    def __init__(self, width: int = 16) -> None:
+    def __init__(self, width: int = 16, image_size: int = 128) -> None:
         super().__init__()
         self.stem = nn.Sequential(
             nn.Conv2d(1, width, kernel_size=7, stride=2, padding=3, bias=False),
@@ -218,16 +222,16 @@ class DepthEncoder(nn.Module):
             if isinstance(module, nn.Conv2d):
                 nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
         self.local_channels = sum(widths[:3])
-        self.global_channels = widths[3]
+        self.global_channels = widths[3] * (image_size // 32) ** 2
 
     def forward(self, image: torch.Tensor) -> tuple[list[torch.Tensor], torch.Tensor]:
-        """(B, 1, R, R) -> (stride-4, 8 and 16 maps, (B, C) pooled global feature)."""
+        """(B, 1, R, R) -> (stride-4, 8 and 16 maps, (B, C) flattened stride-32 map)."""
         x = self.stem(image)
         maps = []
         for stage in self.stages:
             x = stage(x)
             maps.append(x)
-        return maps[:3], x.mean(dim=(2, 3))
+        return maps[:3], x.flatten(1)
 
 
 class MeshGAT(nn.Module):
@@ -251,7 +255,7 @@ class MeshGAT(nn.Module):
         )
         self.register_buffer("source", source)
         self.register_buffer("target", target)
-        self.encoder = DepthEncoder(cfg.encoder_width)
+        self.encoder = DepthEncoder(cfg.encoder_width, cfg.image_size)
         self.global_projection = nn.Linear(self.encoder.global_channels, cfg.global_features)
         self.local_projection = nn.Linear(self.encoder.local_channels, cfg.local_features)
         self.pose = nn.Linear(cfg.global_features, 4)
