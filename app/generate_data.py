@@ -60,7 +60,7 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
         "--manipulations",
         nargs="+",
         help="manipulation kinds to draw from (default: all of "
-        "pinch_drag compress shear lift_drop pad_drag two_pad_drag)",
+        "pinch_drag compress shear lift_drop two_hand_lift pad_drag two_pad_drag)",
     )
     parser.add_argument(
         "--template", type=Path, help="panel outline, .dxf or .json (default: the shipped panel)"

@@ -96,7 +96,7 @@ def write_contact_sheet(
             axis.set_xticks([])
             axis.set_yticks([])
     figure.suptitle(f"{Path(root).name}: {len(dataset)} samples ({split})", fontsize=9)
-    figure.tight_layout()
+    figure.tight_layout(rect=(0.0, 0.0, 1.0, 0.99))
     png = Path(png)
     png.parent.mkdir(parents=True, exist_ok=True)
     figure.savefig(png, dpi=100)

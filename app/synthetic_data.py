@@ -8,7 +8,9 @@ perception code as a real frame:
    (:data:`MANIPULATIONS`).
 2. The panel is manipulated. The kinds of :mod:`hardware.sim.initial_states` pin patches of the
    cloth: ``pinch_drag`` (one hand, lifted), ``compress`` and ``shear`` (two hands, on the
-   table) and ``lift_drop`` (a random drop). The pad kinds, ``pad_drag`` (one pad) and
+   table) and ``lift_drop`` (a random drop); ``two_hand_lift`` lifts two patches of such a
+   wrinkled state, moves them (together or towards each other) and lowers them. The pad kinds,
+   ``pad_drag`` (one pad) and
    ``two_pad_drag`` (both pads moving together, towards or away from each other, or shearing),
    start from such a wrinkled state and drag it with the robot's pads through the
    :class:`~hardware.interfaces.DualArm` interface, as on the robot: the pads press with a random
@@ -57,7 +59,8 @@ from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
 from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh, default_template
 
 PAD_MANIPULATIONS = ("pad_drag", "two_pad_drag")
-MANIPULATIONS = (*initial_states.MANIPULATIONS, *PAD_MANIPULATIONS)
+LIFT_MANIPULATIONS = ("two_hand_lift",)
+MANIPULATIONS = (*initial_states.MANIPULATIONS, *LIFT_MANIPULATIONS, *PAD_MANIPULATIONS)
 TWO_PAD_MODES = ("together", "towards", "apart", "shear")
 MATERIAL_FIELDS = (
     "thickness_m",
@@ -182,6 +185,32 @@ class PadDragConfig:
 
 
 @dataclass(frozen=True)
+class TwoHandLiftConfig:
+    """The manipulation ``two_hand_lift``: two pinched patches lifted, moved and lowered.
+
+    Attributes:
+        gap_m: range of the distance between the two patches, m.
+        lift_m: range of the lift height, m.
+        move_m: range of the distance each patch travels in the air, m.
+        move_s: range of the duration of that motion, s.
+        settle_s: free settling time after the release, s.
+    """
+
+    gap_m: tuple[float, float] = (0.15, 0.35)
+    lift_m: tuple[float, float] = (0.02, 0.08)
+    move_m: tuple[float, float] = (0.0, 0.1)
+    move_s: tuple[float, float] = (0.4, 0.8)
+    settle_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("gap_m", "lift_m", "move_s"):
+            _bounds(getattr(self, name), name)
+        _bounds(self.move_m, "move_m", strict=False)
+        if self.settle_s < 0.0:
+            raise ValueError(f"settle_s must be >= 0, got {self.settle_s}")
+
+
+@dataclass(frozen=True)
 class GenerateDataConfig:
     """What ``rtff generate-data`` makes.
 
@@ -195,6 +224,7 @@ class GenerateDataConfig:
         materials: material randomisation.
         manipulations: manipulation kinds to draw from (:data:`MANIPULATIONS`).
         pad_drag: parameters of the pad manipulations.
+        two_hand_lift: parameters of ``two_hand_lift``.
         position_range_m: the panel centroid is uniform in ``[-a, a] x [-b, b]``, metres.
         pad_over_fabric: after a pinning manipulation, probability that a pad is placed over the
             fabric (else at home).
@@ -216,6 +246,7 @@ class GenerateDataConfig:
     materials: MaterialRanges = field(default_factory=MaterialRanges)
     manipulations: tuple[str, ...] = MANIPULATIONS
     pad_drag: PadDragConfig = field(default_factory=PadDragConfig)
+    two_hand_lift: TwoHandLiftConfig = field(default_factory=TwoHandLiftConfig)
     position_range_m: tuple[float, float] = (0.1, 0.08)
     pad_over_fabric: float = 0.8
     pad_pressing: float = 0.5
@@ -275,7 +306,7 @@ class GenerateDataConfig:
             workers=workers,
             shard_size=50,
             template_vertices=60,
-            manipulations=("compress", "lift_drop", *PAD_MANIPULATIONS),
+            manipulations=("compress", "lift_drop", *LIFT_MANIPULATIONS, *PAD_MANIPULATIONS),
             pad_drag=PadDragConfig(drag_s=(0.2, 0.4), press_s=0.1, release_s=0.1),
             world=world,
             segmenter=GeometricSegmenterConfig(plane_iterations=20, plane_sample_points=300),
@@ -359,6 +390,8 @@ def _attempt(index: int, seed: int, config: GenerateDataConfig, template: Templa
     if kind in PAD_MANIPULATIONS:
         _drag_with_pads(world, vertices, 1 if kind == "pad_drag" else 2, config.pad_drag, rng)
     else:
+        if kind in LIFT_MANIPULATIONS:
+            vertices = _lift_two_patches(world, vertices, config.two_hand_lift, rng)
         world.reset(vertices, pad_positions=_placed_pads(world, vertices, config, rng))
     truth = world.truth.vertices()
     _check_in_view(truth, world_config.initial_state)
@@ -425,6 +458,50 @@ def _placed_pads(world: SimWorld, vertices: np.ndarray, config: GenerateDataConf
             poses[side, :2] = physics.home_positions[side]
             poses[side, 2] = physics.hover_height_m
     return poses
+
+
+def _lift_two_patches(
+    world: SimWorld, vertices: np.ndarray, config: TwoHandLiftConfig, rng
+) -> np.ndarray:
+    """Pinch two patches, lift them, move them together or towards each other, lower, release."""
+    physics = world.truth.physics
+    world.reset(vertices)
+    interior = np.flatnonzero(~world.template.is_boundary)
+    first = interior[int(rng.integers(len(interior)))]
+    gaps = np.linalg.norm(vertices[interior, :2] - vertices[first, :2], axis=1)
+    candidates = interior[(gaps >= config.gap_m[0]) & (gaps <= config.gap_m[1])]
+    if len(candidates) == 0:
+        raise _RejectedError("no second patch at the requested distance")
+    second = candidates[int(rng.integers(len(candidates)))]
+    radius = world.config.initial_state.pinch_radius_m
+
+    def patch(centre: int) -> np.ndarray:
+        return np.flatnonzero(
+            np.linalg.norm(vertices[:, :2] - vertices[centre, :2], axis=1) <= radius
+        )
+
+    a, b = patch(first), patch(second)
+    b = b[~np.isin(b, a)]
+    join = vertices[second, :2] - vertices[first, :2]
+    join /= np.linalg.norm(join)
+    distance = rng.uniform(*config.move_m)
+    heading = rng.uniform(0.0, 2.0 * np.pi)
+    together = np.array([np.cos(heading), np.sin(heading)]) * distance
+    offsets = (together, together) if rng.uniform() < 0.5 else (join * distance, -join * distance)
+    lift = rng.uniform(*config.lift_m)
+
+    def move(shift_a: np.ndarray, shift_b: np.ndarray, seconds: float) -> None:
+        x = physics.vertices
+        physics.pin(np.concatenate([a, b]), np.vstack([x[a] + shift_a, x[b] + shift_b]))
+        physics.step(seconds)
+
+    up = np.array([0.0, 0.0, lift])
+    move(up, up, 0.2)
+    move(np.append(offsets[0], 0.0), np.append(offsets[1], 0.0), rng.uniform(*config.move_s))
+    move(-0.8 * up, -0.8 * up, 0.2)
+    physics.release()
+    physics.step(config.settle_s)
+    return physics.vertices
 
 
 def _drag_with_pads(

@@ -195,6 +195,18 @@ def test_pad_drags_move_the_fabric_and_end_pressing_or_lifted(panel, release):
         assert np.all(world.truth.pad_poses()[:, 2] > 0.01)
 
 
+def test_two_hand_lift_raises_and_moves_two_patches(panel):
+    config = GenerateDataConfig.test_size()
+    world = SimWorld(config.world, panel, (ImpedanceController(), ImpedanceController()))
+    start = world.reset(seed=3)
+    lift = dataclasses.replace(config.two_hand_lift, move_m=(0.08, 0.08), settle_s=0.0)
+    final = synthetic_data._lift_two_patches(world, start, lift, np.random.default_rng(1))
+    moved = np.linalg.norm(final - start, axis=1)
+    assert moved.max() > 0.05
+    assert final[:, 2].max() > start[:, 2].max()
+    assert len(world.truth.physics.pinned) == 0
+
+
 def test_material_ranges_span_presets_and_draws_stay_inside():
     names = ["cotton_heavy", "default"]
     ranges = MaterialRanges.spanning(names, widen=0.1)
@@ -223,6 +235,7 @@ def test_material_ranges_span_presets_and_draws_stay_inside():
         (lambda: MaterialRanges(poisson_ratio=(0.3, 0.5)), "poisson_ratio"),
         (lambda: PadDragConfig(release_probability=2.0), "release_probability"),
         (lambda: PadDragConfig(speed_m_s=(0.1, 0.01)), "speed_m_s"),
+        (lambda: synthetic_data.TwoHandLiftConfig(lift_m=(0.0, 0.1)), "lift_m"),
         (lambda: MaterialRanges.spanning([]), "at least one material"),
     ],
 )
