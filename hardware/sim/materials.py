@@ -29,15 +29,22 @@ from pathlib import Path
 
 import yaml
 
-YARN_BENDING_FACTOR = 0.05
+YARN_BENDING_FACTOR = 0.02
 """Fabric bending rigidity as a fraction of a solid plate's ``E t³ / (12 (1 - ν²))``.
 
 A woven or knitted fabric is an assembly of yarns that slide against each other when it bends,
-so its bending rigidity (Kawabata KES-FB2 measurements of shirting: about 1e-6 to 1e-5 N m) is
-one to two orders of magnitude below that of a solid plate with the same tensile modulus and
-thickness (6.5e-5 N m for the default fabric). With the plate value the simulated panel cannot
-keep a wrinkle: a standing 3 cm ridge pushes its feet apart against table friction and flattens
-within a second, which real fabric does not do. ``0.05`` puts the presets at 0.7e-6 to 6.4e-6 N m.
+so its bending rigidity (Kawabata KES-FB2 measurements: about 3e-7 N m for light knits to 1e-5
+N m for shirting) is one to two orders of magnitude below that of a solid plate with the same
+tensile modulus and thickness (6.5e-5 N m for the default fabric). With the plate value the
+simulated panel cannot keep a wrinkle: a standing 3 cm ridge pushes its feet apart against
+table friction and flattens within a second, which real fabric does not do. The factor was
+chosen on the ridge a policy makes (two pads press 4 N at x = ±0.12 m, close 0.12 m, lift;
+then press again and pull apart), 8 seeds each on ``default``, ``polyester_medium`` and
+``cotton_heavy``: with 0.05 the ridge collapsed after the lift in 13 of 30 runs; with 0.02 it
+stood in 24 of 24 and pulling apart flattened it between the pads in 17 of 24 (the rest kept a
+6–19 mm wrinkle); with 0.01 pulling apart flattened it in only about a third. (The coarse
+mesh, ~21 mm edges, also resists a tight fold more than the continuum does.) ``0.02`` puts the
+presets at 0.28e-6 to 2.6e-6 N m, T-shirt jersey to light shirting.
 """
 
 
