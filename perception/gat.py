@@ -47,7 +47,7 @@ from torchvision.models.resnet import BasicBlock
 from perception.template import TemplateMesh
 
 CHECKPOINT_FORMAT = "rtff-meshgat"
-CHECKPOINT_VERSION = 3
+CHECKPOINT_VERSION = 4
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,8 @@ class MeshGATConfig:
         heads: attention heads per layer (their outputs are concatenated).
         layers: GATv2 layers per round.
         iterations: prediction rounds (local features resampled at the last estimate).
+        yaw_hypotheses: orientations of the template tried against the image's footprint to
+            start the rigid stage (evenly spaced over 360°); 0 starts it unturned.
         negative_slope: slope of the LeakyReLU inside the attention score.
     """
 
@@ -78,6 +80,7 @@ class MeshGATConfig:
     heads: int = 4
     layers: int = 3
     iterations: int = 2
+    yaw_hypotheses: int = 72
     negative_slope: float = 0.2
 
     def __post_init__(self) -> None:
@@ -98,6 +101,8 @@ class MeshGATConfig:
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.yaw_hypotheses < 0:
+            raise ValueError(f"yaw_hypotheses must be >= 0, got {self.yaw_hypotheses}")
         if not 0.0 <= self.negative_slope < 1.0:
             raise ValueError(f"negative_slope must lie in [0, 1), got {self.negative_slope}")
 
@@ -258,7 +263,8 @@ class MeshGAT(nn.Module):
         self.encoder = DepthEncoder(cfg.encoder_width, cfg.image_size)
         self.global_projection = nn.Linear(self.encoder.global_channels, cfg.global_features)
         self.local_projection = nn.Linear(self.encoder.local_channels, cfg.local_features)
-        self.pose = nn.Linear(cfg.global_features, 4)
+        self._register_yaw_search(template)
+        self.pose = nn.Linear(cfg.global_features + 2, 4)
         nn.init.zeros_(self.pose.weight)
         with torch.no_grad():
             self.pose.bias.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
@@ -300,7 +306,10 @@ class MeshGAT(nn.Module):
             ],
             dim=-1,
         )
-        mesh = self._rigid(self.pose(global_feature))
+        start = self.initial_yaw(image)
+        start_direction = torch.stack([torch.cos(start), torch.sin(start)], dim=-1)
+        pose = self.pose(torch.cat([global_feature, start_direction], dim=-1))
+        mesh = self._rigid(pose, start_direction)
         meshes = [mesh]
         for round_ in self.rounds:
             local = self.local_projection(self._sample(maps, mesh.detach()))
@@ -309,12 +318,68 @@ class MeshGAT(nn.Module):
             meshes.append(mesh)
         return meshes
 
-    def _rigid(self, pose: torch.Tensor) -> torch.Tensor:
-        """(B, 4) ``(cos, sin, x, y)`` -> (B, N, 3) the template turned and shifted."""
-        direction = pose[:, :2] / torch.linalg.vector_norm(pose[:, :2], dim=1, keepdim=True).clamp(
+    def initial_yaw(self, image: torch.Tensor) -> torch.Tensor:
+        """(B,) the hypothesis yaw whose turned template best matches each image's footprint.
+
+        The score of a yaw is the fraction of template vertices that land on fabric pixels plus
+        the fraction of fabric pixels inside the turned template's footprint (no gradients; 0
+        for every image when ``yaw_hypotheses`` is 0).
+        """
+        if self.config.yaw_hypotheses == 0:
+            return image.new_zeros(image.shape[0])
+        with torch.no_grad():
+            occupied = (image > 0.0).float()
+            batch, hypotheses = image.shape[0], self.yaws.shape[0]
+            on_fabric = functional.grid_sample(
+                occupied,
+                self.turned_vertices.view(1, 1, -1, 2).expand(batch, -1, -1, -1),
+                align_corners=False,
+            ).view(batch, hypotheses, -1)
+            flat = occupied.view(batch, -1)
+            inside = flat @ self.turned_footprints.view(hypotheses, -1).T
+            score = on_fabric.mean(-1) + inside / flat.sum(-1, keepdim=True).clamp(min=1.0)
+            return self.yaws[score.argmax(dim=-1)]
+
+    def _register_yaw_search(self, template: TemplateMesh) -> None:
+        """Non-persistent buffers of the yaw search: turned vertices and footprints."""
+        cfg = self.config
+        count = cfg.yaw_hypotheses
+        yaws = np.arange(count) * (2.0 * np.pi / max(count, 1))
+        c, s = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
+        x, y = template.vertices[:, 0], template.vertices[:, 1]
+        turned = np.stack([c * x - s * y, s * x + c * y], axis=-1)
+        grid = np.stack([turned[..., 0], -turned[..., 1]], axis=-1) * (2.0 / cfg.extent_m)
+        footprints = np.zeros((count, cfg.image_size**2), dtype=np.float32)
+        for k, yaw in enumerate(yaws):
+            footprints[k] = self._footprint(template, yaw).reshape(-1)
+        self.register_buffer("yaws", torch.as_tensor(yaws, dtype=torch.float32), persistent=False)
+        self.register_buffer(
+            "turned_vertices", torch.as_tensor(grid, dtype=torch.float32), persistent=False
+        )
+        self.register_buffer("turned_footprints", torch.as_tensor(footprints), persistent=False)
+
+    def _footprint(self, template: TemplateMesh, yaw: float) -> np.ndarray:
+        """(R, R) mask of the template turned by ``yaw``, in the image geometry."""
+        import cv2
+
+        size, extent = self.config.image_size, self.config.extent_m
+        c, s = np.cos(yaw), np.sin(yaw)
+        x, y = template.vertices[:, 0], template.vertices[:, 1]
+        pixel = size / extent
+        columns = (c * x - s * y + extent / 2.0) * pixel - 0.5
+        rows = (extent / 2.0 - (s * x + c * y)) * pixel - 0.5
+        corners = np.round(np.stack([columns, rows], axis=-1) * 16).astype(np.int32)
+        mask = np.zeros((size, size), dtype=np.uint8)
+        cv2.fillPoly(mask, list(corners[template.faces]), 1, cv2.LINE_8, 4)
+        return mask
+
+    def _rigid(self, pose: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
+        """(B, 4) ``(cos, sin, x, y)`` after a (B, 2) start direction -> (B, N, 3) mesh."""
+        delta = pose[:, :2] / torch.linalg.vector_norm(pose[:, :2], dim=1, keepdim=True).clamp(
             min=1e-6
         )
-        c, s = direction[:, 0:1], direction[:, 1:2]
+        c = start[:, 0:1] * delta[:, 0:1] - start[:, 1:2] * delta[:, 1:2]
+        s = start[:, 1:2] * delta[:, 0:1] + start[:, 0:1] * delta[:, 1:2]
         x, y = self.rest[:, 0], self.rest[:, 1]
         return torch.stack(
             [

@@ -1,6 +1,7 @@
 """Tests of the MeshGAT model, its attention layer and its checkpoints."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -28,6 +29,7 @@ TINY = MeshGATConfig(
     heads=2,
     layers=1,
     iterations=2,
+    yaw_hypotheses=0,
 )
 
 
@@ -67,6 +69,26 @@ def test_the_rigid_stage_turns_and_shifts_the_template(rectangle):
     x, y = rectangle.vertices[:, 0], rectangle.vertices[:, 1]
     expected = np.column_stack([-y + 0.1, x - 0.05, np.zeros_like(x)])
     np.testing.assert_allclose(rigid, expected, atol=1e-6)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 100.0, 250.0])
+def test_the_yaw_search_finds_the_orientation_of_the_footprint(template, yaw_deg):
+    model = MeshGAT(template, replace(TINY, image_size=64, yaw_hypotheses=72)).eval()
+    yaw = np.radians(yaw_deg)
+    image = model._footprint(template, yaw).astype(np.float32) * 0.2
+    found = float(model.initial_yaw(torch.from_numpy(image)[None, None])[0])
+    assert abs((found - yaw + np.pi) % (2 * np.pi) - np.pi) < np.radians(5.1)
+    start = model.forward_rounds(torch.from_numpy(image)[None, None])[0][0].detach().numpy()
+    c, s = np.cos(found), np.sin(found)
+    x, y = template.vertices[:, 0], template.vertices[:, 1]
+    np.testing.assert_allclose(
+        start[:, :2], np.column_stack([c * x - s * y, s * x + c * y]), atol=1e-5
+    )
+
+
+def test_the_yaw_search_buffers_are_not_stored_in_checkpoints(rectangle):
+    model = MeshGAT(rectangle, replace(TINY, yaw_hypotheses=36))
+    assert "turned_footprints" not in model.state_dict() and model.yaws.shape == (36,)
 
 
 def test_images_of_another_size_are_refused(rectangle):
@@ -120,6 +142,8 @@ def test_config_validation_names_the_broken_constraint():
         MeshGATConfig(image_size=100)
     with pytest.raises(ValueError, match="heads"):
         MeshGATConfig(heads=0)
+    with pytest.raises(ValueError, match="yaw_hypotheses"):
+        MeshGATConfig(yaw_hypotheses=-1)
     with pytest.raises(ValueError, match="negative_slope"):
         MeshGATConfig(negative_slope=1.0)
 
@@ -131,11 +155,13 @@ def test_checkpoint_round_trip_restores_the_model(rectangle, tmp_path, half):
     loaded, card = load_checkpoint(path, rectangle)
     assert card == {"val": {"mve_m": 0.01}}
     assert loaded.config == TINY and not loaded.training
+    if half:  # float16 storage: the loaded model is the original with weights rounded
+        with torch.no_grad():
+            for parameter in model.parameters():
+                parameter.copy_(parameter.half().float())
     images = torch.rand(2, 1, 32, 32)
     with torch.no_grad():
-        torch.testing.assert_close(
-            loaded(images), model(images), atol=1e-3 if half else 1e-6, rtol=0.0
-        )
+        torch.testing.assert_close(loaded(images), model(images), atol=1e-6, rtol=0.0)
     assert read_checkpoint_metadata(path)["template"]["n_vertices"] == rectangle.n_vertices
 
 
