@@ -6,8 +6,9 @@ shapes (seeded by the sample and the level), and the points of ``Q^SIM`` under t
 are dropped. The model predicts ``M̂^GAT`` from the occluded image and
 :class:`~perception.refine.MeshRefiner` refines it against the visible points. Reported per
 level (as in Fig. 6 of the method): the mean vertex and keypoint errors (MVE, MKE) before and
-after refinement, and the one-sided Chamfer distance from the visible points to the mesh before
-and after refinement with its relative reduction.
+after refinement, the one-sided Chamfer distance from the visible points to the mesh before
+and after refinement with its relative reduction, and, as a baseline for the learned part, the
+MVE of the flat template turned by the model's yaw search alone.
 
 Outputs in ``--out``: ``eval_perception.json``, ``eval_perception.md`` (the table) and
 ``eval_perception.png`` (the plot). ``--card`` adds the table to a model card.
@@ -84,6 +85,7 @@ class LevelResult:
     mke_refined: float
     chamfer_before: float
     chamfer_after: float
+    mve_search_only: float
 
     @property
     def chamfer_reduction(self) -> float:
@@ -115,9 +117,11 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
             keep[inside] = ~hidden[row[inside], column[inside]]
             images.append(image)
             visible.append(sample.points[keep].astype(np.float64))
-        predictions = _predict(model, np.stack(images), config.batch_size)
+        predictions, searched = _predict(model, np.stack(images), config.batch_size)
         rows = []
-        for sample, predicted, points in zip(samples, predictions, visible, strict=True):
+        for sample, predicted, points, turned in zip(
+            samples, predictions, visible, searched, strict=True
+        ):
             refined = refiner.refine(predicted, points).vertices if len(points) else predicted
             rows.append(
                 [
@@ -127,6 +131,7 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
                     mean_keypoint_error(refined, sample.mesh, template),
                     one_sided_chamfer(points, predicted) if len(points) else np.nan,
                     one_sided_chamfer(points, refined) if len(points) else np.nan,
+                    mean_vertex_error(turned, sample.mesh),
                 ]
             )
         means = np.nanmean(np.asarray(rows), axis=0)
@@ -134,27 +139,33 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
     return results
 
 
-def _predict(model, images: np.ndarray, batch_size: int) -> np.ndarray:
+def _predict(model, images: np.ndarray, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Predicted meshes, and the template turned by the yaw search alone (no learned part)."""
+    predicted, turned = [], []
     with torch.no_grad():
-        batches = [
-            model(torch.from_numpy(images[i : i + batch_size, None].astype(np.float32)))
-            for i in range(0, len(images), batch_size)
-        ]
-    return torch.cat(batches).double().numpy()
+        for i in range(0, len(images), batch_size):
+            batch = torch.from_numpy(images[i : i + batch_size, None].astype(np.float32))
+            predicted.append(model(batch))
+            yaw = model.initial_yaw(batch)
+            c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
+            x, y, z = model.rest.unbind(-1)
+            turned.append(torch.stack([c * x - s * y, s * x + c * y, z.expand_as(c * x)], -1))
+    return torch.cat(predicted).double().numpy(), torch.cat(turned).double().numpy()
 
 
 def results_table(results: list[LevelResult]) -> str:
     """The results as a Markdown table (millimetres)."""
     lines = [
         "| occlusion | MVE (mm) | MKE (mm) | MVE refined (mm) | MKE refined (mm) | "
-        "Chamfer before (mm) | Chamfer after (mm) | Chamfer reduction |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "Chamfer before (mm) | Chamfer after (mm) | Chamfer reduction | "
+        "MVE yaw search only (mm) |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
         f"| {r.occlusion:.0%} | {r.mve * 1e3:.1f} | {r.mke * 1e3:.1f} | "
         f"{r.mve_refined * 1e3:.1f} | {r.mke_refined * 1e3:.1f} | "
         f"{r.chamfer_before * 1e3:.2f} | {r.chamfer_after * 1e3:.2f} | "
-        f"{r.chamfer_reduction:.0%} |"
+        f"{r.chamfer_reduction:.0%} | {r.mve_search_only * 1e3:.1f} |"
         for r in results
     ]
     return "\n".join(lines)

@@ -219,7 +219,7 @@ def test_training_writes_checkpoints_and_a_card_and_resumes(dataset, rectangle, 
     run_evaluation(evaluation, card_path, rectangle)
     assert [r.occlusion for r in results] == [0.0, 0.3] and results[0].samples == 2
     assert all(r.chamfer_after < r.chamfer_before for r in results)
-    assert all(r.mve > 0 and r.mke > 0 for r in results)
+    assert all(r.mve > 0 and r.mke > 0 and r.mve_search_only > 0 for r in results)
     for name in ("eval_perception.json", "eval_perception.md", "eval_perception.png"):
         assert (tmp_path / "eval" / name).is_file()
     assert card_path.read_text().count("## Evaluation (test split)") == 1
