@@ -27,6 +27,7 @@ configured force and torque limits, so a pad can never be pushed down harder tha
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -180,51 +181,53 @@ class ImpedanceController:
             ValueError: on a negative desired force or inputs of the wrong shape.
         """
         c = self.config
-        pose, twist = _q(pose, "pose"), _q(twist, "twist")
-        setpoint_pose, setpoint_twist = (
-            _q(setpoint_pose, "setpoint_pose"),
-            _q(setpoint_twist, "setpoint_twist"),
-        )
+        x, y, z, yaw = _q(pose, "pose")
+        vx, vy, vz, wz = _q(twist, "twist")
+        sx, sy, _, syaw = _q(setpoint_pose, "setpoint_pose")
+        svx, svy, _, swz = _q(setpoint_twist, "setpoint_twist")
         if desired_fz < 0:
             raise ValueError(f"desired_fz must be >= 0 N, got {desired_fz}")
 
-        planar = c.stiffness_xy * (setpoint_pose[:2] - pose[:2]) + c.damping_xy * (
-            setpoint_twist[:2] - twist[:2]
-        )
-        norm = float(np.hypot(*planar))
+        # Plain floats: this runs twice per 2 ms physics tick, where numpy's per-call overhead
+        # on 4-vectors dominated the simulator's cost.
+        fx = c.stiffness_xy * (sx - x) + c.damping_xy * (svx - vx)
+        fy = c.stiffness_xy * (sy - y) + c.damping_xy * (svy - vy)
+        norm = math.hypot(fx, fy)
         if norm > c.planar_force_limit:
-            planar *= c.planar_force_limit / norm
+            fx *= c.planar_force_limit / norm
+            fy *= c.planar_force_limit / norm
 
-        yaw_error = _wrap(setpoint_pose[3] - pose[3])
-        torque = c.stiffness_yaw * yaw_error + c.damping_yaw * (setpoint_twist[3] - twist[3])
+        torque = c.stiffness_yaw * _wrap(syaw - yaw) + c.damping_yaw * (swz - wz)
 
         if desired_fz > 0:
             target = min(float(desired_fz), c.force_limit)
             reference_speed = -c.approach_speed if measured_fz <= 0 else 0.0
             fz = -(target + c.force_gain * (target - float(measured_fz))) - c.contact_damping * (
-                twist[2] - reference_speed
+                vz - reference_speed
             )
         else:
-            fz = c.stiffness_z * (c.hover_height - pose[2]) - c.damping_z * twist[2]
+            fz = c.stiffness_z * (c.hover_height - z) - c.damping_z * vz
 
         return np.array(
             [
-                planar[0],
-                planar[1],
-                np.clip(fz, -c.force_limit, c.force_limit),
-                np.clip(torque, -c.torque_limit, c.torque_limit),
+                fx,
+                fy,
+                min(max(fz, -c.force_limit), c.force_limit),
+                min(max(torque, -c.torque_limit), c.torque_limit),
             ]
         )
 
 
-def _q(values: np.ndarray, name: str) -> np.ndarray:
+def _q(values: np.ndarray, name: str) -> list[float]:
+    if type(values) is np.ndarray and values.shape == (4,):
+        return values.tolist()
     array = np.asarray(values, dtype=float).reshape(-1)
     if array.shape != (4,):
         raise ValueError(
             f"{name} must be (x, y, z, yaw)-shaped with 4 elements, got {np.shape(values)}"
         )
-    return array
+    return array.tolist()
 
 
 def _wrap(angle: float) -> float:
-    return float((angle + np.pi) % (2.0 * np.pi) - np.pi)
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
