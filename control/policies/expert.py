@@ -37,6 +37,7 @@ from control.policies.pad_script import (
 from control.policies.wrinkles import (
     PanelGeometry,
     Wrinkle,
+    body_pose,
     excess_length,
     find_wrinkles,
     flat_vertices,
@@ -235,7 +236,7 @@ class ScriptedExpert:
                     continue
                 script = plan_flatten(self.geometry, vertices, wrinkle, arms, cfg, record.tried)
                 if script is None:
-                    script = plan_unfold(self.geometry, vertices, wrinkle, arms, cfg, record.tried)
+                    script = plan_restore(self.geometry, vertices, wrinkle, arms, cfg, record.tried)
                 if script is not None:
                     record.attempts += 1
                     rest = self.geometry.template.vertices[:, :2]
@@ -311,36 +312,70 @@ def flatten_grasps(
     )
 
 
-def unfold_grasps(
+def restore_grasps(
     geometry: PanelGeometry,
     vertices: np.ndarray,
     wrinkle: Wrinkle,
     config: ExpertConfig,
     avoid: Sequence[tuple[np.ndarray, np.ndarray]] = (),
-) -> tuple[int, int] | None:
-    """An anchor on flat fabric and a grasp on the wrinkle itself, for a wrinkle at the rim.
+) -> tuple[int, int, np.ndarray] | None:
+    """A displaced piece of a wrinkle to carry back, and an anchor on the flat body.
 
-    A ridge rolled over at the panel's edge has no flat fabric beyond it, so no pair spans it.
-    The fabric folded in there is still missing between flat fabric and the roll: of the pairs
-    (flat candidate, vertex of the wrinkle within reach) the one with the most excess length
-    (less ``separation_cost`` per metre) is chosen. Pressing on the roll pins its top layer,
-    which the pull then carries back out, so only vertices a pad pressed on them would hold
-    (the top layer there, see :func:`control.grasp_span.grasped_vertex`) qualify.
+    Where no flat pair spans a wrinkle (a rolled edge, a flap folded over, a crumpled corner),
+    the flat body still says where each piece belongs: the rest template placed by the body's
+    pose (:func:`~control.policies.wrinkles.body_pose`). The grasp is the wrinkle's vertex
+    farthest from where it belongs among those a pad pressed on them would hold (the top layer
+    there, see :func:`control.grasp_span.grasped_vertex`) and within reach; the anchor is a grasp
+    candidate on the body (within ``retry_distance`` of its place) behind the grasp as seen
+    along the move: the move must lengthen the anchor distance by at least half its length (it
+    pulls the fabric between them straight, never pushes it together) and not beyond the rest
+    distance.
 
     Returns:
-        ``(anchor, grasp)`` vertex indices, or None when no pair has enough excess.
+        ``(anchor, grasp, move)``: two vertex indices and the grasp's (2,) planar move (at most
+        ``max_pull`` long), or None.
     """
     vertices = np.asarray(vertices, dtype=float)
-    anchors = np.flatnonzero(grasp_candidates(geometry, vertices, config))
-    xy = vertices[wrinkle.vertices, :2]
+    xy = vertices[:, :2]
+    rotation, translation = body_pose(geometry, vertices, config.height_tolerance)
+    home = geometry.template.vertices[:, :2] @ rotation.T + translation
+    offset = home - xy
+    pieces = wrinkle.vertices
     inset = 0.5 * config.max_pull
-    reachable = np.all(
-        (xy >= config.workspace_lower + inset) & (xy <= config.workspace_upper - inset), axis=1
+    lower, upper = config.workspace_lower + inset, config.workspace_upper - inset
+    held = np.array([grasped_vertex(vertices, point, 0.02, 0.003) for point in xy[pieces]])
+    ok = (held == pieces) & np.all((xy[pieces] >= lower) & (xy[pieces] <= upper), axis=1)
+    ok &= np.all((home[pieces] >= lower) & (home[pieces] <= upper), axis=1)
+    anchors = np.flatnonzero(
+        grasp_candidates(geometry, vertices, config)
+        & (np.linalg.norm(offset, axis=1) <= config.retry_distance)
     )
-    held = np.array([grasped_vertex(vertices, point, 0.02, 0.003) for point in xy])
-    rolled = wrinkle.vertices[reachable & (held == wrinkle.vertices)]  # on top where pressed
-    first, second = (index.ravel() for index in np.meshgrid(anchors, rolled, indexing="ij"))
-    return _best_pair(geometry, vertices, first, second, config, avoid, config.min_pull)
+    rest_xy = geometry.template.vertices[:, :2]
+    for grasp in pieces[ok][np.argsort(-np.linalg.norm(offset[pieces[ok]], axis=1))]:
+        move = offset[grasp]
+        length = float(np.linalg.norm(move))
+        if length < config.min_pull:
+            return None
+        move = move * min(1.0, config.max_pull / length)
+        lever = xy[grasp] - xy[anchors]
+        distance = np.linalg.norm(lever, axis=1)
+        after = np.linalg.norm(xy[grasp] + move - xy[anchors], axis=1)
+        rest = geometry.rest_distances[grasp, anchors]
+        fits = (distance >= config.min_grasp_separation) & (rest <= config.max_grasp_separation)
+        # the carry pulls away from the anchor (never pushes fabric together) and at most
+        # straightens the fabric between them
+        fits &= (after - distance >= 0.5 * np.linalg.norm(move)) & (after <= rest + 0.005)
+        for tried_a, tried_b in avoid:
+            fits &= ~(
+                (np.linalg.norm(rest_xy[anchors] - tried_a, axis=1) < config.retry_distance)
+                & (np.linalg.norm(rest_xy[grasp] - tried_b) < config.retry_distance)
+            )
+        if not np.any(fits):
+            continue
+        behind = (lever @ move) / np.maximum(distance, 1e-12) / np.linalg.norm(move)
+        score = np.where(fits, behind - config.separation_cost * distance, -np.inf)
+        return int(anchors[np.argmax(score)]), int(grasp), move
+    return None
 
 
 def _best_pair(
@@ -451,7 +486,7 @@ def plan_flatten(
     )
 
 
-def plan_unfold(
+def plan_restore(
     geometry: PanelGeometry,
     vertices: np.ndarray,
     wrinkle: Wrinkle,
@@ -459,31 +494,23 @@ def plan_unfold(
     config: ExpertConfig,
     avoid: Sequence[tuple[np.ndarray, np.ndarray]] = (),
 ) -> PadScript | None:
-    """Hold flat fabric with one pad, press the other on a rim wrinkle and pull it back out."""
-    grasps = unfold_grasps(geometry, vertices, wrinkle, config, avoid)
+    """Hold the flat body with one pad and carry a displaced piece back with the other."""
+    grasps = restore_grasps(geometry, vertices, wrinkle, config, avoid)
     if grasps is None:
         return None
-    anchor, grasp = grasps
+    anchor, grasp, move = grasps
     xy = np.asarray(vertices, dtype=float)[:, :2]
-    pull = float(
-        np.clip(
-            excess_length(geometry, vertices, anchor, grasp) + config.pull_overshoot,
-            0.0,
-            config.max_pull,
-        )
-    )
-    outward = xy[grasp] - xy[anchor]
-    outward /= np.linalg.norm(outward)
     points = assign_arms(xy[[anchor, grasp]], arms)
     moving = int(np.argmin(np.linalg.norm(points - xy[grasp], axis=1)))
     displacements = np.zeros((2, 2))
-    displacements[moving] = pull * outward
+    displacements[moving] = move
+    length = float(np.linalg.norm(move))
     return PadScript(
         points,
         straight_pull(points, displacements),
-        drag_duration=pull / config.motion.drag_speed,
+        drag_duration=length / config.motion.drag_speed,
         config=config.motion,
-        label=f"unfold {1000 * wrinkle.peak_height:.0f} mm rim wrinkle, pull {1000 * pull:.0f} mm",
+        label=f"restore {1000 * wrinkle.peak_height:.0f} mm wrinkle, carry {1000 * length:.0f} mm",
     )
 
 

@@ -34,6 +34,9 @@ class PadMotionConfig:
         position_gain: proportional gain on pad position error, 1/s.
         position_tolerance: pads closer than this to their goal have arrived, m.
         stage_timeout: a stage that lasts longer than this gives up, s.
+        max_drag_lag: a drag ends (and the pads release) once a pad trails its path by more
+            than this, m: the fabric (or the safety filter's grasp span) holds it back, and
+            pushing on would drag the other pad and the panel with it.
     """
 
     press_force: float = 4.0
@@ -45,11 +48,12 @@ class PadMotionConfig:
     position_gain: float = 4.0
     position_tolerance: float = 0.004
     stage_timeout: float = 8.0
+    max_drag_lag: float = 0.02
 
     def __post_init__(self) -> None:
         positive = (
             "press_force", "grasp_force", "lifted_force", "lifted_height", "air_speed",
-            "drag_speed", "position_gain", "position_tolerance", "stage_timeout",
+            "drag_speed", "position_gain", "position_tolerance", "stage_timeout", "max_drag_lag",
         )  # fmt: skip
         for name in positive:
             value = getattr(self, name)
@@ -170,8 +174,12 @@ class PadScript:
         feedforward = (ahead - goal) / dt
         velocity = feedforward + cfg.position_gain * (goal - pads[:, :2])
         velocity = _saturate(velocity, 2.0 * cfg.drag_speed)
-        arrived = np.all(np.linalg.norm(goal - pads[:, :2], axis=1) < cfg.position_tolerance)
-        if self._progress >= 1.0 and (arrived or self._stage_time > self.drag_duration + 2.0):
+        lag = np.linalg.norm(goal - pads[:, :2], axis=1)
+        arrived = np.all(lag < cfg.position_tolerance)
+        held_back = np.any(lag > cfg.max_drag_lag)
+        if held_back or (
+            self._progress >= 1.0 and (arrived or self._stage_time > self.drag_duration + 2.0)
+        ):
             self._advance(Stage.RELEASE)
             return self._release(pads, forces, dt)
         yaw_rate = np.full(2, (yaw_ahead - yaw) / dt)

@@ -163,3 +163,45 @@ def excess_length(geometry: PanelGeometry, vertices: np.ndarray, a: int, b: int)
     """
     now = float(np.linalg.norm(np.asarray(vertices)[a, :2] - np.asarray(vertices)[b, :2]))
     return geometry.rest_distance(a, b) - now
+
+
+def body_pose(
+    geometry: PanelGeometry,
+    vertices: np.ndarray,
+    height_tolerance: float,
+    outlier_distance: float = 0.02,
+    rounds: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Planar rigid pose of the panel's flat body: where the rest template lies now.
+
+    Fits ``x ≈ R r + t`` (planar Kabsch) from the template's rest positions ``r`` to the
+    current positions ``x`` of the flat vertices, then refits without those farther than
+    ``outlier_distance`` from the fit (flat pieces that are displaced: a folded-over flap lying
+    on the table, the far side of a ridge), ``rounds`` times.
+
+    Returns:
+        The (2, 2) rotation ``R`` and (2,) translation ``t``; ``R r + t`` is where each vertex
+        would be if the panel lay flat with its body where it is.
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    rest, now = geometry.template.vertices[:, :2], vertices[:, :2]
+    use = vertices[:, 2] <= height_tolerance
+    if use.sum() < 3:
+        use = np.ones(len(vertices), dtype=bool)
+    for _ in range(rounds):
+        rotation, translation = _kabsch_2d(rest[use], now[use])
+        residual = np.linalg.norm(rest @ rotation.T + translation - now, axis=1)
+        inliers = use & (residual <= outlier_distance)
+        if inliers.sum() < 3 or np.array_equal(inliers, use):
+            break
+        use = inliers
+    return rotation, translation
+
+
+def _kabsch_2d(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares planar rotation and translation taking ``source`` onto ``target``."""
+    a, b = source - source.mean(axis=0), target - target.mean(axis=0)
+    angle = np.arctan2(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), np.sum(a * b))
+    c, s = np.cos(angle), np.sin(angle)
+    rotation = np.array([[c, -s], [s, c]])
+    return rotation, target.mean(axis=0) - source.mean(axis=0) @ rotation.T
