@@ -18,3 +18,15 @@ def ridge(vertices, height=0.03, width=0.025, centre_y=0.0):
     local[:, 1] = y_new + centre_y
     local[:, 2] += height * np.exp(-0.5 * (y_new / width) ** 2)
     return local, 2 * drawn[-1]
+
+
+def folded_flap(vertices, fold_x=0.12, layer=0.01):
+    """Fold the strip beyond x = fold_x back over the panel, one layer (``layer`` m) up.
+
+    Returns the new vertices and the mask of the folded vertices.
+    """
+    local = np.array(vertices, dtype=float)
+    flap = local[:, 0] > fold_x
+    local[flap, 0] = 2 * fold_x - local[flap, 0]
+    local[flap, 2] = layer
+    return local, flap

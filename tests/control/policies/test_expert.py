@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from fabric_shapes import ridge
+from fabric_shapes import folded_flap, ridge
 from kinematic_arms import KinematicArms
 
 from control.policies.expert import (
@@ -10,6 +10,8 @@ from control.policies.expert import (
     flatten_grasps,
     plan_alignment,
     plan_flatten,
+    plan_restore,
+    restore_grasps,
 )
 from control.policies.wrinkles import PanelGeometry, find_wrinkles
 from perception.metrics import flatness, place_mesh, planar_pose_error, target_mesh
@@ -157,3 +159,51 @@ def test_expert_config_is_validated():
         ExpertConfig(flat_enough=1.5)
     with pytest.raises(ValueError, match="max_attempts must be >= 1"):
         ExpertConfig(max_attempts=0)
+
+
+def test_a_folded_rim_flap_is_carried_back_from_an_anchor_behind_it(geometry, template):
+    config = ExpertConfig()
+    local, flap = folded_flap(template.vertices)
+    yaw = 0.4
+    mesh = place_mesh(local, 0.0, 0.0, yaw)
+    wrinkle = find_wrinkles(geometry, mesh)[0]
+    assert set(wrinkle.vertices) <= set(np.flatnonzero(flap))
+    assert flatten_grasps(geometry, mesh, wrinkle, config) is None  # no flat fabric beyond it
+    anchor, grasp, move = restore_grasps(geometry, mesh, wrinkle, config)
+    assert flap[grasp] and not flap[anchor]
+    outward = np.array([np.cos(yaw), np.sin(yaw)])  # the template's +x, where the flap belongs
+    assert move @ outward > 0.9 * np.linalg.norm(move)
+    home = place_mesh(template.vertices, 0.0, 0.0, yaw)[grasp, :2]
+    expected = min(np.linalg.norm(home - mesh[grasp, :2]), config.max_pull)
+    assert np.linalg.norm(move) == pytest.approx(expected)
+    before = np.linalg.norm(mesh[grasp, :2] - mesh[anchor, :2])
+    after = np.linalg.norm(mesh[grasp, :2] + move - mesh[anchor, :2])
+    assert after - before >= 0.5 * np.linalg.norm(move)  # pulls away, never pushes together
+    arms = KinematicArms([-0.3, 0.0], [0.3, 0.0])
+    script = plan_restore(geometry, mesh, wrinkle, arms.state(), config)
+    start, _ = script.path(0.0)
+    end, _ = script.path(1.0)
+    moved = np.linalg.norm(end - start, axis=1)
+    assert sorted(moved) == pytest.approx([0.0, np.linalg.norm(move)])  # the anchor stays
+
+
+def test_flatten_grasps_stay_clear_of_raised_fabric(geometry, template):
+    config = ExpertConfig()
+    local, _ = ridge(template.vertices)
+    wrinkle = find_wrinkles(geometry, local)[0]
+    a, b = flatten_grasps(geometry, local, wrinkle, config)
+    raised = local[local[:, 2] > config.height_tolerance, :2]
+    for grasp in (a, b):
+        assert np.linalg.norm(raised - local[grasp, :2], axis=1).min() >= config.grasp_margin
+
+
+def test_once_nearly_flat_a_far_panel_is_aligned_before_the_last_small_wrinkle(template):
+    local, _ = ridge(template.vertices, height=0.008, width=0.004, centre_y=0.1)
+    target = target_mesh(template, 0.0, 0.0, 0.0)
+    expert = ScriptedExpert(template)
+    arms = KinematicArms([-0.3, 0.0], [0.3, 0.0])
+    assert flatness(local) >= expert.config.align_flatness
+    near = expert.plan(local, target, arms.state())
+    assert near.label.startswith("flatten")  # aligned already: flatten the rest
+    far = place_mesh(local, 0.15, 0.0, 0.0)
+    assert ScriptedExpert(template).plan(far, target, arms.state()).label.startswith("align")

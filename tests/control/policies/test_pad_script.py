@@ -90,3 +90,25 @@ def test_motion_config_is_validated():
         PadMotionConfig(press_force=2.0, grasp_force=2.5)
     with pytest.raises(ValueError, match="drag_speed must be finite and > 0"):
         PadMotionConfig(drag_speed=0.0)
+
+
+def test_a_drag_the_fabric_holds_back_ends_in_a_release():
+    class Held(KinematicArms):
+        """The right pad cannot move while it presses (the fabric or the filter holds it)."""
+
+        def apply(self, command, dt):
+            right = self.xy[1].copy()
+            super().apply(command, dt)
+            if self.force[1] > 0:
+                self.xy[1] = right
+
+    arms = Held([-0.3, 0.0], [0.3, 0.0])
+    grasps = np.array([[-0.1, 0.0], [0.1, 0.0]])
+    config = PadMotionConfig()
+    pull = np.array([[0.0, 0.0], [0.1, 0.0]])
+    script = PadScript(grasps, straight_pull(grasps, pull), 2.0, config, "pull")
+    stages = run(script, arms)
+    assert script.stage is Stage.DONE
+    drag_ticks = stages.count(Stage.DRAG)
+    assert drag_ticks * DT < 1.0  # ended once the lag passed max_drag_lag, not after 2 s + 2 s
+    assert np.linalg.norm(arms.xy[1] - grasps[1]) < config.max_drag_lag

@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
-from fabric_shapes import ridge
+from fabric_shapes import folded_flap, ridge
 
 from control.policies.wrinkles import (
     PanelGeometry,
+    body_pose,
     compression_direction,
     excess_length,
     find_wrinkles,
@@ -65,3 +66,13 @@ def test_flat_vertices_exclude_raised_fabric_and_the_rim(geometry, template):
     assert not np.any(mask[template.boundary])
     assert geometry.boundary_distance[template.boundary].max() == 0.0
     assert mask.sum() > 0.4 * template.n_vertices
+
+
+def test_body_pose_places_the_rest_template_on_the_flat_body(geometry, template):
+    local, flap = folded_flap(template.vertices)
+    mesh = place_mesh(local, 0.05, -0.03, 0.7)
+    rotation, translation = body_pose(geometry, mesh, height_tolerance=0.005)
+    home = template.vertices[:, :2] @ rotation.T + translation
+    placed = place_mesh(template.vertices, 0.05, -0.03, 0.7)[:, :2]
+    np.testing.assert_allclose(home, placed, atol=1e-9)  # the flap does not bias the fit
+    assert np.linalg.norm(home[flap] - mesh[flap, :2], axis=1).min() > 0.0
