@@ -6,13 +6,24 @@ errors ``E_t`` and the arm states ``m_t`` — and outputs the 8-D action ``a_t``
 
 Each time a primitive finishes it chooses the next from the state:
 
-1. **flatten a wrinkle** while the panel is not flat enough: the most voluminous raised region,
-   grasped on flat fabric on both sides of its ridge and pulled apart in opposing directions by
-   the fabric missing between the grasp points (rest distance minus current distance), then
-   released so stretched fabric restores;
-2. **coarse rigid alignment** once flat: two well-separated flat points carry the panel by one
-   rigid motion towards the target, in bounded steps;
-3. **wait lifted** when flat and aligned: the tree's handoff takes over.
+1. **coarse rigid alignment first** once the panel is nearly flat (``Φ ≥ align_flatness``) but
+   still far from the target: two well-separated flat points carry the panel by one rigid
+   motion towards the target, in bounded steps (the handoff needs flat *and* aligned);
+2. **flatten a wrinkle** while ``Φ < flat_enough``, most voluminous raised region first: of the
+   pairs of flat grasp points whose segment crosses it, the one with the most fabric missing
+   between them (rest distance minus current distance) is pressed and pulled apart in opposing
+   directions by that length, then released so stretched fabric restores. Pulling the bunched
+   length straight works for one ridge and for a branched network alike (one branch per pull);
+3. **restore a rim piece** where no flat pair spans the wrinkle (a rolled edge, a flap folded
+   over, a crumpled corner): one pad holds the flat body, the other presses the displaced
+   piece and carries it back to where the body's pose says it belongs, pulling away from the
+   anchor;
+4. **fine rigid alignment** once flat enough, to ``align_tolerance``;
+5. **wait lifted** when flat and aligned: the tree's handoff takes over.
+
+The two-pad pulls lengthen the pad distance up to the grasped fabric's rest length; the caller
+passes :func:`control.grasp_span.grasp_span` to the controller so the safety filter allows
+that. A drag the fabric holds back ends early (see :class:`PadMotionConfig`).
 
 A wrinkle that survives a pull (recognised by its location on the template, which does not move
 with the panel) is tried again with a different grasp pair, at most ``max_attempts`` times, then
