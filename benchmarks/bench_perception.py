@@ -66,7 +66,10 @@ def main() -> None:
         raster = checkpoint_raster({}, model)
         estimator = LearnedEstimator(model, template, template.vertices, raster, segmenter)
         print("model: untrained MeshGAT, default config (no shipped checkpoint found)")
-    print(f"{FRAMES} simulated frames x {REPEATS} repeats, torch threads 2; median per frame")
+    print(
+        f"{FRAMES} simulated frames x {REPEATS} repeats, estimator with 1 torch thread "
+        "(its default); model-only lines with 2; medians"
+    )
     per_stage = {stage: [] for stage in STAGES}
     totals, cpu = [], []
     for _ in range(REPEATS):
@@ -83,6 +86,13 @@ def main() -> None:
         print(f"  {stage:<36} {1e3 * np.median(per_stage[stage]):9.2f} ms")
     print(f"  {'whole estimate() call':<36} {1e3 * np.median(totals):9.2f} ms")
     print(f"  {'  its CPU time (all threads)':<36} {1e3 * np.median(cpu):9.2f} ms")
+    two = dataclasses.replace(estimator.config, threads=2)
+    estimator.config = two
+    gat = []
+    for frame, arms in frames:
+        estimator.estimate(frame, arms, 0.0)
+        gat.append(estimator.last_times.gat)
+    print(f"  {'gat stage with 2 torch threads':<36} {1e3 * np.median(gat):9.2f} ms")
 
     model = estimator.model
     size = model.config.image_size

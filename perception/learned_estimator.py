@@ -51,14 +51,17 @@ class LearnedEstimatorConfig:
         refine: the refinement (``steps=0`` skips it).
         pad_radius_m: vertices within this xy distance of a pad count as occluded.
         flatness_tolerance_m: height tolerance of the flatness ``Φ``.
-        threads: torch CPU threads of the model (None: leave torch's setting).
+        threads: torch CPU threads while the model and the refinement run (restored after;
+            None leaves torch's setting). One by default: measured on a 2-core machine, two
+            threads made the GAT stage 60x slower (1.3 s instead of 19 ms) when it runs between
+            the segmentation and point-cloud steps, whose thread pools keep the cores busy.
     """
 
     cloud: CloudConfig = field(default_factory=CloudConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     pad_radius_m: float = 0.04
     flatness_tolerance_m: float = DEFAULT_FLATNESS_TOLERANCE_M
-    threads: int | None = None
+    threads: int | None = 1
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.pad_radius_m) and self.pad_radius_m >= 0.0):
@@ -143,8 +146,6 @@ class LearnedEstimator:
             arms: both arms' states (their pads are removed from the mask).
             time: current time, s; the estimate describes the frame's capture time.
         """
-        if self.config.threads is not None:
-            torch.set_num_threads(self.config.threads)
         marks = [clock.perf_counter()]
         mask = self.segmenter.segment(frame, [arms.left, arms.right])
         marks.append(clock.perf_counter())
@@ -155,11 +156,17 @@ class LearnedEstimator:
         marks.append(clock.perf_counter())
         image = rasterize_points(cloud.points, self.raster)
         marks.append(clock.perf_counter())
-        predicted = self.model.predict(image)
-        marks.append(clock.perf_counter())
-        if self.config.refine.steps > 0:
-            predicted = self.refiner.refine(predicted, cloud.points).vertices
-        marks.append(clock.perf_counter())
+        threads = torch.get_num_threads()
+        if self.config.threads is not None:
+            torch.set_num_threads(self.config.threads)
+        try:
+            predicted = self.model.predict(image)
+            marks.append(clock.perf_counter())
+            if self.config.refine.steps > 0:
+                predicted = self.refiner.refine(predicted, cloud.points).vertices
+            marks.append(clock.perf_counter())
+        finally:
+            torch.set_num_threads(threads)
         self.last_times = StageTimes(*np.diff(marks))
         vertices = cloud.centralisation.to_world(predicted)
         return FabricEstimate.from_vertices(
