@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-vs", action="store_true", help="coarse policy only (90 s)")
     parser.add_argument("--estimator", choices=ESTIMATORS, default="oracle")
     parser.add_argument("--coarse", choices=COARSE_POLICIES, default="expert")
+    parser.add_argument(
+        "--checkpoint", help="MeshGAT checkpoint of --estimator learned (.safetensors)"
+    )
     parser.add_argument("--fabric", default="default", help="material preset or YAML file")
     parser.add_argument("--scale", type=float, default=1.0, help="panel scale factor")
     parser.add_argument("--template", help="panel outline (DXF or JSON); default: T-shirt panel")
@@ -58,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         fabric=args.fabric,
         scale=args.scale,
         template=args.template,
+        checkpoint=args.checkpoint,
     )
     variants = paper_suite(base) if args.suite == "paper" else [replace(base, name=describe(base))]
     if args.targets is not None:

@@ -74,6 +74,7 @@ def run_trial(job: TrialJob) -> dict:
         visual_servo=v.visual_servo,
         timeout_s=job.timeout_s if v.visual_servo else WITHOUT_VS_DURATION_S,
         record=job.record_path,
+        checkpoint=v.checkpoint,
     )
     result = run_episode(spec)
     return {

@@ -29,6 +29,7 @@ class Variant:
         fabric: a material preset name or a YAML file path.
         scale: the panel's scale factor.
         template: a panel outline file (DXF/JSON), or None for the default panel.
+        checkpoint: the MeshGAT checkpoint of the learned estimator, or None.
     """
 
     name: str = "Full"
@@ -38,6 +39,7 @@ class Variant:
     fabric: str = "default"
     scale: float = 1.0
     template: str | None = None
+    checkpoint: str | None = None
 
     def __post_init__(self) -> None:
         if not self.name:
@@ -46,6 +48,8 @@ class Variant:
             raise ValueError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
         if self.coarse not in COARSE_POLICIES:
             raise ValueError(f"coarse must be one of {COARSE_POLICIES}, got {self.coarse!r}")
+        if self.estimator == "learned" and self.checkpoint is None:
+            raise ValueError("--estimator learned needs --checkpoint (a MeshGAT .safetensors)")
         if not 0.3 <= self.scale <= 1.5:
             raise ValueError(f"scale must lie in [0.3, 1.5], got {self.scale}")
         load_material(self.fabric)  # a bad preset name or file fails here, naming it

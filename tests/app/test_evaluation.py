@@ -104,6 +104,12 @@ def test_bad_fabric_or_targets_file_reports_through_the_cli(tmp_path, capsys):
     assert "t.json" in capsys.readouterr().err
 
 
+def test_the_learned_estimator_needs_a_checkpoint():
+    with pytest.raises(ValueError, match="--checkpoint"):
+        Variant(estimator="learned")
+    assert Variant(estimator="learned", checkpoint="models/gat_default.safetensors").checkpoint
+
+
 def test_paper_suite_rows():
     names = [v.name for v in paper_suite(Variant())]
     assert names[:2] == ["Full", "w/o VS"] and names[-1] == "80 % scale"
