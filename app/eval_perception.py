@@ -7,8 +7,10 @@ are dropped. The model predicts ``M̂^GAT`` from the occluded image and
 :class:`~perception.refine.MeshRefiner` refines it against the visible points. Reported per
 level (as in Fig. 6 of the method): the mean vertex and keypoint errors (MVE, MKE) before and
 after refinement, the one-sided Chamfer distance from the visible points to the mesh before
-and after refinement with its relative reduction, and, as a baseline for the learned part, the
-MVE of the flat template turned by the model's yaw search alone.
+and after refinement with its relative reduction, the fraction of images whose canonical frame
+(:meth:`perception.gat.MeshGAT.canonical_yaw`) lies more than 90° from the panel's true
+orientation, and, as a baseline for the learned part, the MVE of the flat template turned by the
+model's yaw search alone.
 
 Outputs in ``--out``: ``eval_perception.json``, ``eval_perception.md`` (the table) and
 ``eval_perception.png`` (the plot). ``--card`` adds the table to a model card.
@@ -28,7 +30,7 @@ import torch
 from app.gat_cli import OCCLUSION_LEVELS
 from app.train_gat import check_dataset_template
 from perception.datasets import DepthMeshDataset, occlude
-from perception.gat import load_checkpoint
+from perception.gat import load_checkpoint, rigid_yaw
 from perception.metrics import mean_keypoint_error, mean_vertex_error, one_sided_chamfer
 from perception.refine import MeshRefiner, RefineConfig
 from perception.template import TemplateMesh, default_template
@@ -86,6 +88,7 @@ class LevelResult:
     chamfer_before: float
     chamfer_after: float
     mve_search_only: float
+    flipped: float
 
     @property
     def chamfer_reduction(self) -> float:
@@ -117,12 +120,14 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
             keep[inside] = ~hidden[row[inside], column[inside]]
             images.append(image)
             visible.append(sample.points[keep].astype(np.float64))
-        predictions, searched = _predict(model, np.stack(images), config.batch_size)
+        predictions, searched, frames = _predict(model, np.stack(images), config.batch_size)
+        truths = torch.as_tensor(np.stack([s.mesh for s in samples]), dtype=torch.float32)
+        true_yaws = rigid_yaw(model.rest, truths).double().numpy()
         rows = []
-        for sample, predicted, points, turned in zip(
-            samples, predictions, visible, searched, strict=True
+        for sample, predicted, points, turned, frame, true_yaw in zip(
+            samples, predictions, visible, searched, frames, true_yaws, strict=True
         ):
-            refined = refiner.refine(predicted, points).vertices if len(points) else predicted
+            refined = refiner.refine_vertices(predicted, points) if len(points) else predicted
             rows.append(
                 [
                     mean_vertex_error(predicted, sample.mesh),
@@ -132,6 +137,7 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
                     one_sided_chamfer(points, predicted) if len(points) else np.nan,
                     one_sided_chamfer(points, refined) if len(points) else np.nan,
                     mean_vertex_error(turned, sample.mesh),
+                    float(abs((frame - true_yaw + np.pi) % (2.0 * np.pi) - np.pi) > 0.5 * np.pi),
                 ]
             )
         means = np.nanmean(np.asarray(rows), axis=0)
@@ -139,18 +145,28 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
     return results
 
 
-def _predict(model, images: np.ndarray, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted meshes, and the template turned by the yaw search alone (no learned part)."""
-    predicted, turned = [], []
+def _predict(model, images: np.ndarray, batch_size: int):
+    """Predicted meshes, their frames and the template turned by the yaw search alone.
+
+    The frames are the canonical yaws the model predicted in; the turned template is the
+    baseline without the learned part.
+    """
+    predicted, turned, frames = [], [], []
     with torch.no_grad():
         for i in range(0, len(images), batch_size):
             batch = torch.from_numpy(images[i : i + batch_size, None].astype(np.float32))
-            predicted.append(model(batch))
+            frame = model.canonical_yaw(batch)
+            predicted.append(model.forward_rounds(batch, frame)[-1])
+            frames.append(frame)
             yaw = model.initial_yaw(batch)
             c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
             x, y, z = model.rest.unbind(-1)
             turned.append(torch.stack([c * x - s * y, s * x + c * y, z.expand_as(c * x)], -1))
-    return torch.cat(predicted).double().numpy(), torch.cat(turned).double().numpy()
+    return (
+        torch.cat(predicted).double().numpy(),
+        torch.cat(turned).double().numpy(),
+        torch.cat(frames).double().numpy(),
+    )
 
 
 def results_table(results: list[LevelResult]) -> str:
@@ -158,14 +174,14 @@ def results_table(results: list[LevelResult]) -> str:
     lines = [
         "| occlusion | MVE (mm) | MKE (mm) | MVE refined (mm) | MKE refined (mm) | "
         "Chamfer before (mm) | Chamfer after (mm) | Chamfer reduction | "
-        "MVE yaw search only (mm) |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "MVE yaw search only (mm) | frame flipped |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
         f"| {r.occlusion:.0%} | {r.mve * 1e3:.1f} | {r.mke * 1e3:.1f} | "
         f"{r.mve_refined * 1e3:.1f} | {r.mke_refined * 1e3:.1f} | "
         f"{r.chamfer_before * 1e3:.2f} | {r.chamfer_after * 1e3:.2f} | "
-        f"{r.chamfer_reduction:.0%} | {r.mve_search_only * 1e3:.1f} |"
+        f"{r.chamfer_reduction:.0%} | {r.mve_search_only * 1e3:.1f} | {r.flipped:.0%} |"
         for r in results
     ]
     return "\n".join(lines)

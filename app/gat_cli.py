@@ -24,6 +24,12 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr-schedule", choices=("constant", "cosine"), default="constant")
     parser.add_argument("--lambda-key", type=float, default=1.0, help="λ_k (default: 1)")
     parser.add_argument("--lambda-cham", type=float, default=0.5, help="λ_c (default: 0.5)")
+    parser.add_argument(
+        "--lambda-orientation",
+        type=float,
+        default=1.0,
+        help="λ_o of the orientation classifier's cross-entropy (default: 1)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="default: 0")
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default: 2)")
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), default="auto")

@@ -7,7 +7,12 @@ The loss is that of section IV-A of the method (eq. 4 to 6) on the predicted mes
 plus ``L_Vtx + λ_k L_Key`` of the model's earlier stages (its rigid stage and intermediate
 rounds), with ``L_Vtx`` the mean ℓ1 norm of the vertex errors, ``L_Key`` the same over the
 template's keypoints and ``L_Cham`` the one-sided Chamfer distance from ``Q^SIM`` (points of the
-augmented height image, so occluded pixels give none) to the predicted vertices. Training uses the
+augmented height image, so occluded pixels give none) to the predicted vertices. The model's
+orientation scorer learns alongside with a binary cross-entropy ``λ_o L_Orient`` (its weights
+are its own, so the term does not compete with the others) on the model's candidate frames of
+each image, labelled upright within 30° of the true orientation. The rounds learn in the
+candidate frame nearest to the true orientation, the frame that inference gives them when the
+scorer is right. Training uses the
 augmentations of :func:`perception.datasets.training_augmentation`; validation runs every epoch
 on the validation split under a fixed draw of occlusions (0–40 %) and depth noise, and picks
 the best checkpoint by its mean vertex error. The test split is never read here.
@@ -33,6 +38,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
+from torch.nn import functional
 from torch.utils.data import DataLoader
 
 from perception.datasets import (
@@ -48,24 +54,32 @@ from perception.gat import (
     MeshGAT,
     MeshGATConfig,
     load_checkpoint,
+    rigid_yaw,
     save_checkpoint,
+    wrap_angle,
 )
 from perception.rasterize import RasterConfig
 from perception.template import TemplateMesh, default_template
 
 LR_SCHEDULES = ("constant", "cosine")
+UPRIGHT_TOLERANCE = math.radians(30.0)
+"""A frame within this angle of the panel's orientation counts as upright."""
 
 
 @dataclass(frozen=True)
 class LossWeights:
-    """``λ_k`` and ``λ_c`` of the training loss (the method's defaults)."""
+    """``λ_k`` and ``λ_c`` of the training loss (the method's defaults) and ``λ_o``."""
 
     keypoint: float = 1.0
     chamfer: float = 0.5
+    orientation: float = 1.0
 
     def __post_init__(self) -> None:
-        if self.keypoint < 0.0 or self.chamfer < 0.0:
-            raise ValueError(f"loss weights must be >= 0, got {self.keypoint}, {self.chamfer}")
+        if min(self.keypoint, self.chamfer, self.orientation) < 0.0:
+            raise ValueError(
+                f"loss weights must be >= 0, got {self.keypoint}, {self.chamfer}, "
+                f"{self.orientation}"
+            )
 
 
 @dataclass(frozen=True)
@@ -194,6 +208,43 @@ class LossTerms:
     vertex: float
     keypoint: float
     chamfer: float
+    orientation: float = 0.0
+
+
+def training_frames(model: MeshGAT, depth: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+    """(B,) the canonical frames to train the rounds in.
+
+    The candidate frame (:meth:`perception.gat.MeshGAT.candidate_yaws`) nearest to the true
+    orientation (:func:`perception.gat.rigid_yaw`): the one inference picks when the
+    orientation scorer is right.
+    """
+    with torch.no_grad():
+        candidates = model.candidate_yaws(depth)
+        off = wrap_angle(candidates - rigid_yaw(model.rest, truth)[:, None]).abs()
+        return candidates.gather(1, off.argmin(dim=1, keepdim=True)).squeeze(1)
+
+
+def orientation_loss(
+    model: MeshGAT,
+    depth: torch.Tensor,
+    truth: torch.Tensor,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
+    """``L_Orient``: cross-entropy of the orientation scorer on every candidate frame.
+
+    A candidate is upright when it lies within :data:`UPRIGHT_TOLERANCE` of the true
+    orientation; the true orientation turned by up to ±10° joins the candidates as one more
+    upright example, so every image has one.
+    """
+    with torch.no_grad():
+        true_yaw = rigid_yaw(model.rest, truth)
+        jitter = (torch.rand(len(depth), generator=generator) * 2.0 - 1.0).to(depth.device)
+        yaws = torch.cat(
+            [model.candidate_yaws(depth), (true_yaw + math.radians(10.0) * jitter)[:, None]], 1
+        )
+        labels = (wrap_angle(yaws - true_yaw[:, None]).abs() < UPRIGHT_TOLERANCE).float()
+    logits = model.upright_logits(depth, yaws)
+    return functional.binary_cross_entropy_with_logits(logits, labels)
 
 
 def training_loss(
@@ -270,17 +321,28 @@ def check_dataset_template(dataset: DepthMeshDataset, template: TemplateMesh) ->
 
 @torch.no_grad()
 def evaluate_split(model: MeshGAT, loader: DataLoader, device: torch.device) -> dict[str, float]:
-    """Mean vertex and keypoint errors (metres) of the model over a loader."""
+    """Mean vertex and keypoint errors (metres) of the model over a loader.
+
+    Also the fraction of images whose canonical frame is more than 90° from the panel's
+    orientation (``flip_rate``).
+    """
     model.eval()
-    errors, keypoint_errors = [], []
+    errors, keypoint_errors, flips = [], [], []
     for batch in loader:
-        predicted = model(batch["depth"].to(device))
-        truth = batch["mesh"].to(device)
+        depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
+        frames = model.canonical_yaw(depth)
+        predicted = model.forward_rounds(depth, frames)[-1]
         distances = torch.linalg.vector_norm(predicted - truth, dim=-1)
         errors.append(distances.mean(dim=1).cpu())
+        flips.append(
+            (wrap_angle(frames - rigid_yaw(model.rest, truth)).abs() > 0.5 * math.pi).cpu()
+        )
         if model.keypoints.numel():
             keypoint_errors.append(distances[:, model.keypoints].mean(dim=1).cpu())
-    result = {"mve_m": float(torch.cat(errors).mean())}
+    result = {
+        "mve_m": float(torch.cat(errors).mean()),
+        "flip_rate": float(torch.cat(flips).float().mean()),
+    }
     if keypoint_errors:
         result["mke_m"] = float(torch.cat(keypoint_errors).mean())
     return result
@@ -394,23 +456,32 @@ def train(
             group["lr"] = learning_rate_at(config, epoch)
         train_set.set_epoch(epoch)
         model.train()
-        sums = np.zeros(4)
+        sums = np.zeros(5)
         bar = tqdm(loader, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not config.progress)
         for batch in bar:
-            depth = batch["depth"].to(device)
+            depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
             points, valid = depth_points(depth, generator)
+            frames = training_frames(model, depth, truth)
             terms = training_loss(
-                model.forward_rounds(depth),
-                batch["mesh"].to(device),
+                model.forward_rounds(depth, frames),
+                truth,
                 model.keypoints,
                 points,
                 valid,
                 config.weights,
             )
+            orientation = orientation_loss(model, depth, truth, generator)
+            total = terms.total + config.weights.orientation * orientation
             optimizer.zero_grad(set_to_none=True)
-            terms.total.backward()
+            total.backward()
             optimizer.step()
-            sums += [float(terms.total.detach()), terms.vertex, terms.keypoint, terms.chamfer]
+            sums += [
+                float(total.detach()),
+                terms.vertex,
+                terms.keypoint,
+                terms.chamfer,
+                float(orientation.detach()),
+            ]
             bar.set_postfix(
                 loss=f"{float(terms.total.detach()):.4f}", vtx_mm=f"{terms.vertex * 1e3:.1f}"
             )
@@ -424,6 +495,7 @@ def train(
             "train_vertex_m": sums[1],
             "train_keypoint_m": sums[2],
             "train_chamfer_m": sums[3],
+            "train_orientation": sums[4],
             **{f"val_{k}": v for k, v in metrics.items()},
             "seconds": epoch_seconds,
         }
@@ -446,6 +518,7 @@ def train(
         print(
             f"epoch {epoch + 1}: train loss {sums[0]:.4f}, val MVE {metrics['mve_m'] * 1e3:.2f} mm"
             + (f", MKE {metrics['mke_m'] * 1e3:.2f} mm" if "mke_m" in metrics else "")
+            + f", flipped {metrics['flip_rate']:.0%}"
             + f" ({epoch_seconds:.0f} s)",
             flush=True,
         )
@@ -500,7 +573,7 @@ def write_model_card(
         f"- model: {parameters / 1e6:.2f} M parameters, config {json.dumps(asdict(model.config))}",
         f"- optimiser: Adam, learning rate {config.learning_rate:g} ({config.lr_schedule}), "
         f"batch {config.batch_size}, loss weights λ_k = {config.weights.keypoint:g}, "
-        f"λ_c = {config.weights.chamfer:g}",
+        f"λ_c = {config.weights.chamfer:g}, λ_o = {config.weights.orientation:g}",
         f"- epochs run: {state['epoch']} of {config.epochs}; training time "
         f"{state['seconds'] / 60:.1f} min",
         f"- hardware: {hardware_description(resolve_device(config.device), config.threads)}",
@@ -509,13 +582,15 @@ def write_model_card(
         + (f", MKE {best['val_mke_m'] * 1e3:.2f} mm" if "val_mke_m" in best else "")
         + " (validation split, 0–40 % synthetic occlusion)",
         "",
-        "| epoch | lr | train loss | train L_Vtx (mm) | val MVE (mm) | val MKE (mm) | s |",
-        "|---:|---:|---:|---:|---:|---:|---:|",
+        "| epoch | lr | train loss | train L_Vtx (mm) | train L_Orient | val MVE (mm) | "
+        "val MKE (mm) | val flipped | s |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     lines += [
         f"| {r['epoch']} | {r['learning_rate']:.2e} | {r['train_loss']:.4f} | "
-        f"{r['train_vertex_m'] * 1e3:.2f} | {r['val_mve_m'] * 1e3:.2f} | "
-        f"{r.get('val_mke_m', float('nan')) * 1e3:.2f} | {r['seconds']:.0f} |"
+        f"{r['train_vertex_m'] * 1e3:.2f} | {r['train_orientation']:.3f} | "
+        f"{r['val_mve_m'] * 1e3:.2f} | {r.get('val_mke_m', float('nan')) * 1e3:.2f} | "
+        f"{r['val_flip_rate']:.0%} | {r['seconds']:.0f} |"
         for r in history
     ]
     path.write_text("\n".join(lines) + "\n")
@@ -538,7 +613,7 @@ def run_train(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         learning_rate=args.lr,
         lr_schedule=args.lr_schedule,
-        weights=LossWeights(args.lambda_key, args.lambda_cham),
+        weights=LossWeights(args.lambda_key, args.lambda_cham, args.lambda_orientation),
         seed=args.seed,
         threads=args.threads,
         device=args.device,

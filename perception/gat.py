@@ -22,6 +22,17 @@ The model follows TRTM (Wang et al., ICRA 2024) as section IV-A of the method de
    per-vertex xyz correction with an MLP. The output is the mesh in the image's local frame,
    metres, in the template's vertex order; training supervises every stage.
 
+All of that runs in a *canonical frame*: the image is first turned so that the panel lies at
+the template's orientation, and the prediction is turned back. A weight-free search scores
+turned template footprints against the image; it is accurate to a few degrees when it is right,
+but a wrinkled panel's outline often fits a wrong turn better (for the first checkpoint it was
+more than 150° off on 17 % of the test images and 20–150° off on 7 %, each such sample costing
+over 20 cm of vertex error). So the search proposes candidates, its best few local maxima each
+as found and turned by 180°, and a small learned orientation scorer picks the one whose turned
+image shows an upright panel. Turning the input spares the encoder from learning every
+orientation from a few thousand samples: it sees upright panels only and spends its capacity on
+the wrinkles.
+
 Any template works: its rest positions, edges and boundary flags are buffers of the model, so the
 vertex count is never hard-coded. Checkpoints are safetensors files whose metadata holds the
 model config and the template's identity; :func:`load_checkpoint` raises
@@ -47,7 +58,7 @@ from torchvision.models.resnet import BasicBlock
 from perception.template import TemplateMesh
 
 CHECKPOINT_FORMAT = "rtff-meshgat"
-CHECKPOINT_VERSION = 4
+CHECKPOINT_VERSION = 5
 
 
 @dataclass(frozen=True)
@@ -67,8 +78,12 @@ class MeshGATConfig:
         layers: GATv2 layers per round.
         iterations: prediction rounds (local features resampled at the last estimate).
         yaw_hypotheses: orientations of the template tried against the image's footprint to
-            start the rigid stage (evenly spaced over 360°); 0 starts it unturned.
+            propose canonical frames (evenly spaced over 360°); 0 proposes the unturned image
+            and its 180° turn.
         negative_slope: slope of the LeakyReLU inside the attention score.
+        orientation_width: channels of the first layer of the orientation scorer.
+        frame_peaks: local maxima of the footprint search that become candidate frames (each
+            also turned by 180°).
     """
 
     image_size: int = 128
@@ -82,6 +97,8 @@ class MeshGATConfig:
     iterations: int = 2
     yaw_hypotheses: int = 72
     negative_slope: float = 0.2
+    orientation_width: int = 8
+    frame_peaks: int = 4
 
     def __post_init__(self) -> None:
         if self.image_size < 32 or self.image_size % 32:
@@ -98,6 +115,8 @@ class MeshGATConfig:
             "heads",
             "layers",
             "iterations",
+            "orientation_width",
+            "frame_peaks",
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -239,6 +258,83 @@ class DepthEncoder(nn.Module):
         return maps[:3], x.flatten(1)
 
 
+def rotate_images(image: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    """Turn (B, 1, R, R) images about their centres by ``-yaw`` (B,) radians.
+
+    A panel lying at yaw ``θ`` in ``image`` lies at ``θ - yaw`` in the result (x right and y up
+    the image, as in :mod:`perception.rasterize`); pixels from outside are 0 (background).
+    Nearest-neighbour sampling, as in :func:`perception.datasets.rotate`, so that no height
+    mixes with the background.
+    """
+    yaw = yaw.to(image.dtype)
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    zero = torch.zeros_like(c)
+    # affine_grid maps output to input in normalised (x right, y down) coordinates
+    affine = torch.stack([torch.stack([c, s, zero], -1), torch.stack([-s, c, zero], -1)], 1)
+    grid = functional.affine_grid(affine, list(image.shape), align_corners=False)
+    return functional.grid_sample(
+        image, grid, mode="nearest", align_corners=False, padding_mode="zeros"
+    )
+
+
+def turn_meshes(mesh: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+    """Turn (B, N, 3) meshes about the local z axis by ``yaw`` (B,) radians."""
+    c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
+    x, y, z = mesh.unbind(-1)
+    return torch.stack([c * x - s * y, s * x + c * y, z], dim=-1)
+
+
+def rigid_yaw(rest: torch.Tensor, mesh: torch.Tensor) -> torch.Tensor:
+    """(B,) the in-plane turn that best maps the rest positions (N, 3) onto meshes (B, N, 3).
+
+    The least-squares rotation about z between the centred xy point sets (closed form of the
+    2-D Procrustes problem); the orientation a panel is said to lie at.
+    """
+    a = rest[:, :2] - rest[:, :2].mean(0)
+    b = mesh[..., :2] - mesh[..., :2].mean(1, keepdim=True)
+    cross = (a[:, 0] * b[..., 1] - a[:, 1] * b[..., 0]).sum(-1)
+    dot = (a[:, 0] * b[..., 0] + a[:, 1] * b[..., 1]).sum(-1)
+    return torch.atan2(cross, dot)
+
+
+def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
+    """Angles wrapped to [-π, π)."""
+    return torch.remainder(angle + torch.pi, 2.0 * torch.pi) - torch.pi
+
+
+class OrientationScorer(nn.Module):
+    """Scores how upright the panel of a turned image lies (a logit: > 0 upright).
+
+    Four stride-2 convolutions on the image at half resolution and a linear layer over the
+    flattened map (not pooled: which way up a panel lies is a question of where its parts are).
+    The last layer starts at zero, so an untrained scorer rates every frame alike.
+
+    Args:
+        width: channels of the first convolution (doubling per layer).
+        image_size: side of the images.
+    """
+
+    def __init__(self, width: int = 8, image_size: int = 128) -> None:
+        super().__init__()
+        layers: list[nn.Module] = [nn.AvgPool2d(2)]
+        channels = 1
+        for k in range(4):
+            layers += [
+                nn.Conv2d(channels, width * 2**k, 3, stride=2, padding=1, bias=False),
+                nn.BatchNorm2d(width * 2**k),
+                nn.ReLU(inplace=True),
+            ]
+            channels = width * 2**k
+        self.features = nn.Sequential(*layers, nn.Flatten())
+        self.logit = nn.Linear(channels * (image_size // 32) ** 2, 1)
+        nn.init.zeros_(self.logit.weight)
+        nn.init.zeros_(self.logit.bias)
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 1, R, R) turned images -> (B,) logits of "upright"."""
+        return self.logit(self.features(image)).squeeze(-1)
+
+
 class MeshGAT(nn.Module):
     """``G(D^SEG, T)``: the deformed template mesh from a height image.
 
@@ -264,7 +360,8 @@ class MeshGAT(nn.Module):
         self.global_projection = nn.Linear(self.encoder.global_channels, cfg.global_features)
         self.local_projection = nn.Linear(self.encoder.local_channels, cfg.local_features)
         self._register_yaw_search(template)
-        self.pose = nn.Linear(cfg.global_features + 2, 4)
+        self.orientation = OrientationScorer(cfg.orientation_width, cfg.image_size)
+        self.pose = nn.Linear(cfg.global_features, 4)
         nn.init.zeros_(self.pose.weight)
         with torch.no_grad():
             self.pose.bias.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
@@ -283,20 +380,73 @@ class MeshGAT(nn.Module):
         """(B, 1, R, R) height images -> (B, N, 3) meshes in the image's local frame, metres."""
         return self.forward_rounds(image)[-1]
 
-    def forward_rounds(self, image: torch.Tensor) -> list[torch.Tensor]:
+    def canonical_yaw(self, image: torch.Tensor) -> torch.Tensor:
+        """(B,) the orientation each image's panel lies at.
+
+        The candidate frame (:meth:`candidate_yaws`) that the orientation scorer finds most
+        upright; the first candidate (the search's best) where they score alike.
+        """
+        with torch.no_grad():
+            candidates = self.candidate_yaws(image)
+            logits = self.upright_logits(image, candidates)
+            return candidates.gather(1, logits.argmax(dim=1, keepdim=True)).squeeze(1)
+
+    def candidate_yaws(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, 2 K) candidate frames, each search peak as found and turned by 180°.
+
+        The footprint search's ``K = frame_peaks`` best local maxima (over ±20°), then the same
+        turned by 180°, in that order.
+        """
+        with torch.no_grad():
+            if self.config.yaw_hypotheses == 0:
+                peaks = image.new_zeros((image.shape[0], 1))
+            else:
+                score = self.yaw_scores(image)
+                reach = max(1, round(self.config.yaw_hypotheses / 18))
+                neighbours = torch.stack(
+                    [score.roll(k, dims=1) for k in range(-reach, reach + 1) if k], dim=0
+                )
+                is_peak = score >= neighbours.amax(dim=0)
+                count = min(self.config.frame_peaks, score.shape[1])
+                values, index = score.where(is_peak, -torch.inf).topk(count, dim=1)
+                index = torch.where(torch.isfinite(values), index, index[:, :1])
+                peaks = self.yaws[index]
+            return wrap_angle(torch.cat([peaks, peaks + torch.pi], dim=1))
+
+    def upright_logits(self, image: torch.Tensor, yaws: torch.Tensor) -> torch.Tensor:
+        """(B, C) the orientation scorer's logits of (B, 1, R, R) images turned by ``-yaws``.
+
+        Args:
+            image: the images.
+            yaws: (B, C) turns to score per image.
+        """
+        batch, count = yaws.shape
+        turned = rotate_images(image.repeat_interleave(count, dim=0), yaws.reshape(-1))
+        return self.orientation(turned).view(batch, count)
+
+    def forward_rounds(
+        self, image: torch.Tensor, yaw: torch.Tensor | None = None
+    ) -> list[torch.Tensor]:
         """The (B, N, 3) meshes of the rigid stage and of every round; the last is the prediction.
 
-        The rigid stage turns and shifts the template in the table plane by a pose regressed
+        Args:
+            image: (B, 1, R, R) height images.
+            yaw: (B,) canonical frame to predict in (default: :meth:`canonical_yaw`; training
+                passes one so that the rounds learn from the frames inference will give them).
+
+        The rigid stage turns and shifts the template in the canonical frame by a pose regressed
         from the global feature (``(cos, sin)`` normalised, and an xy shift); the rounds add
-        per-vertex corrections.
+        per-vertex corrections; every stage is turned back by ``yaw``.
         """
         size = self.config.image_size
         if image.ndim != 4 or image.shape[1:] != (1, size, size):
             raise ValueError(
                 f"expected images of shape (B, 1, {size}, {size}), got {tuple(image.shape)}"
             )
+        if yaw is None:
+            yaw = self.canonical_yaw(image)
         batch = image.shape[0]
-        maps, pooled = self.encoder(image)
+        maps, pooled = self.encoder(rotate_images(image, yaw))
         global_feature = functional.elu(self.global_projection(pooled))
         constant = torch.cat(
             [
@@ -306,27 +456,31 @@ class MeshGAT(nn.Module):
             ],
             dim=-1,
         )
-        start = self.initial_yaw(image)
-        start_direction = torch.stack([torch.cos(start), torch.sin(start)], dim=-1)
-        pose = self.pose(torch.cat([global_feature, start_direction], dim=-1))
-        mesh = self._rigid(pose, start_direction)
+        mesh = self._rigid(self.pose(global_feature))
         meshes = [mesh]
         for round_ in self.rounds:
             local = self.local_projection(self._sample(maps, mesh.detach()))
             nodes = torch.cat([constant, local, mesh], dim=-1)
             mesh = mesh + round_(nodes, self.source, self.target)
             meshes.append(mesh)
-        return meshes
+        return [turn_meshes(m, yaw) for m in meshes]
 
     def initial_yaw(self, image: torch.Tensor) -> torch.Tensor:
         """(B,) the hypothesis yaw whose turned template best matches each image's footprint.
 
-        The score of a yaw is the fraction of template vertices that land on fabric pixels plus
-        the fraction of fabric pixels inside the turned template's footprint (no gradients; 0
-        for every image when ``yaw_hypotheses`` is 0).
+        0 for every image when ``yaw_hypotheses`` is 0.
         """
         if self.config.yaw_hypotheses == 0:
             return image.new_zeros(image.shape[0])
+        with torch.no_grad():
+            return self.yaws[self.yaw_scores(image).argmax(dim=-1)]
+
+    def yaw_scores(self, image: torch.Tensor) -> torch.Tensor:
+        """(B, H) footprint score of every hypothesis yaw (no gradients).
+
+        The fraction of template vertices that land on fabric pixels plus the fraction of
+        fabric pixels inside the turned template's footprint.
+        """
         with torch.no_grad():
             occupied = (image > 0.0).float()
             batch, hypotheses = image.shape[0], self.yaws.shape[0]
@@ -337,8 +491,7 @@ class MeshGAT(nn.Module):
             ).view(batch, hypotheses, -1)
             flat = occupied.view(batch, -1)
             inside = flat @ self.turned_footprints.view(hypotheses, -1).T
-            score = on_fabric.mean(-1) + inside / flat.sum(-1, keepdim=True).clamp(min=1.0)
-            return self.yaws[score.argmax(dim=-1)]
+            return on_fabric.mean(-1) + inside / flat.sum(-1, keepdim=True).clamp(min=1.0)
 
     def _register_yaw_search(self, template: TemplateMesh) -> None:
         """Non-persistent buffers of the yaw search: turned vertices and footprints."""
@@ -373,13 +526,12 @@ class MeshGAT(nn.Module):
         cv2.fillPoly(mask, list(corners[template.faces]), 1, cv2.LINE_8, 4)
         return mask
 
-    def _rigid(self, pose: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
-        """(B, 4) ``(cos, sin, x, y)`` after a (B, 2) start direction -> (B, N, 3) mesh."""
-        delta = pose[:, :2] / torch.linalg.vector_norm(pose[:, :2], dim=1, keepdim=True).clamp(
+    def _rigid(self, pose: torch.Tensor) -> torch.Tensor:
+        """(B, 4) ``(cos, sin, x, y)`` -> (B, N, 3) template turned and shifted in the plane."""
+        direction = pose[:, :2] / torch.linalg.vector_norm(pose[:, :2], dim=1, keepdim=True).clamp(
             min=1e-6
         )
-        c = start[:, 0:1] * delta[:, 0:1] - start[:, 1:2] * delta[:, 1:2]
-        s = start[:, 1:2] * delta[:, 0:1] + start[:, 0:1] * delta[:, 1:2]
+        c, s = direction[:, 0:1], direction[:, 1:2]
         x, y = self.rest[:, 0], self.rest[:, 1]
         return torch.stack(
             [

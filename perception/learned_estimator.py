@@ -163,7 +163,7 @@ class LearnedEstimator:
             predicted = self.model.predict(image)
             marks.append(clock.perf_counter())
             if self.config.refine.steps > 0:
-                predicted = self.refiner.refine(predicted, cloud.points).vertices
+                predicted = self.refiner.refine_vertices(predicted, cloud.points)
             marks.append(clock.perf_counter())
         finally:
             torch.set_num_threads(threads)

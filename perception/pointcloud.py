@@ -50,15 +50,19 @@ def backproject_image(frame: RgbdFrame) -> np.ndarray:
 
 
 def backproject(frame: RgbdFrame, mask: np.ndarray | None = None) -> np.ndarray:
-    """(M, 3) world points of the pixels in ``mask`` (all pixels when None) that have a return."""
-    points = backproject_image(frame)
-    keep = np.isfinite(points[..., 0])
+    """(M, 3) world points of the pixels in ``mask`` (all pixels when None) that have a return.
+
+    Only the selected pixels are transformed (the fabric is a fraction of the frame).
+    """
+    depth = frame.depth.astype(np.float64)
+    keep = np.isfinite(depth) & (depth > 0.0)
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)
         if mask.shape != keep.shape:
             raise ValueError(f"mask must have the frame's shape {keep.shape}, got {mask.shape}")
         keep &= mask
-    return points[keep]
+    camera = pixel_rays(frame.intrinsics)[keep] * depth[keep][:, None]
+    return camera_to_world_points(camera, frame.camera_to_world)
 
 
 def camera_to_world_points(points: np.ndarray, camera_to_world: np.ndarray) -> np.ndarray:
@@ -119,10 +123,20 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     if len(points) == 0:
         return points.reshape(0, 3)
     keys = np.floor(points / voxel_size).astype(np.int64)
-    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
-    inverse = inverse.reshape(-1)
-    sums = np.zeros((len(counts), 3))
-    np.add.at(sums, inverse, points)
+    keys -= keys.min(axis=0)
+    extent = keys.max(axis=0) + 1
+    # one row-major integer per voxel: sorting it is sorting the coordinates lexicographically
+    linear = (keys[:, 0] * extent[1] + keys[:, 1]) * extent[2] + keys[:, 2]
+    if int(np.prod(extent)) <= max(4 * len(points), 1 << 20):
+        counts = np.bincount(linear)
+        occupied = np.flatnonzero(counts)
+        inverse = np.cumsum(counts > 0)[linear] - 1
+        counts = counts[occupied]
+    else:
+        _, inverse, counts = np.unique(linear, return_inverse=True, return_counts=True)
+    sums = np.column_stack(
+        [np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)]
+    )
     return sums / counts[:, None]
 
 

@@ -37,6 +37,10 @@ class RefineConfig:
         chamfer_weight: ``λ_Cham-R``.
         edge_weight: ``λ_Edge-R``.
         neighbour_search: ``"kdtree"`` (scipy) or ``"cdist"`` (torch) for the nearest vertices.
+        max_points: a larger cloud is thinned to at most this many points by a fixed stride
+            before the steps (the cost of a step is the nearest-vertex search of every point;
+            the mean in eq. 7 needs far fewer points than a voxelised frame gives). None uses
+            every point.
     """
 
     steps: int = 5
@@ -44,8 +48,11 @@ class RefineConfig:
     chamfer_weight: float = 1.0
     edge_weight: float = 0.01
     neighbour_search: str = "kdtree"
+    max_points: int | None = 2000
 
     def __post_init__(self) -> None:
+        if self.max_points is not None and self.max_points < 1:
+            raise ValueError(f"max_points must be >= 1 or None, got {self.max_points}")
         if self.steps < 0:
             raise ValueError(f"steps must be >= 0, got {self.steps}")
         if not self.learning_rate > 0.0:
@@ -131,14 +138,35 @@ class MeshRefiner:
         return float(total), float(chamfer)
 
     def refine(self, vertices: np.ndarray, points: np.ndarray) -> RefineResult:
-        """``M̂^GAT + δM̂`` after ``steps`` Adam steps on ``L_R``.
+        """``M̂^GAT + δM̂`` after ``steps`` Adam steps on ``L_R``, with the objective around it.
 
         Args:
             vertices: (N, 3) predicted mesh ``M̂^GAT``, metres.
             points: (M, 3) observed cloud ``Q^SEG`` in the same frame, metres (M >= 1).
         """
-        vertices = np.asarray(vertices, dtype=np.float64)
+        refined, before = self._optimise(vertices, points)
+        after = self.objective(refined, self.thin(points))
+        before = before or after
+        return RefineResult(refined, before[0], after[0], before[1], after[1])
+
+    def refine_vertices(self, vertices: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """The refined (N, 3) mesh of :meth:`refine` alone (no objective evaluated after it)."""
+        return self._optimise(vertices, points)[0]
+
+    def thin(self, points: np.ndarray) -> np.ndarray:
+        """The points the steps use: every k-th point so that at most ``max_points`` remain."""
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        limit = self.config.max_points
+        if limit is None or len(points) <= limit:
+            return points
+        return points[:: -(-len(points) // limit)]
+
+    def _optimise(
+        self, vertices: np.ndarray, points: np.ndarray
+    ) -> tuple[np.ndarray, tuple[float, float] | None]:
+        """The refined mesh and ``(L_R, L_Cham-R)`` before the first step (None without steps)."""
+        vertices = np.asarray(vertices, dtype=np.float64)
+        points = self.thin(points)
         if vertices.shape != (self.n_vertices, 3):
             raise ValueError(f"expected a ({self.n_vertices}, 3) mesh, got {vertices.shape}")
         if len(points) == 0:
@@ -158,10 +186,7 @@ class MeshRefiner:
             optimiser.zero_grad()
             total.backward()
             optimiser.step()
-        refined = (mesh + offset).detach()
-        after = self.objective(refined.numpy(), points)
-        before = before or after
-        return RefineResult(refined.numpy(), before[0], after[0], before[1], after[1])
+        return (mesh + offset).detach().numpy(), before
 
     def _objective(
         self, mesh: torch.Tensor, cloud: torch.Tensor, nearest: torch.Tensor

@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 
 from hardware.interfaces import ArmState, RgbdFrame
-from perception.pointcloud import backproject_image, camera_to_world_points, pixel_rays
+from perception.pointcloud import pixel_rays
 
 
 @runtime_checkable
@@ -231,27 +231,47 @@ class SceneGeometry:
 
 
 def scene_geometry(frame: RgbdFrame, config: GeometricSegmenterConfig) -> SceneGeometry:
-    """Fit the table plane of a frame and measure every pixel against it."""
-    points = backproject_image(frame)
-    valid = np.isfinite(points[..., 0])
-    cloud = points[valid]
-    if len(cloud) < 3:
+    """Fit the table plane of a frame and measure every pixel against it.
+
+    Only the sampled points of the plane fit are back-projected in 3-D: a pixel's height above
+    the plane and its world xy are linear in its depth along its ray, ``p = t + depth R r``, so
+    each takes one multiply-add per pixel with ``r · Rᵀn`` and ``(R r)_xy``. Pixels without
+    depth take the depth at which their ray meets the plane.
+    """
+    depth = np.asarray(frame.depth, dtype=np.float64)
+    valid = np.isfinite(depth) & (depth > 0.0)
+    returns = np.flatnonzero(valid)
+    if len(returns) < 3:
         raise ValueError("the frame has fewer than 3 depth returns; cannot fit the table plane")
+    transform = np.asarray(frame.camera_to_world, dtype=np.float64)
+    rotation, origin = transform[:3, :3], transform[:3, 3]
+    rays = pixel_rays(frame.intrinsics)
     rng = np.random.default_rng(config.seed)
-    sample = cloud[rng.choice(len(cloud), min(len(cloud), config.plane_sample_points), False)]
+    picked = returns[rng.choice(len(returns), min(len(returns), config.plane_sample_points), False)]
+    sample = (rays.reshape(-1, 3)[picked] * depth.reshape(-1)[picked, None]) @ rotation.T + origin
     plane, _ = fit_plane_ransac(sample, config.plane_threshold_m, config.plane_iterations, rng)
-    heights = plane.heights(points)
-    xy = points[..., :2].copy()
-    missing = ~valid
-    if missing.any():
-        rays = pixel_rays(frame.intrinsics)[missing]
-        directions = camera_to_world_points(rays, frame.camera_to_world)
-        origin = np.asarray(frame.camera_to_world, dtype=np.float64)[:3, 3]
-        directions -= origin
-        with np.errstate(divide="ignore", invalid="ignore"):
-            along = -plane.heights(origin) / (directions @ plane.normal)
-        xy[missing] = origin[:2] + along[:, None] * directions[:, :2]
+    rise = rays @ (rotation.T @ plane.normal)  # height gained per metre of depth
+    base = float(plane.heights(origin))
+    heights = np.where(valid, depth * rise + base, np.nan)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        along = np.where(valid, depth, -base / rise)
+    xy = origin[:2] + along[..., None] * _world_ray_xy(frame.intrinsics, transform)
     return SceneGeometry(plane, heights, xy)
+
+
+def _world_ray_xy(intrinsics, camera_to_world: np.ndarray) -> np.ndarray:
+    """(H, W, 2) world xy change per metre of depth along each pixel's ray (cached per camera)."""
+    key = (intrinsics, np.asarray(camera_to_world, dtype=np.float64).tobytes())
+    cached = _RAY_XY_CACHE.get(key)
+    if cached is None:
+        cached = pixel_rays(intrinsics) @ np.asarray(camera_to_world)[:2, :3].T
+        cached.flags.writeable = False
+        _RAY_XY_CACHE.clear()
+        _RAY_XY_CACHE[key] = cached
+    return cached
+
+
+_RAY_XY_CACHE: dict = {}
 
 
 def robot_mask(

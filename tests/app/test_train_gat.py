@@ -20,12 +20,14 @@ from app.train_gat import (
     chamfer_loss,
     keypoint_loss,
     learning_rate_at,
+    orientation_loss,
     train,
+    training_frames,
     training_loss,
     vertex_loss,
 )
 from perception.datasets import DatasetWriter, Sample, raster_header, template_header
-from perception.gat import MeshGATConfig, load_checkpoint
+from perception.gat import MeshGAT, MeshGATConfig, load_checkpoint, wrap_angle
 from perception.metrics import place_mesh
 from perception.rasterize import RasterConfig, image_to_points
 from perception.refine import RefineConfig
@@ -108,6 +110,35 @@ def test_training_loss_weights_the_terms_and_supervises_the_earlier_stages():
     two = training_loss([mesh, mesh], truth, torch.tensor([0]), points, valid, weights)
     earlier = 0.15 + 2.0 * 0.1  # no Chamfer term for the earlier stage
     assert float(two.total) == pytest.approx(earlier + float(one.total), abs=1e-6)
+
+
+def test_training_frames_flip_a_yaw_search_that_lands_more_than_90_degrees_off(rectangle):
+    model = MeshGAT(rectangle, replace(TINY, image_size=64, yaw_hypotheses=72)).eval()
+    image = torch.from_numpy(model._footprint(rectangle, 0.5).astype(np.float32))[None, None]
+    image = image.repeat(2, 1, 1, 1) * 0.2
+    searched = model.initial_yaw(image)
+    upright = torch.as_tensor(place_mesh(rectangle.vertices, 0.0, 0.0, 0.5), dtype=torch.float32)
+    flipped = torch.as_tensor(
+        place_mesh(rectangle.vertices, 0.0, 0.0, 0.5 + np.pi), dtype=torch.float32
+    )
+    frames = training_frames(model, image, torch.stack([upright, flipped]))
+    turn = wrap_angle(frames - searched).abs()
+    assert float(turn[0]) == pytest.approx(0.0, abs=1e-6)
+    assert float(turn[1]) == pytest.approx(np.pi, abs=1e-5)
+
+
+def test_orientation_loss_is_the_cross_entropy_over_the_candidates_and_the_truth(rectangle):
+    model = MeshGAT(rectangle, replace(TINY, image_size=32, yaw_hypotheses=0)).eval()
+    image = torch.rand(3, 1, 32, 32)
+    truth = torch.as_tensor(rectangle.vertices, dtype=torch.float32).expand(3, -1, -1)
+    loss = orientation_loss(model, image, truth).detach()
+    assert float(loss) == pytest.approx(np.log(2.0))  # logit 0 everywhere
+    with torch.no_grad():
+        model.orientation.logit.bias.fill_(2.0)  # "upright" to all
+    # candidates 0 (upright) and 180 degrees (not), plus the jittered truth (upright)
+    expected = (2.0 * np.log1p(np.exp(-2.0)) + np.log1p(np.exp(2.0))) / 3.0
+    loss = orientation_loss(model, image, truth).detach()
+    assert float(loss) == pytest.approx(expected, rel=1e-5)
 
 
 def test_depth_points_sit_on_occupied_pixels_at_their_decoded_heights():

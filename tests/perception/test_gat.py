@@ -16,8 +16,11 @@ from perception.gat import (
     load_checkpoint,
     message_edges,
     read_checkpoint_metadata,
+    rigid_yaw,
+    rotate_images,
     save_checkpoint,
     segment_softmax,
+    wrap_angle,
 )
 
 TINY = MeshGATConfig(
@@ -146,6 +149,8 @@ def test_config_validation_names_the_broken_constraint():
         MeshGATConfig(yaw_hypotheses=-1)
     with pytest.raises(ValueError, match="negative_slope"):
         MeshGATConfig(negative_slope=1.0)
+    with pytest.raises(ValueError, match="frame_peaks"):
+        MeshGATConfig(frame_peaks=0)
 
 
 @pytest.mark.parametrize("half", [False, True])
@@ -205,3 +210,79 @@ def test_weights_that_do_not_fit_the_stored_config_are_refused(rectangle, tmp_pa
     save_file(load_file(str(path)), str(path), metadata=metadata)
     with pytest.raises(CheckpointError, match="does not fit its model config"):
         load_checkpoint(path, rectangle)
+
+
+def _turn(points: np.ndarray, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.column_stack(
+        [c * points[:, 0] - s * points[:, 1], s * points[:, 0] + c * points[:, 1]]
+    )
+
+
+@pytest.mark.parametrize(("panel_deg", "turn_deg"), [(100.0, 100.0), (250.0, 40.0), (30.0, -60.0)])
+def test_rotate_images_turns_a_panel_at_yaw_theta_to_theta_minus_yaw(template, panel_deg, turn_deg):
+    model = MeshGAT(template, replace(TINY, image_size=64))
+    image = model._footprint(template, np.radians(panel_deg)).astype(np.float32)
+    turned = rotate_images(
+        torch.from_numpy(image)[None, None], torch.tensor([np.radians(turn_deg)])
+    )
+    expected = model._footprint(template, np.radians(panel_deg - turn_deg)).astype(bool)
+    got = turned[0, 0].numpy() > 0.5
+    assert (got & expected).sum() / (got | expected).sum() > 0.93
+
+
+def test_rigid_yaw_recovers_the_turn_of_a_shifted_deformed_panel(template):
+    rest = torch.as_tensor(template.vertices, dtype=torch.float32)
+    for angle in (0.3, -2.5, 3.0):
+        mesh = rest.clone()
+        mesh[:, :2] = torch.as_tensor(_turn(template.vertices, angle), dtype=torch.float32) + 0.1
+        mesh[:, 2] = 0.02 * torch.sin(10 * rest[:, 0])
+        assert float(rigid_yaw(rest, mesh[None])[0]) == pytest.approx(angle, abs=1e-5)
+    assert float(wrap_angle(torch.tensor(3 * np.pi / 2))) == pytest.approx(-np.pi / 2)
+
+
+def test_predictions_turn_with_the_image_when_the_frame_turns_with_it(template):
+    model = _trained_looking(MeshGAT(template, TINY), seed=3)
+    image = torch.rand(1, 1, 32, 32)
+    yaw = torch.tensor([0.4])
+    quarter = torch.rot90(image, 1, dims=(2, 3))  # counter-clockwise seen from above
+    with torch.no_grad():
+        base = model.forward_rounds(image, yaw)[-1][0].numpy()
+        turned = model.forward_rounds(quarter, yaw + np.pi / 2)[-1][0].numpy()
+    np.testing.assert_allclose(turned[:, :2], _turn(base, np.pi / 2), atol=1e-4)
+    np.testing.assert_allclose(turned[:, 2], base[:, 2], atol=1e-5)
+
+
+def test_candidate_frames_are_the_search_peaks_then_the_same_turned_by_180_degrees(template):
+    model = MeshGAT(template, replace(TINY, image_size=64, yaw_hypotheses=72, frame_peaks=3))
+    image = torch.from_numpy(model._footprint(template, np.radians(100.0)).astype(np.float32))
+    candidates = model.candidate_yaws(image[None, None] * 0.2)[0]
+    assert candidates.shape == (6,)
+    assert float(candidates[0]) == pytest.approx(float(model.initial_yaw(image[None, None])[0]))
+    turn = wrap_angle(candidates[3:] - candidates[:3] - np.pi).abs()
+    assert float(turn.max()) < 1e-5
+    unturned = MeshGAT(template, TINY).candidate_yaws(torch.rand(2, 1, 32, 32))
+    assert unturned.shape == (2, 2) and float(wrap_angle(unturned[:, 1] - np.pi).abs().max()) < 1e-6
+
+
+def test_the_canonical_frame_is_the_candidate_the_scorer_finds_most_upright(template):
+    model = MeshGAT(template, replace(TINY, image_size=64, yaw_hypotheses=72)).eval()
+    image = torch.from_numpy(model._footprint(template, np.radians(100.0)).astype(np.float32))
+    image = image[None, None] * 0.2
+    candidates = model.candidate_yaws(image)[0]
+    assert float(model.canonical_yaw(image)[0]) == pytest.approx(float(candidates[0]))  # ties
+    calls = []
+
+    def upright_at(turned):  # a scorer that likes the 4th candidate only
+        calls.append(len(turned))
+        logits = torch.zeros(len(turned))
+        logits[3] = 1.0
+        return logits
+
+    model.orientation.forward = upright_at
+    chosen = float(model.canonical_yaw(image)[0])
+    assert chosen == pytest.approx(float(candidates[3])) and calls == [len(candidates)]
+    start = model.forward_rounds(image)[0][0]
+    np.testing.assert_allclose(
+        start[:, :2].detach().numpy(), _turn(template.vertices, chosen), atol=1e-5
+    )

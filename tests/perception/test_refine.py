@@ -88,3 +88,22 @@ def test_bad_inputs_and_configs_are_refused(rectangle):
         RefineConfig(learning_rate=0.0)
     with pytest.raises(ValueError, match="neighbour_search"):
         RefineConfig(neighbour_search="brute")
+    with pytest.raises(ValueError, match="max_points"):
+        RefineConfig(max_points=0)
+
+
+def test_large_clouds_are_thinned_by_a_stride_and_small_ones_kept(rectangle):
+    points = np.arange(3 * 4500, dtype=float).reshape(-1, 3)
+    refiner = MeshRefiner(rectangle, RefineConfig(max_points=2000))
+    thinned = refiner.thin(points)
+    assert len(thinned) == 1500 and np.array_equal(thinned, points[::3])
+    assert np.array_equal(refiner.thin(points[:2000]), points[:2000])
+    assert len(MeshRefiner(rectangle, RefineConfig(max_points=None)).thin(points)) == 4500
+
+
+def test_refine_vertices_is_the_mesh_of_refine(rectangle):
+    predicted, points = _perturbed(rectangle)
+    refiner = MeshRefiner(rectangle, RefineConfig(max_points=500))
+    np.testing.assert_array_equal(
+        refiner.refine_vertices(predicted, points), refiner.refine(predicted, points).vertices
+    )
