@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -340,17 +340,26 @@ def _require_available(spec: EpisodeSpec) -> None:
 
 
 def _learned_estimator(
-    spec: EpisodeSpec, template: TemplateMesh, target: np.ndarray
+    spec: EpisodeSpec, template: TemplateMesh, target: np.ndarray, pad_radius_m: float
 ) -> FabricStateEstimator | None:
     """The learned estimator if the spec asks for it, else None.
 
-    Built before the simulator, so a bad checkpoint fails fast.
+    Built before the simulator, so a bad checkpoint fails fast. Its segmenter removes the
+    simulated pads by their radius, as the synthetic data's segmenter did.
     """
     if spec.estimator != "learned":
         return None
     from perception.learned_estimator import load_learned_estimator
+    from perception.segmentation import (
+        GeometricSegmenter,
+        GeometricSegmenterConfig,
+        PadFootprint,
+    )
 
-    return load_learned_estimator(spec.checkpoint, template, target)
+    config = GeometricSegmenterConfig()
+    pad = PadFootprint(pad_radius_m, config.pad.margin_m)
+    segmenter = GeometricSegmenter(replace(config, pad=pad))
+    return load_learned_estimator(spec.checkpoint, template, target, segmenter=segmenter)
 
 
 class _Episode:
@@ -365,8 +374,8 @@ class _Episode:
         self.target_pose = spec.target or sample_target(template, spec.seed, view)
         x, y, yaw = self.target_pose
         self.target = place_mesh(template.vertices, x, y, math.radians(yaw))
-        learned = _learned_estimator(spec, template, self.target)
         world_config = SimWorldConfig(material=spec.fabric, seed=spec.seed)
+        learned = _learned_estimator(spec, template, self.target, world_config.physics.pad_radius_m)
         self.world = SimWorld(
             world_config, template, (ImpedanceController(), ImpedanceController())
         )

@@ -144,12 +144,13 @@ class PadFootprint:
 
     def contains(self, xy: np.ndarray, arm: ArmState) -> np.ndarray:
         """Whether the world (..., 2) points lie in the footprint of the pad of ``arm``."""
-        local = np.asarray(xy, dtype=np.float64) - arm.position[:2]
+        xy = np.asarray(xy, dtype=np.float64)
+        dx, dy = xy[..., 0] - arm.position[0], xy[..., 1] - arm.position[1]
         if np.ndim(self.size_m) == 0:
-            return np.hypot(local[..., 0], local[..., 1]) <= float(self.size_m) + self.margin_m
+            return dx * dx + dy * dy <= (float(self.size_m) + self.margin_m) ** 2
         c, s = np.cos(arm.yaw), np.sin(arm.yaw)
-        along = c * local[..., 0] + s * local[..., 1]
-        across = -s * local[..., 0] + c * local[..., 1]
+        along = c * dx + s * dy
+        across = -s * dx + c * dy
         half_x = self.size_m[0] / 2.0 + self.margin_m
         half_y = self.size_m[1] / 2.0 + self.margin_m
         return (np.abs(along) <= half_x) & (np.abs(across) <= half_y)
@@ -255,16 +256,19 @@ def scene_geometry(frame: RgbdFrame, config: GeometricSegmenterConfig) -> SceneG
     heights = np.where(valid, depth * rise + base, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
         along = np.where(valid, depth, -base / rise)
-    xy = origin[:2] + along[..., None] * _world_ray_xy(frame.intrinsics, transform)
-    return SceneGeometry(plane, heights, xy)
+    ray_x, ray_y = _world_ray_xy(frame.intrinsics, transform)
+    # x and y are stored as two planes (seen as an (H, W, 2) array): per-axis work stays contiguous
+    planes = np.stack([origin[0] + along * ray_x, origin[1] + along * ray_y])
+    return SceneGeometry(plane, heights, planes.transpose(1, 2, 0))
 
 
 def _world_ray_xy(intrinsics, camera_to_world: np.ndarray) -> np.ndarray:
-    """(H, W, 2) world xy change per metre of depth along each pixel's ray (cached per camera)."""
+    """(2, H, W) world x and y change per metre of depth along each pixel's ray (cached)."""
     key = (intrinsics, np.asarray(camera_to_world, dtype=np.float64).tobytes())
     cached = _RAY_XY_CACHE.get(key)
     if cached is None:
-        cached = pixel_rays(intrinsics) @ np.asarray(camera_to_world)[:2, :3].T
+        rays = pixel_rays(intrinsics)
+        cached = np.stack([rays @ row for row in np.asarray(camera_to_world)[:2, :3]])
         cached.flags.writeable = False
         _RAY_XY_CACHE.clear()
         _RAY_XY_CACHE[key] = cached
