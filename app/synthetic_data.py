@@ -39,11 +39,13 @@ import multiprocessing
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
 from app.generate_data import DEFAULT_RESOLUTION
+from app.provenance import code_version
 from control.impedance import ImpedanceController
 from hardware.interfaces import ArmCommand, DualArmCommand
 from hardware.sim import initial_states
@@ -632,7 +634,15 @@ def generate_data(
     from tqdm import tqdm
 
     template = template or default_template(n_vertices=config.template_vertices)
-    writer = DatasetWriter(out, config.header(template), config.count, config.shard_size, template)
+    provenance = {
+        "code": code_version(),
+        "started_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "count": config.count,
+        "workers": config.workers,
+    }
+    writer = DatasetWriter(
+        out, config.header(template), config.count, config.shard_size, template, provenance
+    )
     pending = [k for k in range(writer.n_shards) if not writer.is_done(k)]
     todo = [i for k in pending for i in writer.shard_range(k)]
     start = time.perf_counter()

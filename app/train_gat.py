@@ -41,6 +41,7 @@ from safetensors.torch import load_file, save_file
 from torch.nn import functional
 from torch.utils.data import DataLoader
 
+from app.provenance import code_version, describe
 from perception.datasets import (
     Compose,
     DepthMeshDataset,
@@ -569,6 +570,15 @@ def write_model_card(
         f"- data: `{config.data}`: {manifest['count']} samples ({manifest['splits']}), "
         f"generator seed {manifest['header']['generator'].get('seed')}, "
         f"{train_set.raster.resolution}² images over {train_set.raster.extent_m} m",
+        "- data made by: "
+        + (
+            "; ".join(
+                f"{describe(run.get('code'))} from {run.get('started_utc', '?')}"
+                for run in manifest.get("provenance", [])
+            )
+            or "not recorded in the dataset's manifest"
+        ),
+        f"- training code: {describe(code_version())}",
         f"- template: {json.dumps(model.template_identity)}",
         f"- model: {parameters / 1e6:.2f} M parameters, config {json.dumps(asdict(model.config))}",
         f"- optimiser: Adam, learning rate {config.learning_rate:g} ({config.lr_schedule}), "

@@ -16,7 +16,8 @@ way), ``count`` (samples), ``shard_size``, ``splits`` (samples per split), ``sha
 (intrinsics and camera-to-world of the rendering camera), ``material_fields`` (the names of the
 columns of ``material``), ``manipulations`` (the names ``manipulation`` indexes) and
 ``generator`` (the generation config and seed). Resuming a generation requires an identical
-header.
+header. ``provenance`` lists what made each run of the generation (code version and start time;
+absent in datasets made before it was recorded).
 
 ``template.npz`` (written by the generator; :func:`read_template`) holds the template mesh the
 samples share: ``vertices`` (N, 3), ``faces`` (F, 3), ``edges`` (E, 2), ``rest_lengths`` (E,),
@@ -260,6 +261,8 @@ class DatasetWriter:
         count: total number of samples.
         shard_size: samples per shard.
         template: the samples' template mesh, stored as ``template.npz`` when given.
+        provenance: what made this run of the generation (code version, time), appended to the
+            manifest's ``provenance`` list (a resumed dataset lists every run).
 
     Raises:
         DatasetFormatError: ``root`` holds a dataset with another header or shard size.
@@ -272,6 +275,7 @@ class DatasetWriter:
         count: int,
         shard_size: int,
         template: TemplateMesh | None = None,
+        provenance: dict | None = None,
     ) -> None:
         if count < 1 or shard_size < 1:
             raise ValueError(f"need count >= 1 and shard_size >= 1, got {count}, {shard_size}")
@@ -280,6 +284,7 @@ class DatasetWriter:
         self.count = count
         self.shard_size = shard_size
         self.root.mkdir(parents=True, exist_ok=True)
+        self.provenance: list[dict] = []
         if (self.root / MANIFEST).exists():
             existing = read_manifest(self.root)
             if existing["header"] != self.header or existing["shard_size"] != shard_size:
@@ -287,6 +292,9 @@ class DatasetWriter:
                     f"{self.root} holds a dataset made with another configuration; "
                     "use a new directory or the same settings to resume"
                 )
+            self.provenance = list(existing.get("provenance", []))
+        if provenance is not None:
+            self.provenance.append(json.loads(json.dumps(provenance)))
         if template is not None and template_header(template) != self.header["template"]:
             raise ValueError("template does not match the header's template description")
         self._write_manifest(complete=False)
@@ -348,6 +356,7 @@ class DatasetWriter:
                 for k in range(self.n_shards)
             ],
             "header": self.header,
+            "provenance": self.provenance,
         }
         temporary = self.root / f".{MANIFEST}.{os.getpid()}.tmp"
         temporary.write_text(json.dumps(manifest, indent=2))

@@ -18,6 +18,7 @@ from perception.datasets import (
     RandomRotation,
     Sample,
     occlude,
+    read_manifest,
     read_template,
     rotate,
     split_of,
@@ -247,3 +248,12 @@ def test_dataset_augments_per_epoch(tmp_path, rectangle):
 def test_augmentation_configs_reject_bad_values(build):
     with pytest.raises(ValueError):
         build()
+
+
+def test_every_run_of_a_generation_is_listed_in_the_manifest(rectangle, tmp_path):
+    header = _header(rectangle)
+    DatasetWriter(tmp_path, header, count=10, shard_size=10, provenance={"run": 1})
+    resumed = DatasetWriter(tmp_path, header, count=10, shard_size=10, provenance={"run": 2})
+    resumed.write(0, _samples(rectangle, range(10)))
+    assert resumed.finish()["provenance"] == [{"run": 1}, {"run": 2}]
+    assert read_manifest(tmp_path)["provenance"] == [{"run": 1}, {"run": 2}]
