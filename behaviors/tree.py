@@ -6,7 +6,7 @@
     ├── Sense2BB (Sequence): ReadArms, EstimateFabric
     ├── Tasks (Selector without memory: every guard is re-checked every tick)
     │   ├── Safety (EternalGuard IsSafetyStopRequired) ─ StopAndLift
-    │   ├── Done: IsFabricFlat ▸ HasConverged ▸ ReleaseAndGoHome
+    │   ├── Done (with memory): IsFabricFlat ▸ HasConverged ▸ ReleaseAndGoHome
     │   ├── ServoPhase: IsEstimateFresh ▸ IsFabricFlat ▸ IsRoughlyAligned ▸ AreBothArmsGrasping
     │   │               ▸ ServoToTarget
     │   ├── HandoffPhase: IsEstimateFresh ▸ IsFabricFlat ▸ IsRoughlyAligned ▸ GraspForHandoff
@@ -15,7 +15,12 @@
 
 Re-wrinkling while servoing drops ``IsFabricFlat`` and the coarse phase takes over by
 construction. Done needs a flat panel too: a wrinkled panel's centroid and least-squares yaw can
-match the target's (‖ē‖ and θ within tolerance) while it is far from the flat target. In the
+match the target's (‖ē‖ and θ within tolerance) while it is far from the flat target. Once its
+guards pass, Done commits to the release (a sequence with memory; only Safety preempts it): the
+pads only lift and leave, so nothing changes the panel any more, while the estimate does change
+as the arms stop occluding it. Re-checking the guards let a learned estimate's frame-to-frame
+jitter of a few millimetres bounce the tree from Done back into a new handoff dozens of times
+in one episode. In the
 ablation "w/o VS" (``TreeConfig.visual_servo=False``) Tasks is Safety ▸ Done (HasTimeElapsed ▸
 ReleaseAndGoHome) ▸ CoarsePhase. The action leaves only request
 commands; ``SendArmCommand`` passes the tick's request through the dual-arm controller.
@@ -62,7 +67,7 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
     if cfg.visual_servo:
         done = Sequence(
             "Done",
-            memory=False,
+            memory=True,
             children=[IsFabricFlat(th.flatness), HasConverged(th.convergence), release],
         )
         servo = Sequence(

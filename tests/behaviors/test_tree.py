@@ -219,3 +219,16 @@ def test_a_wrinkled_panel_on_the_target_centroid_is_not_done(template):
     h.fabric(0.99, 0.004, 0.001)  # flattened in place: converged after K = 3 ticks
     h.pads(3.0, 3.0)
     assert [h.tick() for _ in range(4)] == [SERVO, SERVO, RELEASE, RELEASE]
+
+
+def test_once_done_the_release_runs_to_the_end_whatever_the_estimate_says(template):
+    h = TreeHarness(template)
+    h.fabric(0.99, 0.004, 0.001)
+    h.pads(3.0, 3.0)
+    assert [h.tick() for _ in range(3)] == [SERVO, SERVO, RELEASE]
+    h.fabric(0.99, 0.012, 0.02)  # the estimate jumps past the leave tolerance while releasing
+    assert [h.tick() for _ in range(3)] == [RELEASE] * 3
+    h.fabric(0.70, 0.012, 0.02)  # even a wrinkled estimate: the pads only lift and leave
+    assert h.tick() == RELEASE and h.root.status == Status.RUNNING
+    h.pads(0.0, 0.0, at_home=True)
+    assert h.tick() == RELEASE and h.root.status == Status.SUCCESS
