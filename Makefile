@@ -13,8 +13,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	@touch $(STAMP)
 
-# One episode (seed 0, default T-shirt panel, oracle estimator, scripted expert); the summary
-# ends with where the rerun recording is and the command that opens it.
+# One episode (seed 0, default T-shirt panel, scripted expert, the learned estimator with the
+# shipped models/gat_default.safetensors, or the oracle without it); the summary ends with where
+# the rerun recording is and the command that opens it.
 run: $(STAMP)
 	$(BIN)/rtff run --seed 0 --record runs/episode_seed0.rrd
 

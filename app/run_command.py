@@ -6,6 +6,11 @@ Examples::
     rtff run --seed 3 --target 0.05 -0.02 30    # target x, y (m) and yaw (degrees)
     rtff run --no-vs --fabric cotton_light --scale 0.8 --json runs/no_vs.json --no-record
     rtff run --show-tree --timeout 20           # print the live tree on every status change
+    rtff run --estimator oracle                 # the simulator's true mesh instead of the camera
+
+The estimator is ``auto`` by default: the learned one (segmentation, MeshGAT, refinement) with
+the shipped checkpoint ``models/gat_default.safetensors`` when that file is present, else the
+oracle.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from typing import TextIO
 from app.run_episode import (
     COARSE_POLICIES,
     ESTIMATORS,
+    SHIPPED_CHECKPOINT,
     EpisodeProgress,
     EpisodeSpec,
     NotAvailableError,
@@ -61,12 +67,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-vs", action="store_true", help="ablation w/o VS: coarse policy only for 90 s"
     )
-    parser.add_argument("--estimator", choices=ESTIMATORS, default="oracle")
+    parser.add_argument(
+        "--estimator",
+        choices=("auto", *ESTIMATORS),
+        default="auto",
+        help="fabric-state estimator (default: auto, the learned one when the shipped "
+        "checkpoint is present, else the oracle)",
+    )
     parser.add_argument(
         "--checkpoint",
         type=Path,
         metavar="PATH",
-        help="MeshGAT checkpoint (.safetensors) of --estimator learned",
+        help="MeshGAT checkpoint (.safetensors) of the learned estimator (default: "
+        "models/gat_default.safetensors)",
     )
     parser.add_argument("--coarse", choices=COARSE_POLICIES, default="expert")
     parser.add_argument(
@@ -86,9 +99,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def resolve_estimator(
+    estimator: str, checkpoint: Path | None, shipped: Path = SHIPPED_CHECKPOINT
+) -> tuple[str, Path | None]:
+    """The estimator and checkpoint that ``--estimator`` and ``--checkpoint`` ask for.
+
+    ``auto`` is the learned estimator when a checkpoint is given or the shipped one exists, else
+    the oracle; ``learned`` without a checkpoint takes the shipped one when it exists (else the
+    spec refuses it with a message).
+    """
+    if estimator == "oracle":
+        return "oracle", checkpoint
+    if checkpoint is None and shipped.is_file():
+        checkpoint = shipped
+    if estimator == "auto":
+        return ("learned", checkpoint) if checkpoint is not None else ("oracle", None)
+    return estimator, checkpoint
+
+
 def spec_from_arguments(args: argparse.Namespace) -> EpisodeSpec:
     """The episode the parsed flags describe."""
     record = None if args.no_record else (args.record or default_recording_path(args.seed))
+    estimator, checkpoint = resolve_estimator(args.estimator, args.checkpoint)
     return EpisodeSpec(
         seed=args.seed,
         target=tuple(args.target) if args.target else None,
@@ -96,13 +128,13 @@ def spec_from_arguments(args: argparse.Namespace) -> EpisodeSpec:
         fabric=args.fabric,
         scale=args.scale,
         orientation_deg=args.orientation,
-        estimator=args.estimator,
+        estimator=estimator,
         coarse=args.coarse,
         visual_servo=not args.no_vs,
         timeout_s=args.timeout,
         record=record,
         show_tree=args.show_tree,
-        checkpoint=args.checkpoint,
+        checkpoint=checkpoint,
     )
 
 
@@ -151,6 +183,10 @@ class ProgressLine:
 def run(args: argparse.Namespace) -> int:
     """Run the episode the flags describe, print its summary; the exit status."""
     spec = spec_from_arguments(args)  # a ValueError names the bad flag's constraint
+    print(
+        "estimator       "
+        + (f"learned ({spec.checkpoint})" if spec.estimator == "learned" else "oracle (true mesh)")
+    )
     line = ProgressLine(sys.stdout)
     try:
         result = run_episode(spec, line)

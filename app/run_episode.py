@@ -42,6 +42,8 @@ if TYPE_CHECKING:
     from app.recording import EpisodeRecorder
 
 ESTIMATORS = ("oracle", "learned")
+SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "gat_default.safetensors"
+"""The MeshGAT checkpoint of the default panel that the repository ships."""
 COARSE_POLICIES = ("expert", "mact")
 FAILURE_ERROR_M = 0.05
 """The method's failure rule: an episode fails when ‖ē_T‖ exceeds this, m."""

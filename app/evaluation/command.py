@@ -26,7 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--estimator", choices=ESTIMATORS, default="oracle")
     parser.add_argument("--coarse", choices=COARSE_POLICIES, default="expert")
     parser.add_argument(
-        "--checkpoint", help="MeshGAT checkpoint of --estimator learned (.safetensors)"
+        "--checkpoint",
+        type=Path,
+        help="MeshGAT checkpoint of --estimator learned (.safetensors; default: the shipped "
+        "models/gat_default.safetensors)",
     )
     parser.add_argument("--fabric", default="default", help="material preset or YAML file")
     parser.add_argument("--scale", type=float, default=1.0, help="panel scale factor")
@@ -51,17 +54,19 @@ def run(args: argparse.Namespace) -> int:
     from app.evaluation.harness import run_variants
     from app.evaluation.protocol import protocol_trials, read_targets, sample_targets
     from app.evaluation.report import write_report, write_trial
+    from app.run_command import resolve_estimator
 
     if args.trials < 1:
         raise ValueError(f"--trials must be >= 1, got {args.trials}")
+    estimator, checkpoint = resolve_estimator(args.estimator, args.checkpoint)
     base = Variant(
         visual_servo=not args.no_vs,
-        estimator=args.estimator,
+        estimator=estimator,
         coarse=args.coarse,
         fabric=args.fabric,
         scale=args.scale,
         template=args.template,
-        checkpoint=args.checkpoint,
+        checkpoint=None if checkpoint is None else str(checkpoint),
     )
     variants = paper_suite(base) if args.suite == "paper" else [replace(base, name=describe(base))]
     if args.targets is not None:

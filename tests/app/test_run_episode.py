@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
+from app.run_command import resolve_estimator
 from app.run_episode import (
     SUMMARY_KEYS,
     EpisodeSpec,
@@ -121,10 +122,22 @@ def test_rtff_run_rejects_bad_flags_with_exit_status_2(capsys):
     assert "scale must be finite and > 0" in capsys.readouterr().err
 
 
+def test_auto_is_the_learned_estimator_when_the_shipped_checkpoint_exists(tmp_path):
+    shipped, given = tmp_path / "shipped.safetensors", tmp_path / "given.safetensors"
+    assert resolve_estimator("auto", None, shipped) == ("oracle", None)
+    assert resolve_estimator("learned", None, shipped) == ("learned", None)  # refused by the spec
+    assert resolve_estimator("auto", given, shipped) == ("learned", given)
+    shipped.touch()
+    assert resolve_estimator("auto", None, shipped) == ("learned", shipped)
+    assert resolve_estimator("learned", None, shipped) == ("learned", shipped)
+    assert resolve_estimator("learned", given, shipped) == ("learned", given)
+    assert resolve_estimator("oracle", None, shipped) == ("oracle", None)
+    with pytest.raises(ValueError, match="the learned estimator needs a checkpoint"):
+        EpisodeSpec(estimator="learned")
+
+
 def test_unavailable_components_are_refused_with_exit_status_2(capsys, monkeypatch, tmp_path):
     learned = ["run", "--estimator", "learned", "--no-record", "--timeout", "0.1"]
-    assert main(learned) == 2
-    assert "the learned estimator needs a checkpoint" in capsys.readouterr().err
     checkpoint = ["--checkpoint", str(tmp_path / "missing.safetensors")]
     monkeypatch.setitem(sys.modules, "perception.learned_estimator", None)  # import fails
     assert main(learned + checkpoint) == 2
