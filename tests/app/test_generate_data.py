@@ -10,6 +10,7 @@ from scipy.spatial import cKDTree
 
 from app import synthetic_data
 from app.cli import main
+from app.provenance import code_version
 from app.synthetic_data import (
     MANIPULATIONS,
     GenerateDataConfig,
@@ -52,7 +53,15 @@ def _small(count=8, seed=0, workers=1, **changes):
 
 
 def _files(root):
-    return {p.name: p.read_bytes() for p in sorted(root.iterdir())}
+    """Every file's bytes, the manifest's without ``provenance`` (which run made what, when)."""
+    files = {p.name: p.read_bytes() for p in sorted(root.iterdir())}
+    manifest = json.loads(files.pop("manifest.json"))
+    manifest.pop("provenance")
+    return {**files, "manifest.json": json.dumps(manifest, sort_keys=True).encode()}
+
+
+def _runs(root):
+    return json.loads((root / "manifest.json").read_text())["provenance"]
 
 
 @pytest.fixture(scope="module")
@@ -142,6 +151,8 @@ def test_depth_cloud_and_mesh_share_the_local_frame(panel):
 def test_same_seed_gives_identical_files_whatever_the_workers(tmp_path, reference, panel):
     generate_data(tmp_path, _small(workers=2), panel, progress=False)
     assert _files(tmp_path) == _files(reference)
+    (run,) = _runs(tmp_path)
+    assert run["workers"] == 2 and run["count"] == 8 and run["code"] == code_version()
 
 
 def test_another_seed_gives_other_samples(tmp_path, reference, panel):
@@ -160,6 +171,7 @@ def test_an_interrupted_run_resumes_and_a_dataset_extends(tmp_path, reference, p
     assert resumed.generated == 4 and resumed.count == 8
     (tmp_path / ".shard-00001.npz.123.tmp").unlink()
     assert _files(tmp_path) == _files(reference)
+    assert len(_runs(tmp_path)) == 2  # the first run and the resumed one
     extended = generate_data(tmp_path, _small(count=10), panel, progress=False)
     assert extended.generated == 2
     assert (tmp_path / "shard-00000.npz").read_bytes() == (
