@@ -151,20 +151,20 @@ def segment_softmax(scores: torch.Tensor, target: torch.Tensor, n_nodes: int) ->
     """Softmax of edge scores over the edges that share a target node.
 
     Args:
-        scores: (B, E, H) scores of the edges.
+        scores: (E, ...) scores of the edges (edge-major; any trailing batch and head axes).
         target: (E,) target node of each edge.
         n_nodes: number of nodes.
 
     Returns:
-        (B, E, H) weights that sum to one over each target's incoming edges.
+        (E, ...) weights that sum to one over each target's incoming edges.
     """
-    batch, n_edges, heads = scores.shape
-    index = target.view(1, n_edges, 1).expand(batch, n_edges, heads)
-    peak = scores.new_full((batch, n_nodes, heads), -torch.inf)
-    peak = peak.scatter_reduce(1, index, scores.detach(), reduce="amax", include_self=True)
-    weights = torch.exp(scores - peak.gather(1, index))
-    total = weights.new_zeros((batch, n_nodes, heads)).index_add_(1, target, weights)
-    return weights / total.gather(1, index)
+    rows = scores.reshape(len(target), -1)
+    index = target.view(-1, 1).expand_as(rows)
+    peak = rows.new_full((n_nodes, rows.shape[1]), -torch.inf)
+    peak = peak.scatter_reduce(0, index, rows.detach(), reduce="amax", include_self=True)
+    weights = torch.exp(rows - peak.index_select(0, target))
+    total = weights.new_zeros((n_nodes, rows.shape[1])).index_add_(0, target, weights)
+    return (weights / total.index_select(0, target)).view_as(scores)
 
 
 class GATv2Layer(nn.Module):
@@ -193,18 +193,21 @@ class GATv2Layer(nn.Module):
     def forward(self, x: torch.Tensor, source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         """(B, N, F) node features -> (B, N, heads * hidden)."""
         batch, n_nodes, _ = x.shape
-        from_source = self.source(x).view(batch, n_nodes, self.heads, self.hidden)
-        to_target = self.target(x).view(batch, n_nodes, self.heads, self.hidden)
-        # index_select, not fancy indexing: its backward is index_add_, several times faster
-        messages = from_source.index_select(1, source)
-        mixed = functional.leaky_relu(
-            messages + to_target.index_select(1, target), self.negative_slope
-        )
+        n_edges = len(source)
+        # node-major rows (batch and channels along a row): gathering and scattering whole rows
+        # with index_select / index_add_ on dim 0 is about 3x faster than on dim 1 of (B, N, ...)
+        from_source = self.source(x).transpose(0, 1).reshape(n_nodes, -1)
+        to_target = self.target(x).transpose(0, 1).reshape(n_nodes, -1)
+        shape = (n_edges, batch, self.heads, self.hidden)
+        messages = from_source.index_select(0, source).view(shape)
+        mixed = messages + to_target.index_select(0, target).view(shape)
+        # max(y, a y) is LeakyReLU for a slope a < 1, and about twice as fast on the CPU
+        mixed = torch.maximum(mixed, self.negative_slope * mixed)
         scores = (mixed * self.attention).sum(-1)
         weights = segment_softmax(scores, target, n_nodes)
-        out = from_source.new_zeros(from_source.shape)
-        out = out.index_add_(1, target, messages * weights.unsqueeze(-1))
-        return out.reshape(batch, n_nodes, self.heads * self.hidden) + self.bias
+        weighted = (messages * weights.unsqueeze(-1)).reshape(n_edges, -1)
+        out = from_source.new_zeros(from_source.shape).index_add_(0, target, weighted)
+        return out.view(n_nodes, batch, -1).transpose(0, 1) + self.bias
 
 
 def _resnet_stage(in_channels: int, channels: int, stride: int) -> nn.Sequential:
@@ -557,7 +560,7 @@ class MeshGAT(nn.Module):
         was_training = self.training
         self.eval()
         device = self.rest.device
-        with torch.no_grad():
+        with torch.inference_mode():
             batch = torch.as_tensor(np.asarray(image, dtype=np.float32), device=device)[None, None]
             mesh = self(batch)[0].double().cpu().numpy()
         self.train(was_training)

@@ -106,7 +106,7 @@ def remove_statistical_outliers(
     points = np.asarray(points, dtype=np.float64)
     if len(points) <= neighbours:
         return np.ones(len(points), dtype=bool)
-    distances, _ = cKDTree(points).query(points, k=neighbours + 1)
+    distances, _ = cKDTree(points).query(points, k=neighbours + 1, workers=-1)
     mean_distance = distances[:, 1:].mean(axis=1)
     limit = mean_distance.mean() + std_ratio * mean_distance.std()
     return mean_distance <= limit

@@ -312,9 +312,14 @@ def clean_mask(mask: np.ndarray, config: GeometricSegmenterConfig) -> np.ndarray
 _COLOUR_SAMPLES = 5000
 
 
-def _chroma(rgb: np.ndarray) -> np.ndarray:
-    lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
+def _chroma(lab: np.ndarray) -> np.ndarray:
+    """Signed a*, b* of (..., 3) uint8 Lab values, float32."""
     return lab[..., 1:].astype(np.float32) - 128.0
+
+
+_CHROMA_GRID = np.stack(np.meshgrid(np.arange(256), np.arange(256), indexing="ij"), axis=-1)
+_CHROMA_GRID = _CHROMA_GRID.astype(np.float32) - 128.0
+"""(256, 256, 2) the chroma of every uint8 (a*, b*) pair, indexed [a*, b*]."""
 
 
 class GeometricSegmenter:
@@ -343,20 +348,21 @@ class GeometricSegmenter:
     def _fabric_colour(self, rgb: np.ndarray) -> np.ndarray | None:
         """Pixels in the fabric's chroma cluster, or None when colour does not separate."""
         config = self.config
-        chroma = _chroma(rgb)
+        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
         b = config.border_px
         border = np.concatenate(
             [
-                chroma[:b].reshape(-1, 2),
-                chroma[-b:].reshape(-1, 2),
-                chroma[:, :b].reshape(-1, 2),
-                chroma[:, -b:].reshape(-1, 2),
+                lab[:b].reshape(-1, 3),
+                lab[-b:].reshape(-1, 3),
+                lab[:, :b].reshape(-1, 3),
+                lab[:, -b:].reshape(-1, 3),
             ]
         )
-        table = np.median(border, axis=0)
-        flat = chroma.reshape(-1, 2)
+        table = np.median(_chroma(border), axis=0)
+        flat = lab.reshape(-1, 3)
         rng = np.random.default_rng(config.seed)
-        sample = flat[rng.choice(len(flat), min(len(flat), _COLOUR_SAMPLES), replace=False)]
+        picked = rng.choice(len(flat), min(len(flat), _COLOUR_SAMPLES), replace=False)
+        sample = _chroma(flat[picked])
         distance = np.sum((sample - table) ** 2, axis=1)
         fabric = sample[distance >= np.percentile(distance, 99)].mean(axis=0)
         for _ in range(8):
@@ -367,7 +373,8 @@ class GeometricSegmenter:
             table = sample[~is_fabric].mean(axis=0)
         if np.linalg.norm(fabric - table) < config.min_chroma_separation:
             return None
-        return _closer_to(chroma, fabric, table)
+        # a lookup over the 256 x 256 possible (a*, b*) bytes instead of arithmetic per pixel
+        return _closer_to(_CHROMA_GRID, fabric, table)[lab[..., 1], lab[..., 2]]
 
 
 def _closer_to(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

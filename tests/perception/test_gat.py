@@ -107,8 +107,8 @@ def test_message_edges_are_both_directions_and_self_loops():
 
 def test_segment_softmax_normalises_over_each_target_like_a_dense_softmax():
     target = torch.tensor([0, 0, 1, 1, 1, 2])
-    scores = torch.tensor([[1.0, 2.0, 0.0, 3.0, -1.0, 5.0]]).unsqueeze(-1)
-    weights = segment_softmax(scores, target, 3)[0, :, 0]
+    scores = torch.tensor([1.0, 2.0, 0.0, 3.0, -1.0, 5.0]).view(6, 1, 1)  # (E, batch, heads)
+    weights = segment_softmax(scores, target, 3)[:, 0, 0]
     expected = torch.cat(
         [
             torch.softmax(torch.tensor([1.0, 2.0]), 0),
@@ -286,3 +286,13 @@ def test_the_canonical_frame_is_the_candidate_the_scorer_finds_most_upright(temp
     np.testing.assert_allclose(
         start[:, :2].detach().numpy(), _turn(template.vertices, chosen), atol=1e-5
     )
+
+
+def test_a_batch_gives_each_sample_what_it_gives_alone(template):
+    model = _trained_looking(MeshGAT(template, TINY), seed=5)
+    images = torch.rand(3, 1, 32, 32)
+    yaws = torch.tensor([0.0, 1.0, -2.0])
+    with torch.no_grad():
+        batched = model.forward_rounds(images, yaws)[-1]
+        alone = [model.forward_rounds(images[i : i + 1], yaws[i : i + 1])[-1][0] for i in range(3)]
+    torch.testing.assert_close(batched, torch.stack(alone), atol=1e-5, rtol=0.0)
