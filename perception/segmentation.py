@@ -289,7 +289,24 @@ def robot_mask(
 
 
 def clean_mask(mask: np.ndarray, config: GeometricSegmenterConfig) -> np.ndarray:
-    """Open, drop small components and fill small holes of a boolean mask."""
+    """Open, drop small components and fill small holes of a boolean mask.
+
+    The work is done on the mask's bounding box with a 2-pixel margin: everything outside it is
+    background connected to the image border, so the result is the same as on the whole image.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    rows, columns = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    cleaned = np.zeros(mask.shape, dtype=bool)
+    if len(rows) == 0:
+        return cleaned
+    top, left = max(rows[0] - 2, 0), max(columns[0] - 2, 0)
+    bottom, right = min(rows[-1] + 3, mask.shape[0]), min(columns[-1] + 3, mask.shape[1])
+    cleaned[top:bottom, left:right] = _clean_window(mask[top:bottom, left:right], config)
+    return cleaned
+
+
+def _clean_window(mask: np.ndarray, config: GeometricSegmenterConfig) -> np.ndarray:
+    """:func:`clean_mask` on a window whose border is background (or the image's border)."""
     kernel = np.ones((3, 3), np.uint8)
     opened = cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, kernel)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)

@@ -1,5 +1,6 @@
 import importlib.util
 
+import cv2
 import numpy as np
 import pytest
 from perception_fixtures import Pad, bump, rectangle, render
@@ -13,6 +14,8 @@ from perception.segmentation import (
     Sam2Segmenter,
     Sam2UnavailableError,
     Segmenter,
+    _clean_window,
+    clean_mask,
     fit_plane_ransac,
     mask_iou,
 )
@@ -212,3 +215,16 @@ def test_segmentation_iou_on_50_simulated_frames_with_both_pads_over_the_fabric(
         ious.append(mask_iou(mask, labels == LABEL_FABRIC))
         assert not (mask & (labels == LABEL_ROBOT)).any()
     assert min(ious) >= 0.97, f"IoU per frame: {np.round(ious, 3).tolist()}"
+
+
+def test_cleaning_on_the_bounding_box_equals_cleaning_the_whole_image():
+    config = GeometricSegmenterConfig()
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        mask = np.zeros((120, 160), np.uint8)
+        for _ in range(rng.integers(1, 6)):  # discs, some cut by the image border
+            centre, radius = rng.integers(0, [160, 120]), int(rng.integers(2, 40))
+            cv2.circle(mask, (int(centre[0]), int(centre[1])), radius, 1, -1)
+        mask = mask.astype(bool) & (rng.random(mask.shape) > rng.uniform(0.0, 0.3))  # holes
+        np.testing.assert_array_equal(clean_mask(mask, config), _clean_window(mask, config))
+    assert not clean_mask(np.zeros((4, 4), bool), config).any()
