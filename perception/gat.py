@@ -201,8 +201,7 @@ class GATv2Layer(nn.Module):
         shape = (n_edges, batch, self.heads, self.hidden)
         messages = from_source.index_select(0, source).view(shape)
         mixed = messages + to_target.index_select(0, target).view(shape)
-        # max(y, a y) is LeakyReLU for a slope a < 1, and about twice as fast on the CPU
-        mixed = torch.maximum(mixed, self.negative_slope * mixed)
+        mixed = functional.leaky_relu(mixed, self.negative_slope)
         scores = (mixed * self.attention).sum(-1)
         weights = segment_softmax(scores, target, n_nodes)
         weighted = (messages * weights.unsqueeze(-1)).reshape(n_edges, -1)
