@@ -30,7 +30,7 @@ import torch
 from app.gat_cli import OCCLUSION_LEVELS
 from app.train_gat import check_dataset_template
 from perception.datasets import DepthMeshDataset, occlude
-from perception.gat import load_checkpoint, rigid_yaw
+from perception.gat import is_flipped, load_checkpoint, rigid_yaw, turn_meshes
 from perception.metrics import mean_keypoint_error, mean_vertex_error, one_sided_chamfer
 from perception.refine import MeshRefiner, RefineConfig
 from perception.template import TemplateMesh, default_template
@@ -122,10 +122,10 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
             visible.append(sample.points[keep].astype(np.float64))
         predictions, searched, frames = _predict(model, np.stack(images), config.batch_size)
         truths = torch.as_tensor(np.stack([s.mesh for s in samples]), dtype=torch.float32)
-        true_yaws = rigid_yaw(model.rest, truths).double().numpy()
+        flipped = is_flipped(frames, rigid_yaw(model.rest, truths)).numpy()
         rows = []
-        for sample, predicted, points, turned, frame, true_yaw in zip(
-            samples, predictions, visible, searched, frames, true_yaws, strict=True
+        for sample, predicted, points, turned, flip in zip(
+            samples, predictions, visible, searched, flipped, strict=True
         ):
             refined = refiner.refine_vertices(predicted, points) if len(points) else predicted
             rows.append(
@@ -137,7 +137,7 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
                     one_sided_chamfer(points, predicted) if len(points) else np.nan,
                     one_sided_chamfer(points, refined) if len(points) else np.nan,
                     mean_vertex_error(turned, sample.mesh),
-                    float(abs((frame - true_yaw + np.pi) % (2.0 * np.pi) - np.pi) > 0.5 * np.pi),
+                    float(flip),
                 ]
             )
         means = np.nanmean(np.asarray(rows), axis=0)
@@ -148,7 +148,7 @@ def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) ->
 def _predict(model, images: np.ndarray, batch_size: int):
     """Predicted meshes, their frames and the template turned by the yaw search alone.
 
-    The frames are the canonical yaws the model predicted in; the turned template is the
+    The frames are the canonical yaws (a tensor) the model predicted in; the turned template is the
     baseline without the learned part.
     """
     predicted, turned, frames = [], [], []
@@ -159,13 +159,11 @@ def _predict(model, images: np.ndarray, batch_size: int):
             predicted.append(model.forward_rounds(batch, frame)[-1])
             frames.append(frame)
             yaw = model.initial_yaw(batch)
-            c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
-            x, y, z = model.rest.unbind(-1)
-            turned.append(torch.stack([c * x - s * y, s * x + c * y, z.expand_as(c * x)], -1))
+            turned.append(turn_meshes(model.rest.expand(len(yaw), -1, -1), yaw))
     return (
         torch.cat(predicted).double().numpy(),
         torch.cat(turned).double().numpy(),
-        torch.cat(frames).double().numpy(),
+        torch.cat(frames),
     )
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -352,15 +352,9 @@ def _learned_estimator(
     if spec.estimator != "learned":
         return None
     from perception.learned_estimator import load_learned_estimator
-    from perception.segmentation import (
-        GeometricSegmenter,
-        GeometricSegmenterConfig,
-        PadFootprint,
-    )
+    from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
 
-    config = GeometricSegmenterConfig()
-    pad = PadFootprint(pad_radius_m, config.pad.margin_m)
-    segmenter = GeometricSegmenter(replace(config, pad=pad))
+    segmenter = GeometricSegmenter(GeometricSegmenterConfig().with_round_pads(pad_radius_m))
     return load_learned_estimator(spec.checkpoint, template, target, segmenter=segmenter)
 
 

@@ -57,7 +57,7 @@ from hardware.sim.world import SimWorld, SimWorldConfig
 from perception.datasets import DatasetWriter, Sample, raster_header, template_header
 from perception.pointcloud import CloudConfig, EmptyCloudError, segmented_cloud
 from perception.rasterize import RasterConfig, rasterize_points
-from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig, PadFootprint
+from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
 from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh, default_template
 
 PAD_MANIPULATIONS = ("pad_drag", "two_pad_drag")
@@ -400,8 +400,9 @@ def _attempt(index: int, seed: int, config: GenerateDataConfig, template: Templa
     world.camera.connect()
     frame = world.camera.read()
     arms = world.arms.read()
-    pad = PadFootprint(world_config.physics.pad_radius_m, config.segmenter.pad.margin_m)
-    segmenter = GeometricSegmenter(dataclasses.replace(config.segmenter, pad=pad))
+    segmenter = GeometricSegmenter(
+        config.segmenter.with_round_pads(world_config.physics.pad_radius_m)
+    )
     mask = segmenter.segment(frame, [arms.left, arms.right])
     try:
         cloud = segmented_cloud(frame, mask, config.cloud)

@@ -54,6 +54,7 @@ from perception.gat import (
     CheckpointError,
     MeshGAT,
     MeshGATConfig,
+    is_flipped,
     load_checkpoint,
     rigid_yaw,
     save_checkpoint,
@@ -209,26 +210,24 @@ class LossTerms:
     vertex: float
     keypoint: float
     chamfer: float
-    orientation: float = 0.0
 
 
-def training_frames(model: MeshGAT, depth: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
+def training_frames(candidates: torch.Tensor, true_yaw: torch.Tensor) -> torch.Tensor:
     """(B,) the canonical frames to train the rounds in.
 
-    The candidate frame (:meth:`perception.gat.MeshGAT.candidate_yaws`) nearest to the true
-    orientation (:func:`perception.gat.rigid_yaw`): the one inference picks when the
-    orientation scorer is right.
+    Of the (B, C) candidate frames (:meth:`perception.gat.MeshGAT.candidate_yaws`), the one
+    nearest to the (B,) true orientation (:func:`perception.gat.rigid_yaw`): the one inference
+    picks when the orientation scorer is right.
     """
-    with torch.no_grad():
-        candidates = model.candidate_yaws(depth)
-        off = wrap_angle(candidates - rigid_yaw(model.rest, truth)[:, None]).abs()
-        return candidates.gather(1, off.argmin(dim=1, keepdim=True)).squeeze(1)
+    off = wrap_angle(candidates - true_yaw[:, None]).abs()
+    return candidates.gather(1, off.argmin(dim=1, keepdim=True)).squeeze(1)
 
 
 def orientation_loss(
     model: MeshGAT,
     depth: torch.Tensor,
-    truth: torch.Tensor,
+    candidates: torch.Tensor,
+    true_yaw: torch.Tensor,
     generator: torch.Generator | None = None,
 ) -> torch.Tensor:
     """``L_Orient``: cross-entropy of the orientation scorer on every candidate frame.
@@ -236,14 +235,17 @@ def orientation_loss(
     A candidate is upright when it lies within :data:`UPRIGHT_TOLERANCE` of the true
     orientation; the true orientation turned by up to ±10° joins the candidates as one more
     upright example, so every image has one.
+
+    Args:
+        model: the model whose scorer learns.
+        depth: (B, 1, R, R) images.
+        candidates: (B, C) their candidate frames.
+        true_yaw: (B,) their panels' orientations.
+        generator: draws the jitter of the extra upright example.
     """
-    with torch.no_grad():
-        true_yaw = rigid_yaw(model.rest, truth)
-        jitter = (torch.rand(len(depth), generator=generator) * 2.0 - 1.0).to(depth.device)
-        yaws = torch.cat(
-            [model.candidate_yaws(depth), (true_yaw + math.radians(10.0) * jitter)[:, None]], 1
-        )
-        labels = (wrap_angle(yaws - true_yaw[:, None]).abs() < UPRIGHT_TOLERANCE).float()
+    jitter = (torch.rand(len(depth), generator=generator) * 2.0 - 1.0).to(depth.device)
+    yaws = torch.cat([candidates, (true_yaw + math.radians(10.0) * jitter)[:, None]], 1)
+    labels = (wrap_angle(yaws - true_yaw[:, None]).abs() < UPRIGHT_TOLERANCE).float()
     logits = model.upright_logits(depth, yaws)
     return functional.binary_cross_entropy_with_logits(logits, labels)
 
@@ -335,9 +337,7 @@ def evaluate_split(model: MeshGAT, loader: DataLoader, device: torch.device) -> 
         predicted = model.forward_rounds(depth, frames)[-1]
         distances = torch.linalg.vector_norm(predicted - truth, dim=-1)
         errors.append(distances.mean(dim=1).cpu())
-        flips.append(
-            (wrap_angle(frames - rigid_yaw(model.rest, truth)).abs() > 0.5 * math.pi).cpu()
-        )
+        flips.append(is_flipped(frames, rigid_yaw(model.rest, truth)).cpu())
         if model.keypoints.numel():
             keypoint_errors.append(distances[:, model.keypoints].mean(dim=1).cpu())
     result = {
@@ -462,7 +462,10 @@ def train(
         for batch in bar:
             depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
             points, valid = depth_points(depth, generator)
-            frames = training_frames(model, depth, truth)
+            with torch.no_grad():
+                candidates = model.candidate_yaws(depth)
+                true_yaw = rigid_yaw(model.rest, truth)
+            frames = training_frames(candidates, true_yaw)
             terms = training_loss(
                 model.forward_rounds(depth, frames),
                 truth,
@@ -471,7 +474,7 @@ def train(
                 valid,
                 config.weights,
             )
-            orientation = orientation_loss(model, depth, truth, generator)
+            orientation = orientation_loss(model, depth, candidates, true_yaw, generator)
             total = terms.total + config.weights.orientation * orientation
             optimizer.zero_grad(set_to_none=True)
             total.backward()
@@ -483,9 +486,7 @@ def train(
                 terms.chamfer,
                 float(orientation.detach()),
             ]
-            bar.set_postfix(
-                loss=f"{float(terms.total.detach()):.4f}", vtx_mm=f"{terms.vertex * 1e3:.1f}"
-            )
+            bar.set_postfix(loss=f"{float(total.detach()):.4f}", vtx_mm=f"{terms.vertex * 1e3:.1f}")
         sums /= max(len(loader), 1)
         metrics = evaluate_split(model, val_loader, device)
         epoch_seconds = time.perf_counter() - epoch_start

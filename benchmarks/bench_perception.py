@@ -26,7 +26,7 @@ from perception.learned_estimator import (
     checkpoint_raster,
     load_learned_estimator,
 )
-from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig, PadFootprint
+from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
 from perception.template import default_template
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "gat_default.safetensors"
@@ -53,9 +53,7 @@ def main() -> None:
     torch.set_num_threads(2)
     template = default_template()
     frames, pad_radius = _frames(template, FRAMES)
-    segmenter = GeometricSegmenter(
-        dataclasses.replace(GeometricSegmenterConfig(), pad=PadFootprint(pad_radius))
-    )
+    segmenter = GeometricSegmenter(GeometricSegmenterConfig().with_round_pads(pad_radius))
     if CHECKPOINT.is_file():
         estimator = load_learned_estimator(
             CHECKPOINT, template, template.vertices, segmenter=segmenter

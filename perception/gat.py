@@ -304,6 +304,11 @@ def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
     return torch.remainder(angle + torch.pi, 2.0 * torch.pi) - torch.pi
 
 
+def is_flipped(frames: torch.Tensor, true_yaw: torch.Tensor) -> torch.Tensor:
+    """Whether each canonical frame lies more than 90° from its panel's true orientation."""
+    return wrap_angle(frames - true_yaw).abs() > 0.5 * torch.pi
+
+
 class OrientationScorer(nn.Module):
     """Scores how upright the panel of a turned image lies (a logit: > 0 upright).
 

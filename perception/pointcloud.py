@@ -41,14 +41,6 @@ def _pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
     return rays
 
 
-def backproject_image(frame: RgbdFrame) -> np.ndarray:
-    """(H, W, 3) world point of every pixel; NaN where the depth has no return (0 or not finite)."""
-    depth = frame.depth.astype(np.float64)
-    valid = np.isfinite(depth) & (depth > 0.0)
-    camera = pixel_rays(frame.intrinsics) * np.where(valid, depth, np.nan)[..., None]
-    return camera_to_world_points(camera, frame.camera_to_world)
-
-
 def backproject(frame: RgbdFrame, mask: np.ndarray | None = None) -> np.ndarray:
     """(M, 3) world points of the pixels in ``mask`` (all pixels when None) that have a return.
 

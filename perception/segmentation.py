@@ -29,7 +29,8 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
@@ -214,6 +215,10 @@ class GeometricSegmenterConfig:
         if self.max_hole_px < 0:
             raise ValueError(f"max_hole_px must be >= 0, got {self.max_hole_px}")
 
+    def with_round_pads(self, radius_m: float) -> GeometricSegmenterConfig:
+        """This config removing round pads of ``radius_m`` (its footprint margin kept)."""
+        return replace(self, pad=PadFootprint(radius_m, self.pad.margin_m))
+
 
 @dataclass(frozen=True)
 class SceneGeometry:
@@ -264,18 +269,16 @@ def scene_geometry(frame: RgbdFrame, config: GeometricSegmenterConfig) -> SceneG
 
 def _world_ray_xy(intrinsics, camera_to_world: np.ndarray) -> np.ndarray:
     """(2, H, W) world x and y change per metre of depth along each pixel's ray (cached)."""
-    key = (intrinsics, np.asarray(camera_to_world, dtype=np.float64).tobytes())
-    cached = _RAY_XY_CACHE.get(key)
-    if cached is None:
-        rays = pixel_rays(intrinsics)
-        cached = np.stack([rays @ row for row in np.asarray(camera_to_world)[:2, :3]])
-        cached.flags.writeable = False
-        _RAY_XY_CACHE.clear()
-        _RAY_XY_CACHE[key] = cached
-    return cached
+    return _world_ray_xy_of(intrinsics, np.asarray(camera_to_world, dtype=np.float64).tobytes())
 
 
-_RAY_XY_CACHE: dict = {}
+@lru_cache(maxsize=8)
+def _world_ray_xy_of(intrinsics, camera_to_world: bytes) -> np.ndarray:
+    rotation = np.frombuffer(camera_to_world, dtype=np.float64).reshape(4, 4)[:2, :3]
+    rays = pixel_rays(intrinsics)
+    planes = np.stack([rays @ row for row in rotation])
+    planes.flags.writeable = False
+    return planes
 
 
 def robot_mask(

@@ -27,7 +27,7 @@ from app.train_gat import (
     vertex_loss,
 )
 from perception.datasets import DatasetWriter, Sample, raster_header, template_header
-from perception.gat import MeshGAT, MeshGATConfig, load_checkpoint, wrap_angle
+from perception.gat import MeshGAT, MeshGATConfig, load_checkpoint, rigid_yaw, wrap_angle
 from perception.metrics import place_mesh
 from perception.rasterize import RasterConfig, image_to_points
 from perception.refine import RefineConfig
@@ -121,7 +121,8 @@ def test_training_frames_flip_a_yaw_search_that_lands_more_than_90_degrees_off(r
     flipped = torch.as_tensor(
         place_mesh(rectangle.vertices, 0.0, 0.0, 0.5 + np.pi), dtype=torch.float32
     )
-    frames = training_frames(model, image, torch.stack([upright, flipped]))
+    true_yaw = rigid_yaw(model.rest, torch.stack([upright, flipped]))
+    frames = training_frames(model.candidate_yaws(image), true_yaw)
     turn = wrap_angle(frames - searched).abs()
     assert float(turn[0]) == pytest.approx(0.0, abs=1e-6)
     assert float(turn[1]) == pytest.approx(np.pi, abs=1e-5)
@@ -131,13 +132,14 @@ def test_orientation_loss_is_the_cross_entropy_over_the_candidates_and_the_truth
     model = MeshGAT(rectangle, replace(TINY, image_size=32, yaw_hypotheses=0)).eval()
     image = torch.rand(3, 1, 32, 32)
     truth = torch.as_tensor(rectangle.vertices, dtype=torch.float32).expand(3, -1, -1)
-    loss = orientation_loss(model, image, truth).detach()
+    candidates, true_yaw = model.candidate_yaws(image), rigid_yaw(model.rest, truth)
+    loss = orientation_loss(model, image, candidates, true_yaw).detach()
     assert float(loss) == pytest.approx(np.log(2.0))  # logit 0 everywhere
     with torch.no_grad():
         model.orientation.logit.bias.fill_(2.0)  # "upright" to all
     # candidates 0 (upright) and 180 degrees (not), plus the jittered truth (upright)
     expected = (2.0 * np.log1p(np.exp(-2.0)) + np.log1p(np.exp(2.0))) / 3.0
-    loss = orientation_loss(model, image, truth).detach()
+    loss = orientation_loss(model, image, candidates, true_yaw).detach()
     assert float(loss) == pytest.approx(expected, rel=1e-5)
 
 

@@ -13,6 +13,7 @@ from perception.gat import (
     GATv2Layer,
     MeshGAT,
     MeshGATConfig,
+    is_flipped,
     load_checkpoint,
     message_edges,
     read_checkpoint_metadata,
@@ -239,6 +240,8 @@ def test_rigid_yaw_recovers_the_turn_of_a_shifted_deformed_panel(template):
         mesh[:, 2] = 0.02 * torch.sin(10 * rest[:, 0])
         assert float(rigid_yaw(rest, mesh[None])[0]) == pytest.approx(angle, abs=1e-5)
     assert float(wrap_angle(torch.tensor(3 * np.pi / 2))) == pytest.approx(-np.pi / 2)
+    frames, truth = torch.tensor([0.0, 1.0, 3.0, -3.0]), torch.tensor([1.5, -0.6, -2.5, 1.5])
+    assert is_flipped(frames, truth).tolist() == [False, True, False, True]
 
 
 def test_predictions_turn_with_the_image_when_the_frame_turns_with_it(template):

@@ -8,7 +8,6 @@ from perception.pointcloud import (
     CloudConfig,
     EmptyCloudError,
     backproject,
-    backproject_image,
     bounded_downsample,
     project,
     remove_statistical_outliers,
@@ -33,8 +32,8 @@ def test_a_pixel_round_trips_pixel_world_pixel():
     transform = _tilted_camera()
     depth = np.random.default_rng(0).uniform(0.8, 1.2, (48, 64)).astype(np.float32)
     frame = RgbdFrame(np.zeros((48, 64, 3), np.uint8), depth, intrinsics, transform)
-    world = backproject_image(frame)
-    uv, z = project(world.reshape(-1, 3), intrinsics, transform)
+    world = backproject(frame)  # every pixel has a return: row-major, one point each
+    uv, z = project(world, intrinsics, transform)
     u, v = np.meshgrid(np.arange(64), np.arange(48))
     np.testing.assert_allclose(uv[:, 0], u.reshape(-1), atol=1e-9)
     np.testing.assert_allclose(uv[:, 1], v.reshape(-1), atol=1e-9)
@@ -50,19 +49,21 @@ def test_a_known_world_point_projects_to_its_pixel_and_back():
     assert uv[0, 0] == pytest.approx(intrinsics.cx + intrinsics.fx * 0.1)
     assert uv[0, 1] == pytest.approx(intrinsics.cy - intrinsics.fy * 0.05)
     frame, _ = render(rectangle(0, 0, 0.3, 0.2), intrinsics=intrinsics)
-    world = backproject_image(frame)
     row, column = 100, 200
-    uv, _ = project(world[row, column][None], intrinsics, transform)
+    pixel = np.zeros(frame.depth.shape, bool)
+    pixel[row, column] = True
+    world = backproject(frame, pixel)
+    uv, _ = project(world, intrinsics, transform)
     np.testing.assert_allclose(uv[0], [column, row], atol=1e-6)
-    assert world[row, column, 2] == pytest.approx(0.0, abs=1e-6)
+    assert world[0, 2] == pytest.approx(0.0, abs=1e-6)
 
 
-def test_pixels_without_return_are_nan_and_masked_out():
+def test_pixels_without_return_are_left_out():
     intrinsics = CameraIntrinsics(8, 6, 10.0, 10.0, 3.5, 2.5)
     depth = np.ones((6, 8), np.float32)
     depth[2, 3] = 0.0
     frame = RgbdFrame(np.zeros((6, 8, 3), np.uint8), depth, intrinsics, top_down_camera())
-    assert np.isnan(backproject_image(frame)[2, 3]).all()
+    assert len(backproject(frame)) == 6 * 8 - 1 and np.isfinite(backproject(frame)).all()
     mask = np.zeros((6, 8), bool)
     mask[2, 2:5] = True
     assert len(backproject(frame, mask)) == 2

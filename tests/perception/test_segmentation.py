@@ -228,3 +228,10 @@ def test_cleaning_on_the_bounding_box_equals_cleaning_the_whole_image():
         mask = mask.astype(bool) & (rng.random(mask.shape) > rng.uniform(0.0, 0.3))  # holes
         np.testing.assert_array_equal(clean_mask(mask, config), _clean_window(mask, config))
     assert not clean_mask(np.zeros((4, 4), bool), config).any()
+
+
+def test_with_round_pads_sets_the_radius_and_keeps_the_margin():
+    config = GeometricSegmenterConfig(pad=PadFootprint((0.05, 0.03), margin_m=0.006))
+    round_pads = config.with_round_pads(0.025)
+    assert round_pads.pad == PadFootprint(0.025, margin_m=0.006)
+    assert round_pads.plane_iterations == config.plane_iterations
