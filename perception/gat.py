@@ -14,8 +14,8 @@ The model follows TRTM (Wang et al., ICRA 2024) as section IV-A of the method de
    bilinearly from the encoder's stride-4, 8 and 16 maps at that estimate.
 3. GATv2 attention layers (Brody et al., 2022) pass messages over the template's edges (both
    directions and a self loop per node), with a softmax over each node's incoming edges. They are
-   written on plain torch ops (``index_select``, ``index_add_`` and ``scatter_reduce`` over the
-   edge list).
+   written on plain torch ops over a dense table of each node's senders (one ``index_select``,
+   a softmax and a sum along its rows).
 4. A rigid stage first turns and shifts the whole template in the table plane by a pose
    regressed from the global feature. Then ``iterations`` rounds (Pixel2Mesh-style) each sample
    the local features where the previous stage put the nodes, pass messages, and decode a
@@ -58,7 +58,7 @@ from torchvision.models.resnet import BasicBlock
 from perception.template import TemplateMesh
 
 CHECKPOINT_FORMAT = "rtff-meshgat"
-CHECKPOINT_VERSION = 5
+CHECKPOINT_VERSION = 6
 
 
 @dataclass(frozen=True)
@@ -138,41 +138,44 @@ def template_identity(template: TemplateMesh) -> dict:
     }
 
 
-def message_edges(n_vertices: int, edges: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
-    """``(source, target)`` of the attention messages: every edge both ways plus self loops."""
-    edges = torch.as_tensor(np.asarray(edges), dtype=torch.long).reshape(-1, 2)
-    loops = torch.arange(n_vertices)
-    source = torch.cat([edges[:, 0], edges[:, 1], loops])
-    target = torch.cat([edges[:, 1], edges[:, 0], loops])
-    return source, target
+def neighbour_table(n_vertices: int, edges: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    """Who sends each node its attention messages, as a dense padded table.
 
-
-def segment_softmax(scores: torch.Tensor, target: torch.Tensor, n_nodes: int) -> torch.Tensor:
-    """Softmax of edge scores over the edges that share a target node.
+    Every node hears itself (first) and its neighbours along the edges (ascending).
 
     Args:
-        scores: (E, ...) scores of the edges (edge-major; any trailing batch and head axes).
-        target: (E,) target node of each edge.
-        n_nodes: number of nodes.
+        n_vertices: number of nodes N.
+        edges: (E, 2) undirected edges.
 
     Returns:
-        (E, ...) weights that sum to one over each target's incoming edges.
+        ``(neighbours, padding)``: (N, D) sender indices, D the largest in-degree, and (N, D)
+        score offsets, 0 for real senders and -inf for the padding slots (which repeat the node
+        itself, so every gathered row is finite).
     """
-    rows = scores.reshape(len(target), -1)
-    index = target.view(-1, 1).expand_as(rows)
-    peak = rows.new_full((n_nodes, rows.shape[1]), -torch.inf)
-    peak = peak.scatter_reduce(0, index, rows.detach(), reduce="amax", include_self=True)
-    weights = torch.exp(rows - peak.index_select(0, target))
-    total = weights.new_zeros((n_nodes, rows.shape[1])).index_add_(0, target, weights)
-    return (weights / total.index_select(0, target)).view_as(scores)
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    loops = np.arange(n_vertices)
+    senders = np.concatenate([loops, edges[:, 0], edges[:, 1]])
+    receivers = np.concatenate([loops, edges[:, 1], edges[:, 0]])
+    # self loops sort first: their sender is the receiver, ties are broken by "is not a loop"
+    order = np.lexsort((senders, senders != receivers, receivers))
+    senders, receivers = senders[order], receivers[order]
+    degree = np.bincount(receivers, minlength=n_vertices)
+    slot = np.arange(len(receivers)) - (np.cumsum(degree) - degree)[receivers]
+    neighbours = np.repeat(loops[:, None], degree.max(), axis=1)
+    neighbours[receivers, slot] = senders
+    padding = np.full(neighbours.shape, -np.inf, dtype=np.float32)
+    padding[receivers, slot] = 0.0
+    return torch.as_tensor(neighbours), torch.as_tensor(padding)
 
 
 class GATv2Layer(nn.Module):
-    """One GATv2 attention layer over a fixed edge list, on batched node features.
+    """One GATv2 attention layer over a fixed graph, on batched node features.
 
     ``e_ij = aᵀ LeakyReLU(W_s x_j + W_t x_i)`` for a message from ``j`` to ``i``; the weights
-    ``α_ij`` are a softmax over ``i``'s incoming edges and ``x_i' = Σ_j α_ij W_s x_j + b`` per
-    head, the heads concatenated.
+    ``α_ij`` are a softmax over ``i``'s senders and ``x_i' = Σ_j α_ij W_s x_j + b`` per head,
+    the heads concatenated. The graph is a :func:`neighbour_table`: a mesh's degrees are nearly
+    uniform, so a dense (N, D) table wastes little and replaces the scatters of an edge list by
+    one gather, a softmax and a sum along its rows.
 
     Args:
         in_features: width of the input node features.
@@ -190,23 +193,23 @@ class GATv2Layer(nn.Module):
         self.bias = nn.Parameter(torch.zeros(hidden * heads))
         nn.init.xavier_uniform_(self.attention)
 
-    def forward(self, x: torch.Tensor, source: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """(B, N, F) node features -> (B, N, heads * hidden)."""
+    def forward(
+        self, x: torch.Tensor, neighbours: torch.Tensor, padding: torch.Tensor
+    ) -> torch.Tensor:
+        """(B, N, F) node features -> (B, N, heads * hidden), over a :func:`neighbour_table`."""
         batch, n_nodes, _ = x.shape
-        n_edges = len(source)
-        # node-major rows (batch and channels along a row): gathering and scattering whole rows
-        # with index_select / index_add_ on dim 0 is about 3x faster than on dim 1 of (B, N, ...)
+        degree = neighbours.shape[1]
+        per_head = (batch, self.heads, self.hidden)
+        # node-major rows (batch and channels along a row): gathering whole rows on dim 0 is
+        # about 3x faster than on dim 1 of (B, N, ...)
         from_source = self.source(x).transpose(0, 1).reshape(n_nodes, -1)
-        to_target = self.target(x).transpose(0, 1).reshape(n_nodes, -1)
-        shape = (n_edges, batch, self.heads, self.hidden)
-        messages = from_source.index_select(0, source).view(shape)
-        mixed = messages + to_target.index_select(0, target).view(shape)
-        mixed = functional.leaky_relu(mixed, self.negative_slope)
-        scores = (mixed * self.attention).sum(-1)
-        weights = segment_softmax(scores, target, n_nodes)
-        weighted = (messages * weights.unsqueeze(-1)).reshape(n_edges, -1)
-        out = from_source.new_zeros(from_source.shape).index_add_(0, target, weighted)
-        return out.view(n_nodes, batch, -1).transpose(0, 1) + self.bias
+        to_target = self.target(x).transpose(0, 1).reshape(n_nodes, 1, *per_head)
+        messages = from_source.index_select(0, neighbours.view(-1)).view(n_nodes, degree, *per_head)
+        mixed = functional.leaky_relu(messages + to_target, self.negative_slope)
+        scores = (mixed * self.attention).sum(-1) + padding.view(n_nodes, degree, 1, 1)
+        weights = torch.softmax(scores, dim=1)
+        out = (messages * weights.unsqueeze(-1)).sum(1).view(n_nodes, batch, -1)
+        return out.transpose(0, 1) + self.bias
 
 
 def _resnet_stage(in_channels: int, channels: int, stride: int) -> nn.Sequential:
@@ -355,14 +358,14 @@ class MeshGAT(nn.Module):
         self.config = config or MeshGATConfig()
         self.template_identity = template_identity(template)
         cfg = self.config
-        source, target = message_edges(template.n_vertices, template.edges)
+        neighbours, padding = neighbour_table(template.n_vertices, template.edges)
         self.register_buffer("rest", torch.as_tensor(template.vertices, dtype=torch.float32))
         self.register_buffer("boundary", torch.as_tensor(template.is_boundary, dtype=torch.float32))
         self.register_buffer(
             "keypoints", torch.as_tensor(template.keypoint_indices, dtype=torch.long)
         )
-        self.register_buffer("source", source)
-        self.register_buffer("target", target)
+        self.register_buffer("neighbours", neighbours, persistent=False)
+        self.register_buffer("padding", padding, persistent=False)
         self.encoder = DepthEncoder(cfg.encoder_width, cfg.image_size)
         self.global_projection = nn.Linear(self.encoder.global_channels, cfg.global_features)
         self.local_projection = nn.Linear(self.encoder.local_channels, cfg.local_features)
@@ -468,7 +471,7 @@ class MeshGAT(nn.Module):
         for round_ in self.rounds:
             local = self.local_projection(self._sample(maps, mesh.detach()))
             nodes = torch.cat([constant, local, mesh], dim=-1)
-            mesh = mesh + round_(nodes, self.source, self.target)
+            mesh = mesh + round_(nodes, self.neighbours, self.padding)
             meshes.append(mesh)
         return [turn_meshes(m, yaw) for m in meshes]
 
@@ -585,10 +588,10 @@ class _Round(nn.Module):
         nn.init.zeros_(self.decode[-1].weight)
         nn.init.zeros_(self.decode[-1].bias)
 
-    def forward(self, nodes: torch.Tensor, source: torch.Tensor, target: torch.Tensor):
+    def forward(self, nodes: torch.Tensor, neighbours: torch.Tensor, padding: torch.Tensor):
         x = functional.elu(self.embed(nodes))
         for layer, norm in zip(self.layers, self.norms, strict=True):
-            x = norm(x + functional.elu(layer(x, source, target)))
+            x = norm(x + functional.elu(layer(x, neighbours, padding)))
         return self.decode(x)
 
 

@@ -9,9 +9,12 @@ each point of ``Q^SEG`` to its nearest mesh vertex (eq. 7) and ``L_Edge-R`` the 
 change of the template's edge lengths (eq. 8). The method's defaults: five steps, learning rate
 2e-3, ``λ_Cham-R = 1`` and ``λ_Edge-R = 0.01``.
 
-Each step finds every point's nearest vertex without gradients (scipy's ``cKDTree`` by default,
-or ``torch.cdist``; both vectorised) and then differentiates the distances to the gathered
-vertices, which is the gradient of the min in eq. 7 almost everywhere.
+Each step finds every point's nearest vertex (scipy's ``cKDTree`` by default, or a brute-force
+``cdist``; both vectorised), then takes the gradient of ``L_R`` in closed form with those
+neighbours held fixed (the gradient of the min in eq. 7 almost everywhere) and applies Adam's
+update (torch's ``Adam`` defaults: β = (0.9, 0.999), ε = 1e-8). Everything is numpy in float64:
+at these sizes (a 562-vertex mesh, 2,000 points) autograd's bookkeeping cost more than the
+arithmetic, and the closed form is tested against torch's autograd and ``Adam``.
 """
 
 from __future__ import annotations
@@ -19,8 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import cdist
 
 from perception.template import TemplateMesh
 
@@ -36,7 +39,8 @@ class RefineConfig:
         learning_rate: Adam learning rate, metres per step at most about.
         chamfer_weight: ``λ_Cham-R``.
         edge_weight: ``λ_Edge-R``.
-        neighbour_search: ``"kdtree"`` (scipy) or ``"cdist"`` (torch) for the nearest vertices.
+        neighbour_search: ``"kdtree"`` (scipy's k-d tree) or ``"cdist"`` (brute force) for the
+            nearest vertices.
         max_points: a larger cloud is thinned to at most this many points by a fixed stride
             before the steps (the cost of a step is the nearest-vertex search of every point;
             the mean in eq. 7 needs far fewer points than a voxelised frame gives). None uses
@@ -88,31 +92,69 @@ class RefineResult:
     chamfer_after: float
 
 
+ADAM_BETAS = (0.9, 0.999)
+ADAM_EPSILON = 1e-8
+
+
 def edge_length_loss(
-    vertices: torch.Tensor, edges: torch.Tensor, rest_lengths: torch.Tensor
-) -> torch.Tensor:
-    """``L_Edge-R`` (eq. 8): mean absolute change of the edge lengths, metres."""
-    lengths = torch.linalg.vector_norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], dim=-1)
-    return (lengths - rest_lengths).abs().mean()
+    vertices: np.ndarray, edges: np.ndarray, rest_lengths: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """``L_Edge-R`` (eq. 8), the mean absolute change of the edge lengths, and its gradient.
+
+    Args:
+        vertices: (N, 3) mesh, metres.
+        edges: (E, 2) vertex indices.
+        rest_lengths: (E,) lengths of the edges at rest, metres.
+
+    Returns:
+        ``(loss, gradient)``: metres, and the (N, 3) gradient with respect to ``vertices``.
+    """
+    delta = vertices[edges[:, 1]] - vertices[edges[:, 0]]
+    lengths = np.linalg.norm(delta, axis=1)
+    change = lengths - rest_lengths
+    # d|l - r|/d(delta) = sign(l - r) delta / l (0 at l = r and for a zero-length edge)
+    scale = np.divide(np.sign(change), lengths, out=np.zeros_like(lengths), where=lengths > 0.0)
+    pull = delta * (scale / len(edges))[:, None]
+    gradient = _sum_rows(edges[:, 1], pull, len(vertices)) - _sum_rows(
+        edges[:, 0], pull, len(vertices)
+    )
+    return float(np.abs(change).mean()), gradient
 
 
-def nearest_vertices(points: torch.Tensor, vertices: torch.Tensor, search: str) -> torch.Tensor:
-    """(M,) index of the nearest vertex of every point (no gradient)."""
+def nearest_vertices(points: np.ndarray, vertices: np.ndarray, search: str) -> np.ndarray:
+    """(M,) index of the nearest of the (N, 3) ``vertices`` to each of the (M, 3) ``points``."""
     if search == "kdtree":
-        tree = cKDTree(vertices.detach().cpu().numpy())
-        _, index = tree.query(points.detach().cpu().numpy())
-        return torch.from_numpy(np.asarray(index, dtype=np.int64)).to(points.device)
+        return cKDTree(vertices).query(points)[1]
     if search == "cdist":
-        with torch.no_grad():
-            return torch.cdist(points, vertices).argmin(dim=1)
+        return cdist(points, vertices, "sqeuclidean").argmin(axis=1)
     raise ValueError(f"neighbour search must be one of {NEIGHBOUR_SEARCHES}, got {search!r}")
 
 
 def chamfer_to_nearest(
-    points: torch.Tensor, vertices: torch.Tensor, nearest: torch.Tensor
-) -> torch.Tensor:
-    """``L_Cham-R`` (eq. 7) given each point's nearest vertex: mean point-to-vertex distance."""
-    return torch.linalg.vector_norm(vertices[nearest] - points, dim=-1).mean()
+    points: np.ndarray, vertices: np.ndarray, nearest: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """``L_Cham-R`` (eq. 7) given each point's nearest vertex, and its gradient.
+
+    Args:
+        points: (M, 3) observed points, metres.
+        vertices: (N, 3) mesh, metres.
+        nearest: (M,) index of each point's nearest vertex (held fixed).
+
+    Returns:
+        ``(loss, gradient)``: the mean point-to-vertex distance, metres, and the (N, 3)
+        gradient with respect to ``vertices``.
+    """
+    delta = vertices[nearest] - points
+    distances = np.linalg.norm(delta, axis=1)
+    scale = np.divide(
+        1.0 / len(points), distances, out=np.zeros_like(distances), where=distances > 0.0
+    )
+    return float(distances.mean()), _sum_rows(nearest, delta * scale[:, None], len(vertices))
+
+
+def _sum_rows(index: np.ndarray, rows: np.ndarray, count: int) -> np.ndarray:
+    """(count, 3) sums of the (K, 3) ``rows`` grouped by their (K,) ``index``."""
+    return np.column_stack([np.bincount(index, rows[:, k], count) for k in range(3)])
 
 
 class MeshRefiner:
@@ -126,16 +168,15 @@ class MeshRefiner:
     def __init__(self, template: TemplateMesh, config: RefineConfig | None = None) -> None:
         self.config = config or RefineConfig()
         self.n_vertices = template.n_vertices
-        self.edges = torch.as_tensor(template.edges, dtype=torch.long)
-        self.rest_lengths = torch.as_tensor(template.rest_lengths, dtype=torch.float64)
+        self.edges = np.asarray(template.edges, dtype=np.int64)
+        self.rest_lengths = np.asarray(template.rest_lengths, dtype=np.float64)
 
     def objective(self, vertices: np.ndarray, points: np.ndarray) -> tuple[float, float]:
         """``(L_R, L_Cham-R)`` of a mesh against a cloud."""
-        mesh = torch.as_tensor(np.asarray(vertices, dtype=np.float64))
-        cloud = torch.as_tensor(np.asarray(points, dtype=np.float64))
-        nearest = nearest_vertices(cloud, mesh, self.config.neighbour_search)
-        total, chamfer = self._objective(mesh, cloud, nearest)
-        return float(total), float(chamfer)
+        mesh = np.asarray(vertices, dtype=np.float64)
+        cloud = np.asarray(points, dtype=np.float64)
+        total, chamfer, _ = self._objective(mesh, cloud)
+        return total, chamfer
 
     def refine(self, vertices: np.ndarray, points: np.ndarray) -> RefineResult:
         """``M̂^GAT + δM̂`` after ``steps`` Adam steps on ``L_R``, with the objective around it.
@@ -172,25 +213,24 @@ class MeshRefiner:
         if len(points) == 0:
             raise ValueError("refinement needs at least one observed point")
         cfg = self.config
-        mesh = torch.from_numpy(vertices)
-        cloud = torch.from_numpy(points)
-        offset = torch.zeros_like(mesh, requires_grad=True)
-        optimiser = torch.optim.Adam([offset], lr=cfg.learning_rate)
-        before = None
-        for _ in range(cfg.steps):
-            current = mesh + offset
-            nearest = nearest_vertices(cloud, current, cfg.neighbour_search)
-            total, chamfer = self._objective(current, cloud, nearest)
+        mesh = vertices.copy()
+        first, second = np.zeros_like(mesh), np.zeros_like(mesh)
+        (beta_1, beta_2), before = ADAM_BETAS, None
+        for step in range(1, cfg.steps + 1):
+            total, chamfer, gradient = self._objective(mesh, points)
             if before is None:
-                before = (float(total.detach()), float(chamfer.detach()))
-            optimiser.zero_grad()
-            total.backward()
-            optimiser.step()
-        return (mesh + offset).detach().numpy(), before
+                before = (total, chamfer)
+            first = beta_1 * first + (1.0 - beta_1) * gradient
+            second = beta_2 * second + (1.0 - beta_2) * gradient * gradient
+            denominator = np.sqrt(second / (1.0 - beta_2**step)) + ADAM_EPSILON
+            mesh -= (cfg.learning_rate / (1.0 - beta_1**step)) * first / denominator
+        return mesh, before
 
-    def _objective(
-        self, mesh: torch.Tensor, cloud: torch.Tensor, nearest: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        chamfer = chamfer_to_nearest(cloud, mesh, nearest)
-        edge = edge_length_loss(mesh, self.edges, self.rest_lengths)
-        return self.config.chamfer_weight * chamfer + self.config.edge_weight * edge, chamfer
+    def _objective(self, mesh: np.ndarray, cloud: np.ndarray) -> tuple[float, float, np.ndarray]:
+        """``(L_R, L_Cham-R, ∂L_R/∂mesh)``, each point's nearest vertex found anew."""
+        nearest = nearest_vertices(cloud, mesh, self.config.neighbour_search)
+        chamfer, chamfer_gradient = chamfer_to_nearest(cloud, mesh, nearest)
+        edge, edge_gradient = edge_length_loss(mesh, self.edges, self.rest_lengths)
+        weights = self.config.chamfer_weight, self.config.edge_weight
+        total = weights[0] * chamfer + weights[1] * edge
+        return total, chamfer, weights[0] * chamfer_gradient + weights[1] * edge_gradient

@@ -15,12 +15,11 @@ from perception.gat import (
     MeshGATConfig,
     is_flipped,
     load_checkpoint,
-    message_edges,
+    neighbour_table,
     read_checkpoint_metadata,
     rigid_yaw,
     rotate_images,
     save_checkpoint,
-    segment_softmax,
     wrap_angle,
 )
 
@@ -100,45 +99,50 @@ def test_images_of_another_size_are_refused(rectangle):
         MeshGAT(rectangle, TINY)(torch.rand(1, 1, 64, 64))
 
 
-def test_message_edges_are_both_directions_and_self_loops():
-    source, target = message_edges(3, np.array([[0, 1], [1, 2]]))
-    pairs = set(zip(source.tolist(), target.tolist(), strict=True))
-    assert pairs == {(0, 1), (1, 0), (1, 2), (2, 1), (0, 0), (1, 1), (2, 2)}
-
-
-def test_segment_softmax_normalises_over_each_target_like_a_dense_softmax():
-    target = torch.tensor([0, 0, 1, 1, 1, 2])
-    scores = torch.tensor([1.0, 2.0, 0.0, 3.0, -1.0, 5.0]).view(6, 1, 1)  # (E, batch, heads)
-    weights = segment_softmax(scores, target, 3)[:, 0, 0]
-    expected = torch.cat(
-        [
-            torch.softmax(torch.tensor([1.0, 2.0]), 0),
-            torch.softmax(torch.tensor([0.0, 3.0, -1.0]), 0),
-            torch.tensor([1.0]),
-        ]
-    )
-    torch.testing.assert_close(weights, expected)
+def test_neighbour_table_lists_each_node_then_its_neighbours_and_pads_the_rest():
+    neighbours, padding = neighbour_table(4, np.array([[0, 1], [1, 2], [1, 3]]))
+    assert neighbours.tolist() == [[0, 1, 0, 0], [1, 0, 2, 3], [2, 1, 2, 2], [3, 1, 3, 3]]
+    real = torch.isfinite(padding)
+    assert real.tolist() == [
+        [True, True, False, False],
+        [True, True, True, True],
+        [True, True, False, False],
+        [True, True, False, False],
+    ]
+    assert torch.all(padding[real] == 0.0) and torch.all(padding[~real] == -torch.inf)
 
 
 def test_gatv2_layer_matches_a_per_node_reference():
     torch.manual_seed(0)
     layer = GATv2Layer(in_features=3, hidden=2, heads=2, negative_slope=0.2)
-    x = torch.randn(1, 4, 3)
-    source, target = message_edges(4, np.array([[0, 1], [1, 2], [2, 3], [0, 3]]))
-    out = layer(x, source, target)[0].detach()
-    ws = layer.source(x[0]).view(4, 2, 2)
-    wt = layer.target(x[0]).view(4, 2, 2)
-    for i in range(4):
-        neighbours = source[target == i]
-        scores = torch.stack(
-            [
-                (torch.nn.functional.leaky_relu(ws[j] + wt[i], 0.2) * layer.attention).sum(-1)
-                for j in neighbours
-            ]
-        )
-        alpha = torch.softmax(scores, dim=0)
-        expected = (alpha.unsqueeze(-1) * ws[neighbours]).sum(0).reshape(-1) + layer.bias
-        torch.testing.assert_close(out[i], expected.detach())
+    x = torch.randn(2, 4, 3)
+    edges = np.array([[0, 1], [1, 2], [2, 3], [0, 3]])
+    out = layer(x, *neighbour_table(4, edges)).detach()
+    senders = {
+        i: [i] + [int(b if a == i else a) for a, b in edges if i in (a, b)] for i in range(4)
+    }
+    for sample in range(2):
+        ws = layer.source(x[sample]).view(4, 2, 2)
+        wt = layer.target(x[sample]).view(4, 2, 2)
+        for i in range(4):
+            heard = senders[i]
+            scores = torch.stack(
+                [
+                    (torch.nn.functional.leaky_relu(ws[j] + wt[i], 0.2) * layer.attention).sum(-1)
+                    for j in heard
+                ]
+            )
+            alpha = torch.softmax(scores, dim=0)
+            expected = (alpha.unsqueeze(-1) * ws[heard]).sum(0).reshape(-1) + layer.bias
+            torch.testing.assert_close(out[sample, i], expected.detach())
+
+
+def test_gatv2_gradients_ignore_the_padding_slots():
+    torch.manual_seed(1)
+    layer = GATv2Layer(in_features=3, hidden=2, heads=1, negative_slope=0.2)
+    x = torch.randn(1, 3, 3, requires_grad=True)
+    layer(x, *neighbour_table(3, np.array([[0, 1], [1, 2]]))).square().sum().backward()
+    assert torch.all(torch.isfinite(x.grad)) and torch.all(torch.isfinite(layer.attention.grad))
 
 
 def test_config_validation_names_the_broken_constraint():

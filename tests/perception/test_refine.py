@@ -15,27 +15,75 @@ from perception.refine import (
 
 
 def test_edge_length_loss_is_the_mean_absolute_length_change():
-    vertices = torch.tensor([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
-    edges = torch.tensor([[0, 1], [0, 2]])
-    rest = torch.tensor([1.0, 1.0])
-    assert float(edge_length_loss(vertices, edges, rest)) == pytest.approx((1.0 + 0.5) / 2)
+    vertices = np.array([[0.0, 0.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    loss, gradient = edge_length_loss(vertices, np.array([[0, 1], [0, 2]]), np.array([1.0, 1.0]))
+    assert loss == pytest.approx((1.0 + 0.5) / 2)
+    # edge 0-1 too long (pull 1 towards 0), edge 0-2 too short (push 2 away from 0)
+    np.testing.assert_allclose(gradient, [[-0.5, 0.5, 0.0], [0.5, 0.0, 0.0], [0.0, -0.5, 0.0]])
 
 
 def test_chamfer_to_nearest_is_the_mean_point_to_nearest_vertex_distance():
-    vertices = torch.tensor([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
-    points = torch.tensor([[0.0, 0.0, 0.3], [1.0, 0.4, 0.0], [0.9, 0.0, 0.0]])
+    vertices = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    points = np.array([[0.0, 0.0, 0.3], [1.0, 0.4, 0.0], [0.9, 0.0, 0.0]])
     nearest = nearest_vertices(points, vertices, "kdtree")
     assert nearest.tolist() == [0, 1, 1]
-    assert float(chamfer_to_nearest(points, vertices, nearest)) == pytest.approx(
-        (0.3 + 0.4 + 0.1) / 3
+    loss, gradient = chamfer_to_nearest(points, vertices, nearest)
+    assert loss == pytest.approx((0.3 + 0.4 + 0.1) / 3)
+    np.testing.assert_allclose(gradient, [[0.0, 0.0, -1.0], [1.0, -1.0, 0.0]] / np.array(3.0))
+
+
+def _torch_objective(vertices, points, nearest, edges, rest, weights):
+    """Eq. 7 to 9 written on torch, for autograd to check the closed-form gradients against."""
+    chamfer = torch.linalg.vector_norm(vertices[nearest] - points, dim=-1).mean()
+    lengths = torch.linalg.vector_norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], dim=-1)
+    return weights[0] * chamfer + weights[1] * (lengths - rest).abs().mean()
+
+
+def test_closed_form_gradients_match_torch_autograd(rectangle):
+    predicted, points = _perturbed(rectangle)
+    refiner = MeshRefiner(rectangle, RefineConfig(chamfer_weight=1.0, edge_weight=0.3))
+    total, _, gradient = refiner._objective(predicted, points)
+    vertices = torch.tensor(predicted, requires_grad=True)
+    nearest = torch.from_numpy(nearest_vertices(points, predicted, "kdtree"))
+    reference = _torch_objective(
+        vertices,
+        torch.from_numpy(points),
+        nearest,
+        torch.from_numpy(rectangle.edges),
+        torch.from_numpy(rectangle.rest_lengths),
+        (1.0, 0.3),
     )
+    reference.backward()
+    assert total == pytest.approx(float(reference.detach()), rel=1e-12)
+    np.testing.assert_allclose(gradient, vertices.grad.numpy(), rtol=1e-9, atol=1e-15)
+
+
+def test_the_steps_are_those_of_torch_adam_on_the_objective(rectangle):
+    predicted, points = _perturbed(rectangle, seed=2)
+    config = RefineConfig(max_points=None)
+    refined = MeshRefiner(rectangle, config).refine_vertices(predicted, points)
+    vertices = torch.tensor(predicted, requires_grad=True)
+    optimiser = torch.optim.Adam([vertices], lr=config.learning_rate)
+    for _ in range(config.steps):
+        nearest = torch.from_numpy(nearest_vertices(points, vertices.detach().numpy(), "kdtree"))
+        optimiser.zero_grad()
+        _torch_objective(
+            vertices,
+            torch.from_numpy(points),
+            nearest,
+            torch.from_numpy(rectangle.edges),
+            torch.from_numpy(rectangle.rest_lengths),
+            (config.chamfer_weight, config.edge_weight),
+        ).backward()
+        optimiser.step()
+    np.testing.assert_allclose(refined, vertices.detach().numpy(), rtol=0, atol=1e-12)
 
 
 def test_kdtree_and_cdist_find_the_same_nearest_vertices():
     rng = np.random.default_rng(0)
-    vertices = torch.from_numpy(rng.uniform(-1, 1, (50, 3)))
-    points = torch.from_numpy(rng.uniform(-1, 1, (400, 3)))
-    assert torch.equal(
+    vertices = rng.uniform(-1, 1, (50, 3))
+    points = rng.uniform(-1, 1, (400, 3))
+    np.testing.assert_array_equal(
         nearest_vertices(points, vertices, "kdtree"), nearest_vertices(points, vertices, "cdist")
     )
 
