@@ -44,16 +44,22 @@ def _pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
 def backproject(frame: RgbdFrame, mask: np.ndarray | None = None) -> np.ndarray:
     """(M, 3) world points of the pixels in ``mask`` (all pixels when None) that have a return.
 
-    Only the selected pixels are transformed (the fabric is a fraction of the frame).
+    Only the selected pixels are read and transformed (the fabric is a fraction of the frame).
     """
-    depth = frame.depth.astype(np.float64)
-    keep = np.isfinite(depth) & (depth > 0.0)
-    if mask is not None:
+    depth = np.asarray(frame.depth).reshape(-1)
+    if mask is None:
+        pixels = np.arange(depth.size)
+    else:
         mask = np.asarray(mask, dtype=bool)
-        if mask.shape != keep.shape:
-            raise ValueError(f"mask must have the frame's shape {keep.shape}, got {mask.shape}")
-        keep &= mask
-    camera = pixel_rays(frame.intrinsics)[keep] * depth[keep][:, None]
+        if mask.shape != frame.depth.shape:
+            raise ValueError(
+                f"mask must have the frame's shape {frame.depth.shape}, got {mask.shape}"
+            )
+        pixels = np.flatnonzero(mask)
+    along = depth[pixels].astype(np.float64)
+    returns = np.isfinite(along) & (along > 0.0)
+    pixels, along = pixels[returns], along[returns]
+    camera = pixel_rays(frame.intrinsics).reshape(-1, 3)[pixels] * along[:, None]
     return camera_to_world_points(camera, frame.camera_to_world)
 
 
@@ -98,7 +104,9 @@ def remove_statistical_outliers(
     points = np.asarray(points, dtype=np.float64)
     if len(points) <= neighbours:
         return np.ones(len(points), dtype=bool)
-    distances, _ = cKDTree(points).query(points, k=neighbours + 1, workers=-1)
+    # an unbalanced tree (midpoint splits) builds and queries faster on these surface clouds
+    tree = cKDTree(points, balanced_tree=False)
+    distances, _ = tree.query(points, k=neighbours + 1, workers=-1)
     mean_distance = distances[:, 1:].mean(axis=1)
     limit = mean_distance.mean() + std_ratio * mean_distance.std()
     return mean_distance <= limit
@@ -114,11 +122,11 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64)
     if len(points) == 0:
         return points.reshape(0, 3)
-    keys = np.floor(points / voxel_size).astype(np.int64)
-    keys -= keys.min(axis=0)
-    extent = keys.max(axis=0) + 1
+    keys = np.floor(points.T / voxel_size).astype(np.int64)  # (3, M): each axis contiguous
+    keys -= keys.min(axis=1, keepdims=True)
+    extent = keys.max(axis=1) + 1
     # one row-major integer per voxel: sorting it is sorting the coordinates lexicographically
-    linear = (keys[:, 0] * extent[1] + keys[:, 1]) * extent[2] + keys[:, 2]
+    linear = (keys[0] * extent[1] + keys[1]) * extent[2] + keys[2]
     if int(np.prod(extent)) <= max(4 * len(points), 1 << 20):
         counts = np.bincount(linear)
         occupied = np.flatnonzero(counts)

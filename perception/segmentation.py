@@ -5,8 +5,9 @@ arms' end-effector states) to a boolean fabric mask on the frame's pixel grid.
 
 :class:`GeometricSegmenter` is the default and needs no weights:
 
-1. The frame is back-projected into Σw and the table plane is fitted by RANSAC
-   (:func:`fit_plane_ransac`); every pixel gets its height above that plane.
+1. Points sampled from the frame are back-projected into Σw and the table plane is fitted by
+   RANSAC (:func:`fit_plane_ransac`); every pixel that can still be fabric (those in the bounding
+   box of the fabric's colour, when colour is used) gets its height above that plane.
 2. Colour: the pixels are split into two chroma clusters (CIE Lab a*, b*, so shading and the
    weave texture matter little) by a 2-means seeded with the image border, which sees the table.
    The cluster that is not the table's is the fabric's. The pads and arm links are neutral
@@ -220,15 +221,22 @@ class GeometricSegmenterConfig:
         return replace(self, pad=PadFootprint(radius_m, self.pad.margin_m))
 
 
+Window = tuple[slice, slice]
+"""Rows and columns of an image region; ``WHOLE_IMAGE`` is all of it."""
+
+WHOLE_IMAGE: Window = (slice(None), slice(None))
+
+
 @dataclass(frozen=True)
 class SceneGeometry:
     """What the geometric cues know of a frame: the table plane and per-pixel heights and xy.
 
     Attributes:
         plane: the fitted table plane in Σw.
-        heights: (H, W) height of each pixel's point above the plane; NaN without depth.
-        xy: (H, W, 2) world xy of each pixel's point; where there is no depth, where its ray meets
-            the table plane.
+        heights: (h, w) height of each pixel's point above the plane in the measured window;
+            NaN without depth.
+        xy: (h, w, 2) world xy of each pixel's point in the window; where there is no depth,
+            where its ray meets the table plane.
     """
 
     plane: Plane
@@ -236,13 +244,16 @@ class SceneGeometry:
     xy: np.ndarray
 
 
-def scene_geometry(frame: RgbdFrame, config: GeometricSegmenterConfig) -> SceneGeometry:
-    """Fit the table plane of a frame and measure every pixel against it.
+def scene_geometry(
+    frame: RgbdFrame, config: GeometricSegmenterConfig, window: Window = WHOLE_IMAGE
+) -> SceneGeometry:
+    """Fit the table plane of a frame and measure the pixels of ``window`` against it.
 
-    Only the sampled points of the plane fit are back-projected in 3-D: a pixel's height above
-    the plane and its world xy are linear in its depth along its ray, ``p = t + depth R r``, so
-    each takes one multiply-add per pixel with ``r · Rᵀn`` and ``(R r)_xy``. Pixels without
-    depth take the depth at which their ray meets the plane.
+    The plane is fitted on points sampled from the whole frame, so it does not depend on the
+    window. Only those samples are back-projected in 3-D: a pixel's height above the plane and
+    its world xy are linear in its depth along its ray, ``p = t + depth R r``, so each takes one
+    multiply-add per pixel with ``r · Rᵀn`` and ``(R r)_xy``. Pixels without depth take the depth
+    at which their ray meets the plane.
     """
     depth = np.asarray(frame.depth, dtype=np.float64)
     valid = np.isfinite(depth) & (depth > 0.0)
@@ -256,14 +267,16 @@ def scene_geometry(frame: RgbdFrame, config: GeometricSegmenterConfig) -> SceneG
     picked = returns[rng.choice(len(returns), min(len(returns), config.plane_sample_points), False)]
     sample = (rays.reshape(-1, 3)[picked] * depth.reshape(-1)[picked, None]) @ rotation.T + origin
     plane, _ = fit_plane_ransac(sample, config.plane_threshold_m, config.plane_iterations, rng)
-    rise = rays @ (rotation.T @ plane.normal)  # height gained per metre of depth
+    depth, valid = depth[window], valid[window]
+    up = rotation.T @ plane.normal
+    ray_x, ray_y = _world_ray_xy(frame.intrinsics, transform)
+    rise = rays[window] @ up  # height gained per metre of depth
     base = float(plane.heights(origin))
     heights = np.where(valid, depth * rise + base, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
         along = np.where(valid, depth, -base / rise)
-    ray_x, ray_y = _world_ray_xy(frame.intrinsics, transform)
-    # x and y are stored as two planes (seen as an (H, W, 2) array): per-axis work stays contiguous
-    planes = np.stack([origin[0] + along * ray_x, origin[1] + along * ray_y])
+    # x and y are stored as two planes (seen as an (h, w, 2) array): per-axis work stays contiguous
+    planes = np.stack([origin[0] + along * ray_x[window], origin[1] + along * ray_y[window]])
     return SceneGeometry(plane, heights, planes.transpose(1, 2, 0))
 
 
@@ -298,14 +311,22 @@ def clean_mask(mask: np.ndarray, config: GeometricSegmenterConfig) -> np.ndarray
     background connected to the image border, so the result is the same as on the whole image.
     """
     mask = np.asarray(mask, dtype=bool)
-    rows, columns = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     cleaned = np.zeros(mask.shape, dtype=bool)
-    if len(rows) == 0:
-        return cleaned
-    top, left = max(rows[0] - 2, 0), max(columns[0] - 2, 0)
-    bottom, right = min(rows[-1] + 3, mask.shape[0]), min(columns[-1] + 3, mask.shape[1])
-    cleaned[top:bottom, left:right] = _clean_window(mask[top:bottom, left:right], config)
+    window = _bounding_window(mask, 2)
+    if window is not None:
+        cleaned[window] = _clean_window(mask[window], config)
     return cleaned
+
+
+def _bounding_window(mask: np.ndarray, margin: int) -> Window | None:
+    """The bounding box of a mask's pixels grown by ``margin`` (clipped), or None when empty."""
+    rows, columns = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    if len(rows) == 0:
+        return None
+    return (
+        slice(max(rows[0] - margin, 0), min(rows[-1] + margin + 1, mask.shape[0])),
+        slice(max(columns[0] - margin, 0), min(columns[-1] + margin + 1, mask.shape[1])),
+    )
 
 
 def _clean_window(mask: np.ndarray, config: GeometricSegmenterConfig) -> np.ndarray:
@@ -349,21 +370,31 @@ class GeometricSegmenter:
         self.config = config or GeometricSegmenterConfig()
 
     def segment(self, frame: RgbdFrame, arms: Sequence[ArmState] = ()) -> np.ndarray:
-        """(H, W) boolean fabric mask; see the module docstring for the steps."""
+        """(H, W) boolean fabric mask; see the module docstring for the steps.
+
+        When colour separates, heights, xy and the robot are measured only on the bounding box
+        of the fabric-coloured pixels (with the 2-pixel margin of :func:`clean_mask`): nothing
+        outside it can become fabric, so the mask is that of the whole image.
+        """
         config = self.config
-        geometry = scene_geometry(frame, config)
+        fabric_colour = self._fabric_colour(frame.rgb)
+        mask = np.zeros(frame.depth.shape, dtype=bool)
+        window = WHOLE_IMAGE if fabric_colour is None else _bounding_window(fabric_colour, 2)
+        if window is None:
+            return mask
+        geometry = scene_geometry(frame, config, window)
         heights = geometry.heights
         known = np.isfinite(heights)
         within = ~known | (
             (heights >= config.min_depth_height_m) & (heights <= config.max_fabric_height_m)
         )
-        fabric_colour = self._fabric_colour(frame.rgb)
         if fabric_colour is None:
             candidate = known & (heights > config.min_raised_height_m) & within
         else:
-            candidate = fabric_colour & within
+            candidate = fabric_colour[window] & within
         robot = robot_mask(geometry, arms, config)
-        return clean_mask(candidate & ~robot, config) & ~robot
+        mask[window] = clean_mask(candidate & ~robot, config) & ~robot
+        return mask
 
     def _fabric_colour(self, rgb: np.ndarray) -> np.ndarray | None:
         """Pixels in the fabric's chroma cluster, or None when colour does not separate."""
@@ -393,8 +424,12 @@ class GeometricSegmenter:
             table = sample[~is_fabric].mean(axis=0)
         if np.linalg.norm(fabric - table) < config.min_chroma_separation:
             return None
-        # a lookup over the 256 x 256 possible (a*, b*) bytes instead of arithmetic per pixel
-        return _closer_to(_CHROMA_GRID, fabric, table)[lab[..., 1], lab[..., 2]]
+        # a lookup over the 256 x 256 possible (a*, b*) bytes instead of arithmetic per pixel,
+        # by one flat index 256 a* + b*
+        index = lab[..., 1].astype(np.intp)
+        index <<= 8
+        index |= lab[..., 2]
+        return _closer_to(_CHROMA_GRID, fabric, table).reshape(-1)[index]
 
 
 def _closer_to(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
