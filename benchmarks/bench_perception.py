@@ -31,7 +31,7 @@ from perception.template import default_template
 
 CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "gat_default.safetensors"
 FRAMES = 6
-REPEATS = 5
+REPEATS = 15
 
 
 def _frames(template, count: int):

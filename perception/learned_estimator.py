@@ -23,11 +23,14 @@ A frame whose mask leaves too few points yields None (the caller keeps the last 
 from __future__ import annotations
 
 import time as clock
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
+from threadpoolctl import ThreadpoolController
 
 from hardware.interfaces import DualArmState, RgbdFrame
 from perception.estimator import FabricEstimate, occlusion_fraction
@@ -51,10 +54,11 @@ class LearnedEstimatorConfig:
         refine: the refinement (``steps=0`` skips it).
         pad_radius_m: vertices within this xy distance of a pad count as occluded.
         flatness_tolerance_m: height tolerance of the flatness ``Φ``.
-        threads: torch CPU threads while the model and the refinement run (restored after;
-            None leaves torch's setting). One by default: measured on a 2-core machine, two
-            threads made the GAT stage 60x slower (1.3 s instead of 19 ms) when it runs between
-            the segmentation and point-cloud steps, whose thread pools keep the cores busy.
+        threads: CPU threads of torch and of the BLAS libraries while an estimate runs
+            (restored after; None leaves both as they are). One by default: the stages are
+            many small operations, and on a 2-core machine a second BLAS thread only spins
+            after each small matrix product (measured: the process used twice the CPU time of
+            the call, and two torch threads made the GAT stage 1.5-5x slower beside it).
     """
 
     cloud: CloudConfig = field(default_factory=CloudConfig)
@@ -133,6 +137,7 @@ class LearnedEstimator:
         self.segmenter = segmenter or GeometricSegmenter()
         self.refiner = MeshRefiner(template, self.config.refine)
         self.last_times = StageTimes()
+        self._thread_pools = ThreadpoolController()
 
     def reset(self) -> None:
         """Nothing carries over between frames; kept for the interface."""
@@ -146,6 +151,20 @@ class LearnedEstimator:
             arms: both arms' states (their pads are removed from the mask).
             time: current time, s; the estimate describes the frame's capture time.
         """
+        with self._thread_limits():
+            vertices = self._predict(frame, arms)
+        if vertices is None:
+            return None
+        return FabricEstimate.from_vertices(
+            vertices,
+            self.target,
+            float(frame.timestamp),
+            occlusion_fraction(vertices, arms, self.config.pad_radius_m),
+            self.config.flatness_tolerance_m,
+        )
+
+    def _predict(self, frame: RgbdFrame, arms: DualArmState) -> np.ndarray | None:
+        """The (N, 3) mesh in Σw, timing every stage into ``last_times``; None without a cloud."""
         marks = [clock.perf_counter()]
         mask = self.segmenter.segment(frame, [arms.left, arms.right])
         marks.append(clock.perf_counter())
@@ -156,26 +175,28 @@ class LearnedEstimator:
         marks.append(clock.perf_counter())
         image = rasterize_points(cloud.points, self.raster)
         marks.append(clock.perf_counter())
-        threads = torch.get_num_threads()
-        if self.config.threads is not None:
-            torch.set_num_threads(self.config.threads)
-        try:
-            predicted = self.model.predict(image)
-            marks.append(clock.perf_counter())
-            if self.config.refine.steps > 0:
-                predicted = self.refiner.refine_vertices(predicted, cloud.points)
-            marks.append(clock.perf_counter())
-        finally:
-            torch.set_num_threads(threads)
+        predicted = self.model.predict(image)
+        marks.append(clock.perf_counter())
+        if self.config.refine.steps > 0:
+            predicted = self.refiner.refine_vertices(predicted, cloud.points)
+        marks.append(clock.perf_counter())
         self.last_times = StageTimes(*np.diff(marks))
-        vertices = cloud.centralisation.to_world(predicted)
-        return FabricEstimate.from_vertices(
-            vertices,
-            self.target,
-            float(frame.timestamp),
-            occlusion_fraction(vertices, arms, self.config.pad_radius_m),
-            self.config.flatness_tolerance_m,
-        )
+        return cloud.centralisation.to_world(predicted)
+
+    @contextmanager
+    def _thread_limits(self) -> Iterator[None]:
+        """Torch and BLAS limited to ``config.threads`` threads inside the block."""
+        threads = self.config.threads
+        if threads is None:
+            yield
+            return
+        torch_threads = torch.get_num_threads()
+        torch.set_num_threads(threads)
+        try:
+            with self._thread_pools.limit(limits=threads, user_api="blas"):
+                yield
+        finally:
+            torch.set_num_threads(torch_threads)
 
 
 def checkpoint_raster(card: dict, model: MeshGAT) -> RasterConfig:

@@ -122,12 +122,54 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64)
     if len(points) == 0:
         return points.reshape(0, 3)
+    return _centroids(points, *_voxel_keys(points, voxel_size))
+
+
+def bounded_downsample(points: np.ndarray, voxel_size: float, max_points: int) -> np.ndarray:
+    """Voxel down-sampling that never returns more than ``max_points`` points.
+
+    The voxel edge starts at ``voxel_size`` and grows by 25 % until the cloud fits (only the
+    occupied voxels are counted on the way; the centroids are computed once, at the last edge).
+    """
+    if max_points < 1:
+        raise ValueError(f"max_points must be >= 1, got {max_points}")
+    if voxel_size <= 0.0:
+        raise ValueError(f"voxel_size must be > 0 m, got {voxel_size}")
+    points = np.asarray(points, dtype=np.float64)
+    if len(points) == 0:
+        return points.reshape(0, 3)
+    size = voxel_size
+    keys = _voxel_keys(points, size)
+    while _occupied_voxels(*keys) > max_points:
+        size *= 1.25
+        keys = _voxel_keys(points, size)
+    return _centroids(points, *keys)
+
+
+def _voxel_keys(points: np.ndarray, voxel_size: float) -> tuple[np.ndarray, int]:
+    """(M,) one row-major integer per point's voxel, and the number of cells of the grid."""
     keys = np.floor(points.T / voxel_size).astype(np.int64)  # (3, M): each axis contiguous
     keys -= keys.min(axis=1, keepdims=True)
     extent = keys.max(axis=1) + 1
-    # one row-major integer per voxel: sorting it is sorting the coordinates lexicographically
-    linear = (keys[0] * extent[1] + keys[1]) * extent[2] + keys[2]
-    if int(np.prod(extent)) <= max(4 * len(points), 1 << 20):
+    # row-major order: sorting these integers is sorting the coordinates lexicographically
+    return (keys[0] * extent[1] + keys[1]) * extent[2] + keys[2], int(np.prod(extent))
+
+
+def _counted_directly(linear: np.ndarray, cells: int) -> bool:
+    """Whether the grid is small enough to count its voxels with one bincount over all cells."""
+    return cells <= max(4 * len(linear), 1 << 20)
+
+
+def _occupied_voxels(linear: np.ndarray, cells: int) -> int:
+    """Number of distinct voxels among the keys of :func:`_voxel_keys`."""
+    if _counted_directly(linear, cells):
+        return int(np.count_nonzero(np.bincount(linear)))
+    return len(np.unique(linear))
+
+
+def _centroids(points: np.ndarray, linear: np.ndarray, cells: int) -> np.ndarray:
+    """Centroids of the points of each voxel, in the voxels' key order."""
+    if _counted_directly(linear, cells):
         counts = np.bincount(linear)
         occupied = np.flatnonzero(counts)
         inverse = np.cumsum(counts > 0)[linear] - 1
@@ -138,21 +180,6 @@ def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
         [np.bincount(inverse, weights=points[:, k], minlength=len(counts)) for k in range(3)]
     )
     return sums / counts[:, None]
-
-
-def bounded_downsample(points: np.ndarray, voxel_size: float, max_points: int) -> np.ndarray:
-    """Voxel down-sampling that never returns more than ``max_points`` points.
-
-    The voxel edge starts at ``voxel_size`` and grows by 25 % until the cloud fits.
-    """
-    if max_points < 1:
-        raise ValueError(f"max_points must be >= 1, got {max_points}")
-    size = voxel_size
-    sampled = voxel_downsample(points, size)
-    while len(sampled) > max_points:
-        size *= 1.25
-        sampled = voxel_downsample(points, size)
-    return sampled
 
 
 @dataclass(frozen=True)

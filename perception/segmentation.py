@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -244,33 +245,41 @@ class SceneGeometry:
     xy: np.ndarray
 
 
-def scene_geometry(
-    frame: RgbdFrame, config: GeometricSegmenterConfig, window: Window = WHOLE_IMAGE
-) -> SceneGeometry:
-    """Fit the table plane of a frame and measure the pixels of ``window`` against it.
+def fit_table_plane(frame: RgbdFrame, config: GeometricSegmenterConfig) -> Plane:
+    """The table plane of a frame, by RANSAC on depth returns sampled from the whole frame.
 
-    The plane is fitted on points sampled from the whole frame, so it does not depend on the
-    window. Only those samples are back-projected in 3-D: a pixel's height above the plane and
-    its world xy are linear in its depth along its ray, ``p = t + depth R r``, so each takes one
-    multiply-add per pixel with ``r · Rᵀn`` and ``(R r)_xy``. Pixels without depth take the depth
-    at which their ray meets the plane.
+    Only the sampled points are back-projected in 3-D.
+
+    Raises:
+        ValueError: the frame has fewer than 3 depth returns.
     """
-    depth = np.asarray(frame.depth, dtype=np.float64)
-    valid = np.isfinite(depth) & (depth > 0.0)
-    returns = np.flatnonzero(valid)
+    depth = np.asarray(frame.depth).reshape(-1)
+    returns = np.flatnonzero(np.isfinite(depth) & (depth > 0.0))
     if len(returns) < 3:
         raise ValueError("the frame has fewer than 3 depth returns; cannot fit the table plane")
     transform = np.asarray(frame.camera_to_world, dtype=np.float64)
-    rotation, origin = transform[:3, :3], transform[:3, 3]
-    rays = pixel_rays(frame.intrinsics)
+    rays = pixel_rays(frame.intrinsics).reshape(-1, 3)
     rng = np.random.default_rng(config.seed)
     picked = returns[rng.choice(len(returns), min(len(returns), config.plane_sample_points), False)]
-    sample = (rays.reshape(-1, 3)[picked] * depth.reshape(-1)[picked, None]) @ rotation.T + origin
+    along = depth[picked].astype(np.float64)[:, None]
+    sample = (rays[picked] * along) @ transform[:3, :3].T + transform[:3, 3]
     plane, _ = fit_plane_ransac(sample, config.plane_threshold_m, config.plane_iterations, rng)
-    depth, valid = depth[window], valid[window]
-    up = rotation.T @ plane.normal
+    return plane
+
+
+def scene_geometry(frame: RgbdFrame, plane: Plane, window: Window = WHOLE_IMAGE) -> SceneGeometry:
+    """Measure the pixels of ``window`` against the table ``plane`` (:func:`fit_table_plane`).
+
+    A pixel's height above the plane and its world xy are linear in its depth along its ray,
+    ``p = t + depth R r``, so each takes one multiply-add per pixel with ``r · Rᵀn`` and
+    ``(R r)_xy``. Pixels without depth take the depth at which their ray meets the plane.
+    """
+    depth = np.asarray(frame.depth, dtype=np.float64)[window]
+    valid = np.isfinite(depth) & (depth > 0.0)
+    transform = np.asarray(frame.camera_to_world, dtype=np.float64)
+    rotation, origin = transform[:3, :3], transform[:3, 3]
     ray_x, ray_y = _world_ray_xy(frame.intrinsics, transform)
-    rise = rays[window] @ up  # height gained per metre of depth
+    rise = pixel_rays(frame.intrinsics)[window] @ (rotation.T @ plane.normal)  # height per metre
     base = float(plane.heights(origin))
     heights = np.where(valid, depth * rise + base, np.nan)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -368,6 +377,7 @@ class GeometricSegmenter:
 
     def __init__(self, config: GeometricSegmenterConfig | None = None) -> None:
         self.config = config or GeometricSegmenterConfig()
+        self._worker = ThreadPoolExecutor(1, thread_name_prefix="table-plane")
 
     def segment(self, frame: RgbdFrame, arms: Sequence[ArmState] = ()) -> np.ndarray:
         """(H, W) boolean fabric mask; see the module docstring for the steps.
@@ -377,12 +387,15 @@ class GeometricSegmenter:
         outside it can become fabric, so the mask is that of the whole image.
         """
         config = self.config
+        # the plane fit and the colour clustering are independent: the fit runs beside
+        plane = self._worker.submit(fit_table_plane, frame, config)
         fabric_colour = self._fabric_colour(frame.rgb)
         mask = np.zeros(frame.depth.shape, dtype=bool)
         window = WHOLE_IMAGE if fabric_colour is None else _bounding_window(fabric_colour, 2)
+        table = plane.result()  # first: a frame without depth raises whatever its colour
         if window is None:
             return mask
-        geometry = scene_geometry(frame, config, window)
+        geometry = scene_geometry(frame, table, window)
         heights = geometry.heights
         known = np.isfinite(heights)
         within = ~known | (
@@ -508,5 +521,6 @@ class Sam2Segmenter:
             box=box,
             multimask_output=False,
         )
-        robot = robot_mask(scene_geometry(frame, config), arms, config)
+        geometry = scene_geometry(frame, fit_table_plane(frame, config))
+        robot = robot_mask(geometry, arms, config)
         return clean_mask(np.asarray(masks[0]).astype(bool) & ~robot, config) & ~robot
