@@ -65,8 +65,8 @@ def main() -> None:
         estimator = LearnedEstimator(model, template, template.vertices, raster, segmenter)
         print("model: untrained MeshGAT, default config (no shipped checkpoint found)")
     print(
-        f"{FRAMES} simulated frames x {REPEATS} repeats, estimator with 1 torch thread "
-        "(its default); model-only lines with 2; medians"
+        f"{FRAMES} simulated frames x {REPEATS} repeats, estimator with 1 torch and BLAS thread "
+        "(its default); model-only lines with 2 torch threads; medians"
     )
     per_stage = {stage: [] for stage in STAGES}
     totals, cpu = [], []
@@ -90,7 +90,7 @@ def main() -> None:
     for frame, arms in frames:
         estimator.estimate(frame, arms, 0.0)
         gat.append(estimator.last_times.gat)
-    print(f"  {'gat stage with 2 torch threads':<36} {1e3 * np.median(gat):9.2f} ms")
+    print(f"  {'gat stage with 2 threads':<36} {1e3 * np.median(gat):9.2f} ms")
 
     model = estimator.model
     size = model.config.image_size

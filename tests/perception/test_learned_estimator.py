@@ -4,7 +4,9 @@ from dataclasses import asdict, replace
 
 import numpy as np
 import pytest
+import torch
 from perception_fixtures import Pad, render
+from threadpoolctl import threadpool_info
 
 from hardware.interfaces import ArmState, DualArmState
 from perception.estimator import FabricEstimate, FabricStateEstimator
@@ -18,6 +20,7 @@ from perception.learned_estimator import (
 from perception.metrics import place_mesh
 from perception.rasterize import RasterConfig
 from perception.refine import RefineConfig
+from perception.segmentation import GeometricSegmenter
 
 RASTER = RasterConfig(resolution=32, extent_m=0.8)
 TINY = MeshGATConfig(
@@ -108,3 +111,35 @@ def test_inconsistent_parts_are_refused(rectangle):
         LearnedEstimator(model, rectangle, rectangle.vertices, RasterConfig(resolution=64))
     with pytest.raises(ValueError, match="pad_radius_m"):
         LearnedEstimatorConfig(pad_radius_m=-1.0)
+
+
+class _ThreadRecordingSegmenter:
+    """Segments like the default one and records the thread settings it ran under."""
+
+    def __init__(self):
+        self.inner = GeometricSegmenter()
+        self.seen = []
+
+    def segment(self, frame, arms=()):
+        blas = [pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas"]
+        self.seen.append((torch.get_num_threads(), blas))
+        return self.inner.segment(frame, arms)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_torch_and_blas_are_held_to_the_configured_threads_and_restored(
+    rectangle, frame, checkpoint, threads
+):
+    segmenter = _ThreadRecordingSegmenter()
+    config = LearnedEstimatorConfig(threads=threads)
+    estimator = load_learned_estimator(checkpoint, rectangle, rectangle.vertices, segmenter, config)
+    before = torch.get_num_threads(), threadpool_info()
+    torch.set_num_threads(3)
+    try:
+        assert estimator.estimate(frame, ARMS, 0.0) is not None
+        assert torch.get_num_threads() == 3
+    finally:
+        torch.set_num_threads(before[0])
+    torch_threads, blas = segmenter.seen[0]
+    assert torch_threads == threads and blas and all(1 <= n <= threads for n in blas)
+    assert threadpool_info() == before[1]

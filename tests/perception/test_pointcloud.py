@@ -133,3 +133,14 @@ def test_an_empty_mask_is_a_clear_error():
 def test_cloud_config_rejects_bad_values(kwargs):
     with pytest.raises(ValueError):
         CloudConfig(**kwargs)
+
+
+def test_bounded_downsample_is_the_first_growing_voxel_grid_that_fits():
+    points = np.random.default_rng(3).uniform(-0.2, 0.2, (20000, 3)) * [1, 1, 0.02]
+    for bound in (40, 700, 5000):
+        size = 0.002
+        while len(voxel_downsample(points, size)) > bound:
+            size *= 1.25
+        np.testing.assert_array_equal(
+            bounded_downsample(points, 0.002, bound), voxel_downsample(points, size)
+        )

@@ -1,4 +1,5 @@
 import importlib.util
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -7,6 +8,7 @@ from perception_fixtures import Pad, bump, rectangle, render
 
 from hardware.interfaces import ArmState, RgbdFrame
 from perception.segmentation import (
+    WHOLE_IMAGE,
     GeometricSegmenter,
     GeometricSegmenterConfig,
     PadFootprint,
@@ -235,3 +237,20 @@ def test_with_round_pads_sets_the_radius_and_keeps_the_margin():
     round_pads = config.with_round_pads(0.025)
     assert round_pads.pad == PadFootprint(0.025, margin_m=0.006)
     assert round_pads.plane_iterations == config.plane_iterations
+
+
+def test_measuring_the_colour_window_only_gives_the_mask_of_the_whole_image(template, monkeypatch):
+    import perception.segmentation as segmentation
+
+    frames = list(_simulated_frames(template, 8))
+    windowed = [GeometricSegmenter().segment(frame, arms) for frame, _, arms in frames]
+    monkeypatch.setattr(segmentation, "_bounding_window", lambda mask, margin: WHOLE_IMAGE)
+    for (frame, _, arms), mask in zip(frames, windowed, strict=True):
+        np.testing.assert_array_equal(GeometricSegmenter().segment(frame, arms), mask)
+
+
+def test_a_frame_without_depth_is_refused_whatever_its_colour():
+    frame, _, arms = _scene(0)
+    blind = replace(frame, depth=np.zeros_like(frame.depth))
+    with pytest.raises(ValueError, match="fewer than 3 depth returns"):
+        GeometricSegmenter().segment(blind, arms)
