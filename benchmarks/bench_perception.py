@@ -5,8 +5,10 @@ wrinkled states with both pads hovering over the fabric). The model is the shipp
 ``models/gat_default.safetensors`` when present, else an untrained MeshGAT of the default
 configuration (same architecture, same cost). Stages: segmentation, point cloud, rasterisation,
 GAT and refinement (the target is < 50 ms per frame on 2 CPU cores), wall time, and the CPU time
-of the whole call (less sensitive to other jobs on a shared machine). Also the model alone at
-batch 1 and one training step at batch 16.
+of the whole call (less sensitive to other jobs on a shared machine); then the GAT stage and
+the whole call with torch on one thread and with the BLAS libraries left unlimited (two thread
+settings the estimator's defaults avoid), the model alone at batch 1 and one training step at
+batch 16.
 """
 
 import dataclasses
@@ -65,8 +67,8 @@ def main() -> None:
         estimator = LearnedEstimator(model, template, template.vertices, raster, segmenter)
         print("model: untrained MeshGAT, default config (no shipped checkpoint found)")
     print(
-        f"{FRAMES} simulated frames x {REPEATS} repeats, estimator with 1 torch and BLAS thread "
-        "(its default); model-only lines with 2 torch threads; medians"
+        f"{FRAMES} simulated frames x {REPEATS} repeats, estimator defaults (BLAS on 1 thread, "
+        "torch on 2); medians"
     )
     per_stage = {stage: [] for stage in STAGES}
     totals, cpu = [], []
@@ -84,13 +86,22 @@ def main() -> None:
         print(f"  {stage:<36} {1e3 * np.median(per_stage[stage]):9.2f} ms")
     print(f"  {'whole estimate() call':<36} {1e3 * np.median(totals):9.2f} ms")
     print(f"  {'  its CPU time (all threads)':<36} {1e3 * np.median(cpu):9.2f} ms")
-    two = dataclasses.replace(estimator.config, threads=2)
-    estimator.config = two
-    gat = []
-    for frame, arms in frames:
-        estimator.estimate(frame, arms, 0.0)
-        gat.append(estimator.last_times.gat)
-    print(f"  {'gat stage with 2 threads':<36} {1e3 * np.median(gat):9.2f} ms")
+    defaults = estimator.config
+    for name, config in (
+        ("torch on 1 thread", dataclasses.replace(defaults, torch_threads=1)),
+        ("BLAS unlimited", dataclasses.replace(defaults, blas_threads=None)),
+    ):
+        estimator.config = config
+        gat, totals = [], []
+        for _ in range(2):
+            for frame, arms in frames:
+                start = time.perf_counter()
+                estimator.estimate(frame, arms, 0.0)
+                totals.append(time.perf_counter() - start)
+                gat.append(estimator.last_times.gat)
+        print(f"  {name + ', gat stage':<36} {1e3 * np.median(gat):9.2f} ms")
+        print(f"  {name + ', whole call':<36} {1e3 * np.median(totals):9.2f} ms")
+    estimator.config = defaults
 
     model = estimator.model
     size = model.config.image_size

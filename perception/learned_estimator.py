@@ -54,26 +54,31 @@ class LearnedEstimatorConfig:
         refine: the refinement (``steps=0`` skips it).
         pad_radius_m: vertices within this xy distance of a pad count as occluded.
         flatness_tolerance_m: height tolerance of the flatness ``Φ``.
-        threads: CPU threads of torch and of the BLAS libraries while an estimate runs
-            (restored after; None leaves both as they are). One by default: the stages are
-            many small operations, and on a 2-core machine a second BLAS thread only spins
-            after each small matrix product (measured: the process used twice the CPU time of
-            the call, and two torch threads made the GAT stage 1.5-5x slower beside it).
+        blas_threads: threads of the BLAS libraries (numpy's, scipy's) while an estimate runs
+            (restored after; None leaves them). One by default: the numpy stages make many small
+            matrix products, and after each one an idle OpenBLAS thread spins on the other core
+            (measured on this 2-core VM: the process used twice the CPU time of the call, and
+            torch's second thread could not run beside it).
+        torch_threads: torch threads while the model runs (restored after); None (the default)
+            leaves torch's setting, all cores unless the caller set it. Measured here, with the
+            BLAS libraries held to one thread: GAT stage 19-20 ms on two threads, 23-24 ms on one.
     """
 
     cloud: CloudConfig = field(default_factory=CloudConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     pad_radius_m: float = 0.04
     flatness_tolerance_m: float = DEFAULT_FLATNESS_TOLERANCE_M
-    threads: int | None = 1
+    blas_threads: int | None = 1
+    torch_threads: int | None = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.pad_radius_m) and self.pad_radius_m >= 0.0):
             raise ValueError(f"pad_radius_m must be finite and >= 0, got {self.pad_radius_m}")
         if not self.flatness_tolerance_m > 0.0:
             raise ValueError(f"flatness_tolerance_m must be > 0, got {self.flatness_tolerance_m}")
-        if self.threads is not None and self.threads < 1:
-            raise ValueError(f"threads must be >= 1 or None, got {self.threads}")
+        for name in ("blas_threads", "torch_threads"):
+            if getattr(self, name) is not None and getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1 or None, got {getattr(self, name)}")
 
 
 @dataclass(frozen=True)
@@ -185,16 +190,17 @@ class LearnedEstimator:
 
     @contextmanager
     def _thread_limits(self) -> Iterator[None]:
-        """Torch and BLAS limited to ``config.threads`` threads inside the block."""
-        threads = self.config.threads
-        if threads is None:
-            yield
-            return
+        """BLAS and torch held to ``config.blas_threads`` and ``config.torch_threads``."""
+        config = self.config
         torch_threads = torch.get_num_threads()
-        torch.set_num_threads(threads)
+        if config.torch_threads is not None:
+            torch.set_num_threads(config.torch_threads)
         try:
-            with self._thread_pools.limit(limits=threads, user_api="blas"):
+            if config.blas_threads is None:
                 yield
+            else:
+                with self._thread_pools.limit(limits=config.blas_threads, user_api="blas"):
+                    yield
         finally:
             torch.set_num_threads(torch_threads)
 

@@ -9,6 +9,7 @@ worker processes. Like the method, a variant stops early when its first five tri
 from __future__ import annotations
 
 import multiprocessing
+import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -90,6 +91,17 @@ def _failed(result: dict) -> bool:
     return bool(result["failed"])
 
 
+def share_the_cores(workers: int) -> None:
+    """Worker initialiser: torch takes its share of the cores, not all of them in every worker.
+
+    Otherwise two workers on a 2-core machine would each run the learned estimator's model on
+    two torch threads: four threads on two cores.
+    """
+    import torch
+
+    torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))
+
+
 def run_variants(
     variants: Iterable[Variant],
     trials: list[Trial],
@@ -125,7 +137,12 @@ def run_variants(
     bar = tqdm(total=total, desc="trials", unit="trial", disable=not show_progress)
     errors: list[float] = []
     pool = (
-        ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        ProcessPoolExecutor(
+            workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=share_the_cores,
+            initargs=(workers,),
+        )
         if workers > 1
         else None
     )

@@ -1,11 +1,13 @@
 import json
 import math
+import os
 
 import numpy as np
 import pytest
+import torch
 
 from app.cli import main
-from app.evaluation.harness import TrialJob, run_variants
+from app.evaluation.harness import TrialJob, run_variants, share_the_cores
 from app.evaluation.protocol import (
     DEFAULT_FIELD_OF_VIEW,
     TargetPose,
@@ -172,3 +174,14 @@ def test_real_episodes_are_bit_identical_with_one_or_two_workers(template):
     assert one[0].trials == two[0].trials
     assert [t["trial"] for t in one[0].trials] == [0, 1]
     assert one[0].trials[0]["sim_time_s"] == pytest.approx(1.5)
+
+
+def test_workers_share_the_cores_between_their_torch_threads():
+    threads = torch.get_num_threads()
+    try:
+        share_the_cores(2)
+        assert torch.get_num_threads() == max(1, (os.cpu_count() or 1) // 2)
+        share_the_cores(1000)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(threads)

@@ -126,12 +126,12 @@ class _ThreadRecordingSegmenter:
         return self.inner.segment(frame, arms)
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-def test_torch_and_blas_are_held_to_the_configured_threads_and_restored(
-    rectangle, frame, checkpoint, threads
+@pytest.mark.parametrize(("blas", "torch_threads"), [(1, 2), (2, 1)])
+def test_blas_and_torch_are_held_to_the_configured_threads_and_restored(
+    rectangle, frame, checkpoint, blas, torch_threads
 ):
     segmenter = _ThreadRecordingSegmenter()
-    config = LearnedEstimatorConfig(threads=threads)
+    config = LearnedEstimatorConfig(blas_threads=blas, torch_threads=torch_threads)
     estimator = load_learned_estimator(checkpoint, rectangle, rectangle.vertices, segmenter, config)
     before = torch.get_num_threads(), threadpool_info()
     torch.set_num_threads(3)
@@ -140,6 +140,13 @@ def test_torch_and_blas_are_held_to_the_configured_threads_and_restored(
         assert torch.get_num_threads() == 3
     finally:
         torch.set_num_threads(before[0])
-    torch_threads, blas = segmenter.seen[0]
-    assert torch_threads == threads and blas and all(1 <= n <= threads for n in blas)
+    seen_torch, seen_blas = segmenter.seen[0]
+    assert seen_torch == torch_threads and seen_blas and all(1 <= n <= blas for n in seen_blas)
     assert threadpool_info() == before[1]
+
+
+def test_thread_settings_are_validated():
+    with pytest.raises(ValueError, match="blas_threads"):
+        LearnedEstimatorConfig(blas_threads=0)
+    with pytest.raises(ValueError, match="torch_threads"):
+        LearnedEstimatorConfig(torch_threads=0)
