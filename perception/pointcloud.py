@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from hardware.interfaces import CameraIntrinsics, RgbdFrame
+from perception.neighbours import GridIndex
 
 
 def pixel_rays(intrinsics: CameraIntrinsics) -> np.ndarray:
@@ -104,9 +104,7 @@ def remove_statistical_outliers(
     points = np.asarray(points, dtype=np.float64)
     if len(points) <= neighbours:
         return np.ones(len(points), dtype=bool)
-    # an unbalanced tree (midpoint splits) builds and queries faster on these surface clouds
-    tree = cKDTree(points, balanced_tree=False)
-    distances, _ = tree.query(points, k=neighbours + 1, workers=-1)
+    distances, _ = GridIndex(points, neighbours + 1).query(points, neighbours + 1)
     mean_distance = distances[:, 1:].mean(axis=1)
     limit = mean_distance.mean() + std_ratio * mean_distance.std()
     return mean_distance <= limit

@@ -9,12 +9,13 @@ each point of ``Q^SEG`` to its nearest mesh vertex (eq. 7) and ``L_Edge-R`` the 
 change of the template's edge lengths (eq. 8). The method's defaults: five steps, learning rate
 2e-3, ``λ_Cham-R = 1`` and ``λ_Edge-R = 0.01``.
 
-Each step finds every point's nearest vertex (scipy's ``cKDTree`` by default, or a brute-force
-``cdist``; both vectorised), then takes the gradient of ``L_R`` in closed form with those
-neighbours held fixed (the gradient of the min in eq. 7 almost everywhere) and applies Adam's
-update (torch's ``Adam`` defaults: β = (0.9, 0.999), ε = 1e-8). Everything is numpy in float64:
-at these sizes (a 562-vertex mesh, 2,000 points) autograd's bookkeeping cost more than the
-arithmetic, and the closed form is tested against torch's autograd and ``Adam``.
+Each step finds every point's nearest vertex (a :class:`~perception.neighbours.GridIndex` by
+default; scipy's ``cKDTree`` or a brute-force ``cdist`` on request; all exact), then takes the
+gradient of ``L_R`` in closed form with those neighbours held fixed (the gradient of the min in
+eq. 7 almost everywhere) and applies Adam's update (torch's ``Adam`` defaults: β = (0.9, 0.999),
+ε = 1e-8). Everything is numpy in float64: at these sizes (a 562-vertex mesh, 2,000 points)
+autograd's bookkeeping cost more than the arithmetic, and the closed form is tested against
+torch's autograd and ``Adam``.
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import cdist
 
+from perception.neighbours import GridIndex
 from perception.template import TemplateMesh
 
-NEIGHBOUR_SEARCHES = ("kdtree", "cdist")
+NEIGHBOUR_SEARCHES = ("grid", "kdtree", "cdist")
 
 
 @dataclass(frozen=True)
@@ -39,8 +41,9 @@ class RefineConfig:
         learning_rate: Adam learning rate, metres per step at most about.
         chamfer_weight: ``λ_Cham-R``.
         edge_weight: ``λ_Edge-R``.
-        neighbour_search: ``"kdtree"`` (scipy's k-d tree) or ``"cdist"`` (brute force) for the
-            nearest vertices.
+        neighbour_search: how the nearest vertices are found, all exact: ``"grid"``
+            (:class:`~perception.neighbours.GridIndex`), ``"kdtree"`` (scipy's k-d tree) or
+            ``"cdist"`` (brute force).
         max_points: a larger cloud is thinned to at most this many points by a fixed stride
             before the steps (the cost of a step is the nearest-vertex search of every point;
             the mean in eq. 7 needs far fewer points than a voxelised frame gives). None uses
@@ -51,7 +54,7 @@ class RefineConfig:
     learning_rate: float = 2e-3
     chamfer_weight: float = 1.0
     edge_weight: float = 0.01
-    neighbour_search: str = "kdtree"
+    neighbour_search: str = "grid"
     max_points: int | None = 2000
 
     def __post_init__(self) -> None:
@@ -123,6 +126,8 @@ def edge_length_loss(
 
 def nearest_vertices(points: np.ndarray, vertices: np.ndarray, search: str) -> np.ndarray:
     """(M,) index of the nearest of the (N, 3) ``vertices`` to each of the (M, 3) ``points``."""
+    if search == "grid":
+        return GridIndex(vertices).query(points)[1][:, 0]
     if search == "kdtree":
         return cKDTree(vertices).query(points)[1]
     if search == "cdist":

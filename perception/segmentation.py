@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
@@ -40,6 +39,7 @@ import cv2
 import numpy as np
 
 from hardware.interfaces import ArmState, RgbdFrame
+from perception.background import BackgroundThread
 from perception.pointcloud import pixel_rays
 
 
@@ -377,7 +377,7 @@ class GeometricSegmenter:
 
     def __init__(self, config: GeometricSegmenterConfig | None = None) -> None:
         self.config = config or GeometricSegmenterConfig()
-        self._worker = ThreadPoolExecutor(1, thread_name_prefix="table-plane")
+        self._worker = BackgroundThread("table-plane")
 
     def segment(self, frame: RgbdFrame, arms: Sequence[ArmState] = ()) -> np.ndarray:
         """(H, W) boolean fabric mask; see the module docstring for the steps.

@@ -79,12 +79,13 @@ def test_the_steps_are_those_of_torch_adam_on_the_objective(rectangle):
     np.testing.assert_allclose(refined, vertices.detach().numpy(), rtol=0, atol=1e-12)
 
 
-def test_kdtree_and_cdist_find_the_same_nearest_vertices():
+@pytest.mark.parametrize("search", ["grid", "cdist"])
+def test_every_search_finds_the_nearest_vertices_of_the_kd_tree(search):
     rng = np.random.default_rng(0)
     vertices = rng.uniform(-1, 1, (50, 3))
     points = rng.uniform(-1, 1, (400, 3))
     np.testing.assert_array_equal(
-        nearest_vertices(points, vertices, "kdtree"), nearest_vertices(points, vertices, "cdist")
+        nearest_vertices(points, vertices, search), nearest_vertices(points, vertices, "kdtree")
     )
 
 
@@ -97,7 +98,7 @@ def _perturbed(rectangle, seed=0):
     return predicted, points
 
 
-@pytest.mark.parametrize("search", ["kdtree", "cdist"])
+@pytest.mark.parametrize("search", ["grid", "kdtree", "cdist"])
 def test_refinement_lowers_its_objective_and_the_chamfer_distance(rectangle, search):
     predicted, points = _perturbed(rectangle)
     refiner = MeshRefiner(rectangle, RefineConfig(neighbour_search=search))
