@@ -4,7 +4,8 @@ The perception stages overlap a few independent steps of about a millisecond or 
 plane beside the colour clustering, half of a neighbour search beside the other half) on the
 second core. The call must release the GIL (numpy, OpenCV and ``nogil`` numba kernels do) to run
 in parallel. A process forked from one that used the thread gets a new one: a thread pool's
-threads do not exist in a forked child, and work submitted to them would never run.
+threads do not exist in a forked child, and work submitted to them would never run. A pickled
+copy (an object sent to a spawned worker) starts its own thread too.
 """
 
 from __future__ import annotations
@@ -28,6 +29,10 @@ class BackgroundThread:
         self.name = name
         self._pool: ThreadPoolExecutor | None = None
         self._pid: int | None = None
+
+    def __getstate__(self) -> dict:
+        """Pickled without the thread (a copy in another process starts its own)."""
+        return {"name": self.name, "_pool": None, "_pid": None}
 
     def submit(self, function: Callable[..., T], *args: object) -> Future[T]:
         """Start ``function(*args)`` on the worker thread; its future holds the result."""

@@ -60,8 +60,9 @@ class LearnedEstimatorConfig:
             (measured on this 2-core VM: the process used twice the CPU time of the call, and
             torch's second thread could not run beside it).
         torch_threads: torch threads while the model runs (restored after); None (the default)
-            leaves torch's setting, all cores unless the caller set it. Measured here, with the
-            BLAS libraries held to one thread: GAT stage 19-20 ms on two threads, 23-24 ms on one.
+            leaves torch's setting, all cores unless the caller set it. Measured on this 2-core
+            VM with the BLAS libraries held to one thread: GAT stage 13.6 ms on two threads,
+            18.4-22.1 ms on one (``python -m benchmarks perception``).
     """
 
     cloud: CloudConfig = field(default_factory=CloudConfig)

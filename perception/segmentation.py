@@ -387,7 +387,8 @@ class GeometricSegmenter:
         outside it can become fabric, so the mask is that of the whole image.
         """
         config = self.config
-        # the plane fit and the colour clustering are independent: the fit runs beside
+        # the plane fit and the colour clustering are independent: the fit runs meanwhile on
+        # the worker thread
         plane = self._worker.submit(fit_table_plane, frame, config)
         fabric_colour = self._fabric_colour(frame.rgb)
         mask = np.zeros(frame.depth.shape, dtype=bool)

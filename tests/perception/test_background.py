@@ -1,6 +1,7 @@
 """Tests of the fork-safe background worker thread."""
 
 import os
+import pickle
 import threading
 
 import pytest
@@ -28,3 +29,10 @@ def test_a_forked_process_gets_a_worker_thread_of_its_own():
             os._exit(2)
     _, status = os.waitpid(pid, 0)
     assert os.waitstatus_to_exitcode(status) == 0
+
+
+def test_a_pickled_copy_starts_a_thread_of_its_own():
+    worker = BackgroundThread("test-pickle")
+    worker.submit(sum, [1]).result(timeout=10)
+    copy = pickle.loads(pickle.dumps(worker))
+    assert copy.name == "test-pickle" and copy.submit(sum, [4, 5]).result(timeout=10) == 9
