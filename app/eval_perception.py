@@ -155,8 +155,8 @@ def _predict(model, images: np.ndarray, batch_size: int):
     with torch.no_grad():
         for i in range(0, len(images), batch_size):
             batch = torch.from_numpy(images[i : i + batch_size, None].astype(np.float32))
-            frame = model.canonical_yaw(batch)
-            predicted.append(model.forward_rounds(batch, frame)[-1])
+            mesh, frame = model.predict_with_frames(batch)
+            predicted.append(mesh)
             frames.append(frame)
             yaw = model.initial_yaw(batch)
             turned.append(turn_meshes(model.rest.expand(len(yaw), -1, -1), yaw))

@@ -333,8 +333,7 @@ def evaluate_split(model: MeshGAT, loader: DataLoader, device: torch.device) -> 
     errors, keypoint_errors, flips = [], [], []
     for batch in loader:
         depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
-        frames = model.canonical_yaw(depth)
-        predicted = model.forward_rounds(depth, frames)[-1]
+        predicted, frames = model.predict_with_frames(depth)
         distances = torch.linalg.vector_norm(predicted - truth, dim=-1)
         errors.append(distances.mean(dim=1).cpu())
         flips.append(is_flipped(frames, rigid_yaw(model.rest, truth)).cpu())

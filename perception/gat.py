@@ -388,7 +388,21 @@ class MeshGAT(nn.Module):
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 1, R, R) height images -> (B, N, 3) meshes in the image's local frame, metres."""
-        return self.forward_rounds(image)[-1]
+        return self.predict_with_frames(image)[0]
+
+    def predict_with_frames(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, N, 3) predicted meshes and the (B,) canonical frames they were predicted in."""
+        self._check_images(image)
+        frames = self.canonical_yaw(image)
+        return self.forward_rounds(image, frames)[-1], frames
+
+    def _check_images(self, image: torch.Tensor) -> None:
+        """Raise a ValueError unless ``image`` is a (B, 1, R, R) batch of this model's size."""
+        size = self.config.image_size
+        if image.ndim != 4 or image.shape[1:] != (1, size, size):
+            raise ValueError(
+                f"expected images of shape (B, 1, {size}, {size}), got {tuple(image.shape)}"
+            )
 
     def canonical_yaw(self, image: torch.Tensor) -> torch.Tensor:
         """(B,) the orientation each image's panel lies at.
@@ -448,11 +462,7 @@ class MeshGAT(nn.Module):
         from the global feature (``(cos, sin)`` normalised, and an xy shift); the rounds add
         per-vertex corrections; every stage is turned back by ``yaw``.
         """
-        size = self.config.image_size
-        if image.ndim != 4 or image.shape[1:] != (1, size, size):
-            raise ValueError(
-                f"expected images of shape (B, 1, {size}, {size}), got {tuple(image.shape)}"
-            )
+        self._check_images(image)
         if yaw is None:
             yaw = self.canonical_yaw(image)
         batch = image.shape[0]

@@ -3,10 +3,12 @@
 The clouds of this project are surfaces sampled a few millimetres apart (a voxelised fabric
 cloud, a template mesh), searched once or a few times per frame with a small ``k``. Bucketing the
 data points into cubic cells and searching the cells around each query, ring after ring, answers
-such queries about twice as fast as scipy's ``cKDTree`` on this project's 2-core machine, and
-stays exact: a data point outside the block of cells within Chebyshev distance ``r`` of the
-query's cell is at least ``r`` cell edges away, so a query is done once its k-th distance is no
-longer than that. The distances are those ``cKDTree`` returns, bit for bit (the same arithmetic).
+such queries faster than scipy's ``cKDTree`` (measured on this project's 2-core VM, the 13
+nearest neighbours of each point of a 6,000-point fabric cloud: 3.6-4.3 ms with the index built,
+against 5.1-8.3 ms for the tree on both cores), and stays exact: a data point outside the block
+of cells within Chebyshev distance ``r`` of the query's cell is at least ``r`` cell edges away,
+so a query is done once its k-th distance is no longer than that. The distances are those
+``cKDTree`` returns, bit for bit (the same arithmetic).
 
 The cell edge only sets the speed, never the answer: :class:`GridIndex` picks it so that the
 k-th neighbour of a point of a surface sampled like the data usually lies within one ring.

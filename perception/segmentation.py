@@ -274,7 +274,7 @@ def scene_geometry(frame: RgbdFrame, plane: Plane, window: Window = WHOLE_IMAGE)
     ``p = t + depth R r``, so each takes one multiply-add per pixel with ``r · Rᵀn`` and
     ``(R r)_xy``. Pixels without depth take the depth at which their ray meets the plane.
     """
-    depth = np.asarray(frame.depth, dtype=np.float64)[window]
+    depth = np.asarray(frame.depth)[window].astype(np.float64)
     valid = np.isfinite(depth) & (depth > 0.0)
     transform = np.asarray(frame.camera_to_world, dtype=np.float64)
     rotation, origin = transform[:3, :3], transform[:3, 3]
