@@ -1,4 +1,4 @@
-"""``MeshGAT``: the graph-attention mesh predictor ``M̂^GAT = G(D^SEG, T)`` and its checkpoints.
+"""``MeshGAT``: the graph-attention mesh predictor ``M̂^GAT = G(D^SEG, T)``.
 
 The model follows TRTM (Wang et al., ICRA 2024) as section IV-A of the method describes it:
 
@@ -34,31 +34,22 @@ orientation from a few thousand samples: it sees upright panels only and spends 
 the wrinkles.
 
 Any template works: its rest positions, edges and boundary flags are buffers of the model, so the
-vertex count is never hard-coded. Checkpoints are safetensors files whose metadata holds the
-model config and the template's identity; :func:`load_checkpoint` raises
-:class:`CheckpointError` with a clear message for a corrupt file, another format, or a model
-made for another template or configuration.
+vertex count is never hard-coded. Checkpoints are in :mod:`perception.gat.checkpoint`, the
+training losses in :mod:`perception.gat.losses`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import json
-from dataclasses import asdict, dataclass
-from pathlib import Path
+from dataclasses import dataclass
 
 import numpy as np
 import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
 from torch import nn
 from torch.nn import functional
 from torchvision.models.resnet import BasicBlock
 
 from perception.template import TemplateMesh
-
-CHECKPOINT_FORMAT = "rtff-meshgat"
-CHECKPOINT_VERSION = 6
 
 
 @dataclass(frozen=True)
@@ -603,105 +594,3 @@ class _Round(nn.Module):
         for layer, norm in zip(self.layers, self.norms, strict=True):
             x = norm(x + functional.elu(layer(x, neighbours, padding)))
         return self.decode(x)
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be read, or that was made for another model or template."""
-
-
-def save_checkpoint(
-    path: str | Path, model: MeshGAT, card: dict | None = None, half: bool = False
-) -> Path:
-    """Write the model's weights and buffers as safetensors, with its config in the metadata.
-
-    Args:
-        path: the ``.safetensors`` file to write (parent folders are created).
-        model: the model.
-        card: JSON-serialisable facts stored in the metadata too (metrics, epoch, ...).
-        half: store the weights as float16 (half the size; loading restores float32). The
-            template's buffers stay float32.
-
-    Returns:
-        The path written.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    if half:
-        weights = {name for name, _ in model.named_parameters()}
-        tensors = {k: v.half() if k in weights else v for k, v in tensors.items()}
-    metadata = {
-        "format": CHECKPOINT_FORMAT,
-        "version": str(CHECKPOINT_VERSION),
-        "config": json.dumps(asdict(model.config)),
-        "template": json.dumps(model.template_identity),
-        "card": json.dumps(card or {}),
-    }
-    temporary = path.with_name(f".{path.name}.tmp")
-    save_file(tensors, str(temporary), metadata=metadata)
-    temporary.replace(path)
-    return path
-
-
-def read_checkpoint_metadata(path: str | Path) -> dict:
-    """The metadata of a checkpoint: ``config`` (dict), ``template`` (dict) and ``card`` (dict).
-
-    Raises:
-        CheckpointError: missing or unreadable file, or not a MeshGAT checkpoint of this version.
-    """
-    from safetensors import safe_open
-
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"checkpoint {path} does not exist")
-    try:
-        with safe_open(str(path), framework="pt") as handle:
-            metadata = handle.metadata() or {}
-    except (SafetensorError, OSError, ValueError) as error:
-        raise CheckpointError(
-            f"checkpoint {path} is corrupt or not safetensors: {error}"
-        ) from error
-    if metadata.get("format") != CHECKPOINT_FORMAT or metadata.get("version") != str(
-        CHECKPOINT_VERSION
-    ):
-        raise CheckpointError(
-            f"checkpoint {path} is not a {CHECKPOINT_FORMAT} v{CHECKPOINT_VERSION} checkpoint "
-            f"(format {metadata.get('format')!r}, version {metadata.get('version')!r})"
-        )
-    try:
-        return {key: json.loads(metadata[key]) for key in ("config", "template", "card")}
-    except (KeyError, json.JSONDecodeError) as error:
-        raise CheckpointError(f"checkpoint {path} has broken metadata: {error}") from error
-
-
-def load_checkpoint(
-    path: str | Path, template: TemplateMesh, device: str | torch.device = "cpu"
-) -> tuple[MeshGAT, dict]:
-    """Rebuild a model from a checkpoint for ``template``.
-
-    Returns:
-        ``(model in eval mode, card)``.
-
-    Raises:
-        CheckpointError: corrupt file, another format, a model for another template, or weights
-            that do not fit the stored config.
-    """
-    metadata = read_checkpoint_metadata(path)
-    expected = template_identity(template)
-    if metadata["template"] != expected:
-        raise CheckpointError(
-            f"checkpoint {path} was trained for template {metadata['template']}, not for {expected}"
-        )
-    try:
-        config = MeshGATConfig(**metadata["config"])
-    except (TypeError, ValueError) as error:
-        raise CheckpointError(f"checkpoint {path} has an invalid model config: {error}") from error
-    model = MeshGAT(template, config)
-    try:
-        state = load_file(str(path))
-        model.load_state_dict(state, strict=True)
-    except (SafetensorError, RuntimeError, OSError) as error:
-        raise CheckpointError(
-            f"checkpoint {path} does not fit its model config: {error}"
-        ) from error
-    return model.to(device).eval(), metadata["card"]
