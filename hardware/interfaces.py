@@ -4,6 +4,8 @@ Everything above the hardware layer talks to a robot through the Protocols here,
 simulator (``hardware/sim``) and real drivers (``hardware/real``) are interchangeable. The value
 types carry only what a real robot can measure or accept: privileged simulator state (the true
 mesh, contact flags) is reached through the simulated world, never through these interfaces.
+The bare geometry of a panel (:class:`PanelGeometry`) is here too, so that the simulator is built
+from it without knowing the perception layer's template.
 
 Conventions (SI, world frame Σw with z up and the table top at z = 0):
 
@@ -239,6 +241,34 @@ class RgbdFrame:
             )
         if np.shape(self.camera_to_world) != (4, 4):
             raise ValueError(f"camera_to_world must be 4x4, got {np.shape(self.camera_to_world)}")
+
+
+@runtime_checkable
+class PanelGeometry(Protocol):
+    """The bare mesh of a fabric panel that the simulator is built from.
+
+    A flat, triangulated panel in its own frame (metres, z = 0); a simulated cloth, its
+    initial states and its manipulations are made from these arrays alone, and every mesh of
+    the panel shares the order of :attr:`vertices`.
+    :class:`perception.template.TemplateMesh` is one (it adds the outline, keypoints and more,
+    which the simulator never reads).
+    """
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(N, 3) rest positions, metres, z = 0."""
+
+    @property
+    def faces(self) -> np.ndarray:
+        """(F, 3) counter-clockwise vertex indices of the triangles."""
+
+    @property
+    def edges(self) -> np.ndarray:
+        """(E, 2) unique undirected edges ``i < j``."""
+
+    @property
+    def is_boundary(self) -> np.ndarray:
+        """(N,) whether each vertex lies on the panel's outline."""
 
 
 class _Connection(Protocol):

@@ -56,15 +56,12 @@ the static arrays and :func:`cloth_substep` advances one substep.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
+from hardware.interfaces import PanelGeometry
 from hardware.sim.materials import FabricMaterial
-
-if TYPE_CHECKING:
-    from perception.template import TemplateMesh
 
 GRAVITY_M_S2 = 9.81
 TABLE_CONTACT_TOLERANCE_M = 1e-6  # a vertex this close to z = 0 touches the table
@@ -107,7 +104,10 @@ class ClothModel:
 
     @classmethod
     def build(
-        cls, template: TemplateMesh, material: FabricMaterial, collision_radius: float | None = None
+        cls,
+        template: PanelGeometry,
+        material: FabricMaterial,
+        collision_radius: float | None = None,
     ) -> ClothModel:
         """Build the arrays for ``template`` made of ``material``.
 

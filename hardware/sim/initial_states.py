@@ -26,15 +26,12 @@ Everything is drawn from one seeded generator, so a seed gives bit-identical ver
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from hardware.interfaces import PanelGeometry
 from hardware.sim.materials import FabricMaterial
 from hardware.sim.physics import FabricTablePhysics, PhysicsConfig
-
-if TYPE_CHECKING:
-    from perception.template import TemplateMesh
 
 MANIPULATIONS = ("pinch_drag", "compress", "shear", "lift_drop")
 NECKLINE_ORIENTATIONS_DEG = (0.0, 90.0, 180.0, 270.0)
@@ -108,7 +105,7 @@ class InitialStateConfig:
 
 
 def random_wrinkled_state(
-    template: TemplateMesh,
+    template: PanelGeometry,
     material: FabricMaterial,
     seed: int | np.random.Generator = 0,
     x: float = 0.0,

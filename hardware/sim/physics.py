@@ -42,16 +42,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hardware.interfaces import ARM_SIDES, ArmCommand, ArmState, PadController
+from hardware.interfaces import ARM_SIDES, ArmCommand, ArmState, PadController, PanelGeometry
 from hardware.sim.cloth import GRAVITY_M_S2, TABLE_CONTACT_TOLERANCE_M, ClothModel, run_ticks
 from hardware.sim.materials import FabricMaterial
-
-if TYPE_CHECKING:
-    from perception.template import TemplateMesh
 
 # Columns of the pad state: pose (x, y, z, yaw), twist, contact force, reaction (fx, fy, τz).
 _S_POSE = slice(0, 4)
@@ -216,7 +212,7 @@ class FabricTablePhysics:
 
     def __init__(
         self,
-        template: TemplateMesh,
+        template: PanelGeometry,
         material: FabricMaterial,
         config: PhysicsConfig | None = None,
         pad_controllers: tuple[PadController, PadController] | None = None,

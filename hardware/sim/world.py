@@ -22,11 +22,10 @@ wrist to the arm's base above the table edge.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hardware.interfaces import DualArm, PadController, RgbdCamera
+from hardware.interfaces import DualArm, PadController, PanelGeometry, RgbdCamera
 from hardware.sim import shapes
 from hardware.sim.arms import SimDualArm
 from hardware.sim.camera import CameraConfig, SimCamera
@@ -35,9 +34,6 @@ from hardware.sim.materials import FabricMaterial, load_material
 from hardware.sim.physics import FabricTablePhysics, PadContact, PadLimits, PhysicsConfig
 from hardware.sim.render import LABEL_FABRIC
 from hardware.sim.shapes import ArmLinkGeometry, SurfaceMesh
-
-if TYPE_CHECKING:
-    from perception.template import TemplateMesh
 
 
 @dataclass(frozen=True)
@@ -114,7 +110,7 @@ class SimWorld:
     def __init__(
         self,
         config: SimWorldConfig,
-        template: TemplateMesh,
+        template: PanelGeometry,
         pad_controllers: tuple[PadController, PadController],
     ) -> None:
         self.config = config

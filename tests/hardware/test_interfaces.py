@@ -11,8 +11,10 @@ from hardware.interfaces import (
     DualArmCommand,
     DualArmState,
     PairedDualArm,
+    PanelGeometry,
     RgbdFrame,
 )
+from perception.template import TemplateMesh
 
 
 def test_arm_state_vector_round_trip():
@@ -119,3 +121,10 @@ def test_paired_dual_arm_fans_out_to_both_arms():
         assert dual.read().right.position[0] == 1.0
     assert not left.is_connected() and not right.is_connected()
     assert left.sent[0].vx == 0.1 and right.sent[0].vy == 0.2
+
+
+def test_a_template_mesh_is_a_panel_geometry(rectangle):
+    geometry: PanelGeometry = rectangle
+    assert isinstance(geometry, TemplateMesh) and isinstance(geometry, PanelGeometry)
+    missing = {name: getattr(rectangle, name) for name in ("vertices", "edges", "is_boundary")}
+    assert not isinstance(type("NoFaces", (), missing)(), PanelGeometry)

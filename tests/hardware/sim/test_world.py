@@ -10,6 +10,7 @@ from hardware.interfaces import (
     DualArm,
     DualArmCommand,
     DualArmState,
+    PanelGeometry,
     RgbdCamera,
     RgbdFrame,
 )
@@ -117,6 +118,26 @@ def test_frames_are_rendered_on_demand_and_deterministic(panel):
     other = _world(panel, seed=6)
     _run(other, PRESS_TOWARDS_EACH_OTHER, 4)
     assert not np.array_equal(other.camera.read().depth, a.depth)  # other noise
+
+
+@dataclasses.dataclass(frozen=True)
+class _BareGeometry:
+    """A panel with nothing but the arrays of :class:`~hardware.interfaces.PanelGeometry`."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    edges: np.ndarray
+    is_boundary: np.ndarray
+
+
+def test_the_world_needs_no_more_of_a_panel_than_its_geometry(panel):
+    bare = _BareGeometry(panel.vertices, panel.faces, panel.edges, panel.is_boundary)
+    assert isinstance(bare, PanelGeometry) and isinstance(panel, PanelGeometry)
+    worlds = _world(panel, seed=5), _world(bare, seed=5)
+    for world in worlds:
+        _run(world, PRESS_TOWARDS_EACH_OTHER, 4)
+    np.testing.assert_array_equal(worlds[1].truth.vertices(), worlds[0].truth.vertices())
+    np.testing.assert_array_equal(worlds[1].camera.read().depth, worlds[0].camera.read().depth)
 
 
 def test_reset_restarts_the_clock_and_takes_a_random_wrinkled_state(panel):
