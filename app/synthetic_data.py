@@ -17,7 +17,7 @@ perception code as a real frame:
    force, drag, and then either keep pressing (the state mid-manipulation) or lift off.
    After a pinning kind each pad is placed over the fabric (pressing on it or hovering above
    it) with probability ``pad_over_fabric``, otherwise at home, so the pads and arms occlude the
-   view as on the robot.
+   view as on the robot. These manipulations are those of :mod:`hardware.sim.manipulations`.
 3. The world's camera renders an RGB-D frame (with its sensor noise) and the arms' states are
    read through the interfaces.
 4. :class:`~perception.segmentation.GeometricSegmenter` masks the fabric (removing the pads by
@@ -47,10 +47,10 @@ import numpy as np
 from app.generate_data import DEFAULT_RESOLUTION
 from app.provenance import code_version
 from control.impedance import ImpedanceController
-from hardware.interfaces import ArmCommand, DualArmCommand
-from hardware.sim import initial_states
+from hardware.sim import initial_states, manipulations
 from hardware.sim.camera import CameraConfig
 from hardware.sim.initial_states import InitialStateConfig
+from hardware.sim.manipulations import PadDragConfig, TwoHandLiftConfig
 from hardware.sim.materials import FabricMaterial, load_material
 from hardware.sim.physics import PhysicsConfig
 from hardware.sim.world import SimWorld, SimWorldConfig
@@ -63,7 +63,6 @@ from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh, default_temp
 PAD_MANIPULATIONS = ("pad_drag", "two_pad_drag")
 LIFT_MANIPULATIONS = ("two_hand_lift",)
 MANIPULATIONS = (*initial_states.MANIPULATIONS, *LIFT_MANIPULATIONS, *PAD_MANIPULATIONS)
-TWO_PAD_MODES = ("together", "towards", "apart", "shear")
 MATERIAL_FIELDS = (
     "thickness_m",
     "areal_density_kg_m2",
@@ -148,68 +147,6 @@ class MaterialRanges:
         return dataclasses.replace(
             load_material(self.base), name="randomised", bending_stiffness_nm=None, **values
         )
-
-
-@dataclass(frozen=True)
-class PadDragConfig:
-    """The robot-pad manipulations ``pad_drag`` and ``two_pad_drag``.
-
-    Attributes:
-        press_force_n: range of the pressing force ``F_z^d``, N.
-        speed_m_s: range of the planar drag speed of each pad, m/s.
-        press_s: time the pads press before they move, s.
-        drag_s: range of the drag duration, s.
-        pad_distance_m: range of the distance between the two pads of ``two_pad_drag``, m.
-        release_probability: probability that the pads lift off after the drag (else the
-            sample shows them pressing, mid-manipulation).
-        release_s: time from lift-off to the saved state, s.
-    """
-
-    press_force_n: tuple[float, float] = (2.0, 8.0)
-    speed_m_s: tuple[float, float] = (0.02, 0.08)
-    press_s: float = 0.3
-    drag_s: tuple[float, float] = (0.4, 1.5)
-    pad_distance_m: tuple[float, float] = (0.1, 0.3)
-    release_probability: float = 0.5
-    release_s: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in ("press_force_n", "speed_m_s", "drag_s", "pad_distance_m"):
-            _bounds(getattr(self, name), name)
-        if self.press_s <= 0.0 or self.release_s <= 0.0:
-            raise ValueError(
-                f"press_s and release_s must be > 0, got {self.press_s}, {self.release_s}"
-            )
-        if not 0.0 <= self.release_probability <= 1.0:
-            raise ValueError(
-                f"release_probability must be a probability, got {self.release_probability}"
-            )
-
-
-@dataclass(frozen=True)
-class TwoHandLiftConfig:
-    """The manipulation ``two_hand_lift``: two pinched patches lifted, moved and lowered.
-
-    Attributes:
-        gap_m: range of the distance between the two patches, m.
-        lift_m: range of the lift height, m.
-        move_m: range of the distance each patch travels in the air, m.
-        move_s: range of the duration of that motion, s.
-        settle_s: free settling time after the release, s.
-    """
-
-    gap_m: tuple[float, float] = (0.15, 0.35)
-    lift_m: tuple[float, float] = (0.02, 0.08)
-    move_m: tuple[float, float] = (0.0, 0.1)
-    move_s: tuple[float, float] = (0.4, 0.8)
-    settle_s: float = 0.5
-
-    def __post_init__(self) -> None:
-        for name in ("gap_m", "lift_m", "move_s"):
-            _bounds(getattr(self, name), name)
-        _bounds(self.move_m, "move_m", strict=False)
-        if self.settle_s < 0.0:
-            raise ValueError(f"settle_s must be >= 0, got {self.settle_s}")
 
 
 @dataclass(frozen=True)
@@ -389,12 +326,21 @@ def _attempt(index: int, seed: int, config: GenerateDataConfig, template: Templa
     except (RuntimeError, ValueError) as error:  # no acceptable state, or out of view
         raise _RejectedError(str(error)) from error
     world.arms.connect()
-    if kind in PAD_MANIPULATIONS:
-        _drag_with_pads(world, vertices, 1 if kind == "pad_drag" else 2, config.pad_drag, rng)
-    else:
-        if kind in LIFT_MANIPULATIONS:
-            vertices = _lift_two_patches(world, vertices, config.two_hand_lift, rng)
-        world.reset(vertices, pad_positions=_placed_pads(world, vertices, config, rng))
+    try:
+        if kind in PAD_MANIPULATIONS:
+            n_pads = 1 if kind == "pad_drag" else 2
+            manipulations.drag_with_pads(world, vertices, n_pads, config.pad_drag, rng)
+        else:
+            if kind in LIFT_MANIPULATIONS:
+                vertices = manipulations.lift_two_patches(
+                    world, vertices, config.two_hand_lift, rng
+                )
+            pads = manipulations.random_pad_poses(
+                world, vertices, rng, config.pad_over_fabric, config.pad_pressing
+            )
+            world.reset(vertices, pad_positions=pads)
+    except manipulations.ManipulationError as error:
+        raise _RejectedError(str(error)) from error
     truth = world.truth.vertices()
     _check_in_view(truth, world_config.initial_state)
     world.camera.connect()
@@ -435,140 +381,6 @@ def _check_in_view(vertices: np.ndarray, config: InitialStateConfig) -> None:
     half_x, half_y = config.field_of_view_half_extent_m
     if np.abs(vertices[:, 0]).max() > half_x or np.abs(vertices[:, 1]).max() > half_y:
         raise _RejectedError("the manipulated panel left the field of view")
-
-
-def _pad_on(vertices: np.ndarray, centre: np.ndarray, world: SimWorld) -> float:
-    """Height of a pad's bottom face resting on the fabric top around ``centre``."""
-    radius = world.config.physics.pad_radius_m
-    near = np.hypot(*(vertices[:, :2] - centre[:2]).T) <= radius
-    top = vertices[near, 2].max() if near.any() else 0.0
-    return float(top + world.config.material.thickness_m)
-
-
-def _placed_pads(world: SimWorld, vertices: np.ndarray, config: GenerateDataConfig, rng):
-    """(2, 4) pad poses: over the fabric (pressing on it or hovering) or at home."""
-    physics = world.config.physics
-    interior = np.flatnonzero(~world.template.is_boundary)
-    poses = np.zeros((2, 4))
-    for side in range(2):
-        poses[side, 3] = rng.uniform(-np.pi, np.pi)
-        if rng.uniform() < config.pad_over_fabric:
-            centre = vertices[interior[int(rng.integers(len(interior)))]]
-            poses[side, :3] = [centre[0], centre[1], _pad_on(vertices, centre, world)]
-            if rng.uniform() >= config.pad_pressing:
-                poses[side, 2] = max(poses[side, 2], physics.hover_height_m)
-        else:
-            poses[side, :2] = physics.home_positions[side]
-            poses[side, 2] = physics.hover_height_m
-    return poses
-
-
-def _lift_two_patches(
-    world: SimWorld, vertices: np.ndarray, config: TwoHandLiftConfig, rng
-) -> np.ndarray:
-    """Pinch two patches, lift them, move them together or towards each other, lower, release."""
-    physics = world.truth.physics
-    world.reset(vertices)
-    interior = np.flatnonzero(~world.template.is_boundary)
-    first = interior[int(rng.integers(len(interior)))]
-    gaps = np.linalg.norm(vertices[interior, :2] - vertices[first, :2], axis=1)
-    candidates = interior[(gaps >= config.gap_m[0]) & (gaps <= config.gap_m[1])]
-    if len(candidates) == 0:
-        raise _RejectedError("no second patch at the requested distance")
-    second = candidates[int(rng.integers(len(candidates)))]
-    radius = world.config.initial_state.pinch_radius_m
-
-    def patch(centre: int) -> np.ndarray:
-        return np.flatnonzero(
-            np.linalg.norm(vertices[:, :2] - vertices[centre, :2], axis=1) <= radius
-        )
-
-    a, b = patch(first), patch(second)
-    b = b[~np.isin(b, a)]
-    join = vertices[second, :2] - vertices[first, :2]
-    join /= np.linalg.norm(join)
-    distance = rng.uniform(*config.move_m)
-    heading = rng.uniform(0.0, 2.0 * np.pi)
-    together = np.array([np.cos(heading), np.sin(heading)]) * distance
-    offsets = (together, together) if rng.uniform() < 0.5 else (join * distance, -join * distance)
-    lift = rng.uniform(*config.lift_m)
-
-    def move(shift_a: np.ndarray, shift_b: np.ndarray, seconds: float) -> None:
-        x = physics.vertices
-        physics.pin(np.concatenate([a, b]), np.vstack([x[a] + shift_a, x[b] + shift_b]))
-        physics.step(seconds)
-
-    up = np.array([0.0, 0.0, lift])
-    move(up, up, 0.2)
-    move(np.append(offsets[0], 0.0), np.append(offsets[1], 0.0), rng.uniform(*config.move_s))
-    move(-0.8 * up, -0.8 * up, 0.2)
-    physics.release()
-    physics.step(config.settle_s)
-    return physics.vertices
-
-
-def _drag_with_pads(
-    world: SimWorld, vertices: np.ndarray, n_pads: int, config: PadDragConfig, rng
-) -> None:
-    """Press ``n_pads`` pads on the fabric, drag, and lift them off or keep them pressing."""
-    physics = world.config.physics
-    interior = np.flatnonzero(~world.template.is_boundary)
-    first = vertices[interior[int(rng.integers(len(interior)))], :2]
-    centres = [first]
-    if n_pads == 2:
-        gaps = np.linalg.norm(vertices[interior, :2] - first, axis=1)
-        low, high = config.pad_distance_m
-        candidates = interior[(gaps >= low) & (gaps <= high)]
-        if len(candidates) == 0:
-            raise _RejectedError("no second grasp point at the requested distance")
-        centres.append(vertices[candidates[int(rng.integers(len(candidates)))], :2])
-    poses = np.zeros((2, 4))
-    poses[:, :2] = physics.home_positions
-    poses[:, 2] = physics.hover_height_m
-    sides = rng.permutation(2)[:n_pads]
-    for side, centre in zip(sides, centres, strict=True):
-        poses[side, :3] = [*centre, _pad_on(vertices, np.asarray(centre), world)]
-        poses[side, 3] = rng.uniform(-np.pi, np.pi)
-    world.reset(vertices, pad_positions=poses)
-    speed = rng.uniform(*config.speed_m_s)
-    heading = rng.uniform(0.0, 2.0 * np.pi)
-    direction = np.array([np.cos(heading), np.sin(heading)])
-    velocities = np.zeros((2, 2))
-    velocities[sides[0]] = speed * direction
-    if n_pads == 2:
-        mode = TWO_PAD_MODES[int(rng.integers(len(TWO_PAD_MODES)))]
-        join = (centres[1] - centres[0]) / np.linalg.norm(centres[1] - centres[0])
-        across = np.array([-join[1], join[0]])
-        first_velocity, second_velocity = {
-            "together": (direction, direction),
-            "towards": (join, -join),
-            "apart": (-join, join),
-            "shear": (across, -across),
-        }[mode]
-        velocities[sides[0]] = speed * first_velocity
-        velocities[sides[1]] = speed * second_velocity
-    force = rng.uniform(*config.press_force_n)
-    forces = np.zeros(2)
-    forces[sides] = force
-    period = world.control_period_s
-
-    def run(seconds: float, moving: bool, pressing: bool) -> None:
-        commands = [
-            ArmCommand(
-                *(velocities[side] if moving else (0.0, 0.0)),
-                0.0,
-                forces[side] if pressing else 0.0,
-            )
-            for side in range(2)
-        ]
-        for _ in range(max(1, round(seconds / period))):
-            world.arms.send(DualArmCommand(*commands))
-            world.step()
-
-    run(config.press_s, moving=False, pressing=True)
-    run(rng.uniform(*config.drag_s), moving=True, pressing=True)
-    if rng.uniform() < config.release_probability:
-        run(config.release_s, moving=False, pressing=False)
 
 
 @dataclass(frozen=True)

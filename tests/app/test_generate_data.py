@@ -15,13 +15,10 @@ from app.synthetic_data import (
     MANIPULATIONS,
     GenerateDataConfig,
     MaterialRanges,
-    PadDragConfig,
     generate_data,
     make_sample,
 )
-from control.impedance import ImpedanceController
 from hardware.sim.materials import MATERIAL_PRESETS
-from hardware.sim.world import SimWorld
 from perception.datasets import DatasetFormatError, DepthMeshDataset, read_template
 from perception.rasterize import RasterConfig, rasterize_points
 from perception.segmentation import mask_iou
@@ -189,36 +186,6 @@ def test_a_sample_is_reproducible_from_its_index(reference, panel):
     np.testing.assert_allclose(again.mesh, stored.mesh, atol=1e-6)
 
 
-@pytest.mark.parametrize("release", [0.0, 1.0])
-def test_pad_drags_move_the_fabric_and_end_pressing_or_lifted(panel, release):
-    config = GenerateDataConfig.test_size()
-    world = SimWorld(config.world, panel, (ImpedanceController(), ImpedanceController()))
-    start = world.reset(seed=3)
-    world.arms.connect()
-    drag = dataclasses.replace(
-        config.pad_drag, release_probability=release, speed_m_s=(0.08, 0.08), drag_s=(0.5, 0.5)
-    )
-    synthetic_data._drag_with_pads(world, start, 2, drag, np.random.default_rng(0))
-    pressing = [contact.pressing for contact in world.truth.contact()]
-    assert pressing == ([False, False] if release else [True, True])
-    moved = np.linalg.norm(world.truth.vertices() - start, axis=1)
-    assert moved.max() > 0.02
-    if release:
-        assert np.all(world.truth.pad_poses()[:, 2] > 0.01)
-
-
-def test_two_hand_lift_raises_and_moves_two_patches(panel):
-    config = GenerateDataConfig.test_size()
-    world = SimWorld(config.world, panel, (ImpedanceController(), ImpedanceController()))
-    start = world.reset(seed=3)
-    lift = dataclasses.replace(config.two_hand_lift, move_m=(0.08, 0.08), settle_s=0.0)
-    final = synthetic_data._lift_two_patches(world, start, lift, np.random.default_rng(1))
-    moved = np.linalg.norm(final - start, axis=1)
-    assert moved.max() > 0.05
-    assert final[:, 2].max() > start[:, 2].max()
-    assert len(world.truth.physics.pinned) == 0
-
-
 def test_material_ranges_span_presets_and_draws_stay_inside():
     names = ["cotton_heavy", "default"]
     ranges = MaterialRanges.spanning(names, widen=0.1)
@@ -245,9 +212,6 @@ def test_material_ranges_span_presets_and_draws_stay_inside():
         (lambda: GenerateDataConfig(pad_over_fabric=1.5), "pad_over_fabric"),
         (lambda: MaterialRanges(thickness_m=(0.0, 1e-3)), "thickness_m"),
         (lambda: MaterialRanges(poisson_ratio=(0.3, 0.5)), "poisson_ratio"),
-        (lambda: PadDragConfig(release_probability=2.0), "release_probability"),
-        (lambda: PadDragConfig(speed_m_s=(0.1, 0.01)), "speed_m_s"),
-        (lambda: synthetic_data.TwoHandLiftConfig(lift_m=(0.0, 0.1)), "lift_m"),
         (lambda: MaterialRanges.spanning([]), "at least one material"),
     ],
 )
