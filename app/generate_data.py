@@ -9,15 +9,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from perception.rasterize import DATASET_RESOLUTION
 from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh
-
-if TYPE_CHECKING:
-    from app.synthetic_data import GenerateDataConfig
-
-DEFAULT_RESOLUTION = 128
-"""``D^SIM`` pixels per side: the mesh predictor trains at 128 x 128 on a CPU."""
 
 
 def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,7 +28,7 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--resolution",
         type=int,
-        help=f"D^SIM pixels per side (default: {DEFAULT_RESOLUTION}; test size 32)",
+        help=f"D^SIM pixels per side (default: {DATASET_RESOLUTION}; test size 32)",
     )
     parser.add_argument(
         "--materials",
@@ -76,8 +70,13 @@ def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
-def config_from_arguments(args: argparse.Namespace) -> GenerateDataConfig:
-    """The generation config of parsed ``rtff generate-data`` arguments."""
+def config_from_arguments(args: argparse.Namespace):
+    """The generation config of parsed ``rtff generate-data`` arguments.
+
+    Returns:
+        The :class:`app.synthetic_data.GenerateDataConfig` (the generator is imported here, not
+        with this module, so that the ``rtff`` command starts fast).
+    """
     from app.synthetic_data import GenerateDataConfig, MaterialRanges
 
     base = GenerateDataConfig.test_size() if args.test_size else GenerateDataConfig()

@@ -44,7 +44,6 @@ from pathlib import Path
 
 import numpy as np
 
-from app.generate_data import DEFAULT_RESOLUTION
 from app.provenance import code_version
 from control.impedance import ImpedanceController
 from hardware.sim import initial_states, manipulations
@@ -56,7 +55,7 @@ from hardware.sim.physics import PhysicsConfig
 from hardware.sim.world import SimWorld, SimWorldConfig
 from perception.datasets import DatasetWriter, Sample, raster_header, template_header
 from perception.pointcloud import CloudConfig, EmptyCloudError, segmented_cloud
-from perception.rasterize import RasterConfig, rasterize_points
+from perception.rasterize import DATASET_RESOLUTION, RasterConfig, rasterize_points
 from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
 from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh, default_template
 
@@ -192,7 +191,7 @@ class GenerateDataConfig:
     world: SimWorldConfig = field(default_factory=SimWorldConfig)
     segmenter: GeometricSegmenterConfig = field(default_factory=GeometricSegmenterConfig)
     cloud: CloudConfig = field(default_factory=CloudConfig)
-    raster: RasterConfig = field(default_factory=lambda: RasterConfig(DEFAULT_RESOLUTION))
+    raster: RasterConfig = field(default_factory=lambda: RasterConfig(DATASET_RESOLUTION))
 
     def __post_init__(self) -> None:
         if self.count < 1 or self.workers < 1 or self.shard_size < 1:

@@ -30,6 +30,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+DATASET_RESOLUTION = 128
+"""``D^SIM`` pixels per side of the synthetic dataset (``rtff generate-data``'s default): the mesh
+predictor trains at 128 x 128 on a CPU."""
+
 
 @dataclass(frozen=True)
 class RasterConfig:
