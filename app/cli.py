@@ -82,13 +82,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return run(args)
 
 
-def _cmd_view_tree(args: argparse.Namespace) -> int:
-    from app.view_tree import draw_tree
-    from behaviors.config import TreeConfig
+def _cmd_config_show(args: argparse.Namespace) -> int:
+    from app.config_files import config_from_arguments, dump
+    from app.run_command import shortcut_overrides
 
-    drawing = draw_tree(
-        args.out, TreeConfig(visual_servo=not args.no_vs), blackboard=args.blackboard
-    )
+    print(dump(config_from_arguments(args, shortcut_overrides(args))), end="")
+    return 0
+
+
+def _cmd_view_tree(args: argparse.Namespace) -> int:
+    from app.config_files import config_from_arguments
+    from app.view_tree import draw_tree
+
+    config = config_from_arguments(args, [("tree.visual_servo", False)] if args.no_vs else [])
+    drawing = draw_tree(args.out, config.tree, blackboard=args.blackboard)
     print(drawing.ascii)
     for kind, path in drawing.files.items():
         print(f"{kind:<4} {path}")
@@ -191,7 +198,25 @@ def build_parser() -> argparse.ArgumentParser:
     view_tree.add_argument(
         "--blackboard", action="store_true", help="draw the blackboard keys each node uses"
     )
+    from app.config_files import add_config_arguments
+
+    add_config_arguments(view_tree)
     view_tree.set_defaults(handler=_cmd_view_tree)
+
+    config = commands.add_parser(
+        "config",
+        help="show the resolved config tree",
+        description="Work with the config tree every command is built from.",
+    )
+    config_commands = config.add_subparsers(dest="config_command", required=True, metavar="ACTION")
+    show = config_commands.add_parser(
+        "show",
+        help="print the resolved config (file, shortcut flags and --set overrides) as YAML",
+        description="Print the config a run would use: the file of --config (default: the "
+        "packaged default.yaml), then the shortcut flags of rtff run, then --set overrides.",
+    )
+    add_run_arguments(show)
+    show.set_defaults(handler=_cmd_config_show)
 
     from app.generate_data import add_generate_arguments
     from app.show_data import add_show_arguments
@@ -251,10 +276,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``rtff`` console script."""
+    from app.plugins import PluginError
+
     args = build_parser().parse_args(argv)
     try:
         return args.handler(args)
-    except (OutlineError, FileNotFoundError, ValueError) as error:
+    except (OutlineError, FileNotFoundError, ValueError, PluginError) as error:
         print(f"rtff: error: {error}", file=sys.stderr)
         return 2
 

@@ -3,6 +3,7 @@
 :class:`EpisodeRecorder` writes straight to a file (no viewer is spawned) on the ``sim_time``
 timeline. What it logs, by entity path:
 
+* ``config``: the resolved run config the episode ran with (YAML text, once);
 * ``world/camera`` (pinhole and pose, once) with ``world/camera/rgb`` (JPEG), and ``depth``
   (millimetres, every ``depth_stride``-th pixel), every ``image_period_s``;
 * ``world/target`` (the flat target mesh ``M*``, once), ``world/true`` (the simulator's mesh)
@@ -24,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import yaml
 
 from hardware.interfaces import DualArmState, RgbdFrame
 
@@ -35,9 +37,10 @@ _FORCE_ARROW_M_PER_N = 0.01  # a 4 N press draws a 4 cm arrow
 
 @dataclass(frozen=True)
 class RecordingConfig:
-    """How much of an episode goes into the recording.
+    """Whether and how much of an episode goes into the recording.
 
     Attributes:
+        path: the ``.rrd`` file to write, or None for no recording.
         image_period_s: time between logged RGB-D images, s.
         mesh_period_s: time between logged true and estimated meshes, s.
         depth_stride: keep every n-th depth pixel in both directions.
@@ -45,6 +48,7 @@ class RecordingConfig:
         error_colour_max_m: per-vertex error drawn fully red, m.
     """
 
+    path: Path | None = None
     image_period_s: float = 0.5
     mesh_period_s: float = 0.1
     depth_stride: int = 4
@@ -112,6 +116,11 @@ class EpisodeRecorder:
 
     def __exit__(self, *exc_info: object) -> None:
         self.close()
+
+    def log_config(self, config: dict) -> None:
+        """Store the resolved run config (as YAML text) in the recording, under ``config``."""
+        text = yaml.safe_dump(config, sort_keys=False, allow_unicode=True)
+        self._stream.log("config", rr.TextDocument(text), static=True)
 
     def close(self) -> None:
         """Flush and close the file."""

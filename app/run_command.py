@@ -1,16 +1,18 @@
-"""``rtff run``: one RTFF episode in simulation with a progress line, a summary and a recording.
+"""``rtff run``: one RTFF run in simulation with a progress line, a summary and a recording.
 
 Examples::
 
-    rtff run                                    # seed 0, random target, recording in runs/
+    rtff run                                    # = rtff run --config <package>/default.yaml
     rtff run --seed 3 --target 0.05 -0.02 30    # target x, y (m) and yaw (degrees)
+    rtff run --targets line.json                # several targets, reached one after the other
     rtff run --no-vs --fabric cotton_light --scale 0.8 --json runs/no_vs.json --no-record
     rtff run --show-tree --timeout 20           # print the live tree on every status change
     rtff run --estimator oracle                 # the simulator's true mesh instead of the camera
+    rtff run --set tree.thresholds.flatness.enter=0.96
 
-The estimator is ``auto`` by default: the learned one (segmentation, MeshGAT, refinement) with
-the shipped checkpoint ``models/gat_default.safetensors`` when that file is present, else the
-oracle.
+The flags are shortcuts for keys of the config tree (see :func:`shortcut_overrides`). The
+estimator is ``auto`` by default: the config's (the learned one with the shipped checkpoint
+``models/gat_default.safetensors``) when that checkpoint is present, else the oracle.
 """
 
 from __future__ import annotations
@@ -21,121 +23,128 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from app.run_episode import (
-    COARSE_POLICIES,
-    ESTIMATORS,
-    SHIPPED_CHECKPOINT,
-    EpisodeProgress,
-    EpisodeSpec,
-    NotAvailableError,
-    run_episode,
-)
+from app.config import SHIPPED_CHECKPOINT, RunConfig
+from app.config_files import add_config_arguments, config_from_arguments, encode
+from app.run_episode import EpisodeProgress, EpisodeResult, run_task
+from app.task import read_targets
 
-RUNS_DIR = Path("runs")
+ESTIMATOR_CHOICES = ("auto", "oracle", "learned")
 _LOG_PERIOD_S = 5.0  # progress line period when the output is not a terminal
-
-
-def default_recording_path(seed: int) -> Path:
-    """Where ``rtff run`` writes the recording unless told otherwise."""
-    return RUNS_DIR / f"episode_seed{seed}.rrd"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``rtff run``."""
-    parser.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
-    parser.add_argument(
+    add_config_arguments(parser)
+    parser.add_argument("--seed", type=int, help="task.seed: episode seed (default: 0)")
+    targets = parser.add_mutually_exclusive_group()
+    targets.add_argument(
         "--target",
         type=float,
         nargs=3,
         metavar=("X", "Y", "YAW"),
-        help="target pose: x, y in metres and yaw in degrees (default: random in the camera view)",
+        help="task.targets: one target, x, y in metres and yaw in degrees (default: random in "
+        "the camera's view)",
+    )
+    targets.add_argument(
+        "--targets",
+        type=Path,
+        metavar="FILE",
+        help='task.targets: a JSON list of {"x", "y", "yaw_deg"}, reached one after the other',
     )
     parser.add_argument(
-        "--template", type=Path, help="panel outline, .dxf or .json (default: T-shirt panel)"
+        "--template", type=Path, help="panel.template: outline, .dxf or .json (default: T-shirt)"
     )
-    parser.add_argument(
-        "--fabric", default="default", help="material preset or YAML file (default: default)"
-    )
-    parser.add_argument("--scale", type=float, default=1.0, help="panel scale (default: 1.0)")
+    parser.add_argument("--fabric", help="cell.fabric: material preset or YAML file")
+    parser.add_argument("--scale", type=float, help="panel.scale (default: 1.0)")
     parser.add_argument(
         "--orientation",
         type=float,
-        default=0.0,
         metavar="DEG",
-        help="neckline orientation of the wrinkled start, degrees (default: 0)",
+        help="task.orientation_deg: neckline orientation of the wrinkled start (default: 0)",
     )
     parser.add_argument(
-        "--no-vs", action="store_true", help="ablation w/o VS: coarse policy only for 90 s"
+        "--no-vs", action="store_true", help="tree.visual_servo=false: coarse policy only, 90 s"
     )
     parser.add_argument(
         "--estimator",
-        choices=("auto", *ESTIMATORS),
+        choices=ESTIMATOR_CHOICES,
         default="auto",
-        help="fabric-state estimator (default: auto, the learned one when the shipped "
-        "checkpoint is present, else the oracle)",
+        help="estimator.type (default: auto, the config's when the shipped checkpoint is "
+        "present, else the oracle)",
     )
     parser.add_argument(
         "--checkpoint",
         type=Path,
         metavar="PATH",
-        help="MeshGAT checkpoint (.safetensors) of the learned estimator (default: "
-        "models/gat_default.safetensors)",
+        help="estimator.checkpoint: MeshGAT .safetensors of the learned estimator",
     )
-    parser.add_argument("--coarse", choices=COARSE_POLICIES, default="expert")
-    parser.add_argument(
-        "--timeout", type=float, default=180.0, help="episode limit, sim seconds (default: 180)"
-    )
+    parser.add_argument("--coarse", help="coarse.type: the coarse policy (default: expert)")
+    parser.add_argument("--timeout", type=float, help="task.timeout_s: limit per target, s")
     parser.add_argument("--json", type=Path, metavar="PATH", help="write the summary as JSON")
     record = parser.add_mutually_exclusive_group()
     record.add_argument(
         "--record",
         type=Path,
         metavar="PATH",
-        help="rerun recording (.rrd) to write (default: runs/episode_seed<SEED>.rrd)",
+        help="recording.path: rerun recording (.rrd) (default: runs/episode_seed<SEED>.rrd)",
     )
-    record.add_argument("--no-record", action="store_true", help="write no recording")
+    record.add_argument("--no-record", action="store_true", help="recording.path=null")
     parser.add_argument(
         "--show-tree", action="store_true", help="print the live tree on every status change"
     )
 
 
-def resolve_estimator(
+def estimator_overrides(
     estimator: str, checkpoint: Path | None, shipped: Path = SHIPPED_CHECKPOINT
-) -> tuple[str, Path | None]:
-    """The estimator and checkpoint that ``--estimator`` and ``--checkpoint`` ask for.
+) -> list[tuple[str, object]]:
+    """The overrides of ``--estimator`` and ``--checkpoint``.
 
-    ``auto`` is the learned estimator when a checkpoint is given or the shipped one exists, else
-    the oracle; ``learned`` without a checkpoint takes the shipped one when it exists (else the
-    spec refuses it with a message).
+    ``auto`` keeps the config's estimator when a checkpoint is given or the shipped one exists,
+    else it is the oracle; ``learned`` and ``oracle`` set the type.
     """
-    if estimator == "oracle":
-        return "oracle", checkpoint
-    if checkpoint is None and shipped.is_file():
-        checkpoint = shipped
-    if estimator == "auto":
-        return ("learned", checkpoint) if checkpoint is not None else ("oracle", None)
-    return estimator, checkpoint
+    overrides: list[tuple[str, object]] = []
+    if estimator == "auto" and checkpoint is None and not shipped.is_file():
+        estimator = "oracle"
+    if estimator != "auto":
+        overrides.append(("estimator.type", estimator))
+    if checkpoint is not None and estimator != "oracle":
+        overrides.append(("estimator.checkpoint", str(checkpoint)))
+    return overrides
 
 
-def spec_from_arguments(args: argparse.Namespace) -> EpisodeSpec:
-    """The episode the parsed flags describe."""
-    record = None if args.no_record else (args.record or default_recording_path(args.seed))
-    estimator, checkpoint = resolve_estimator(args.estimator, args.checkpoint)
-    return EpisodeSpec(
-        seed=args.seed,
-        target=tuple(args.target) if args.target else None,
-        template=args.template,
-        fabric=args.fabric,
-        scale=args.scale,
-        orientation_deg=args.orientation,
-        estimator=estimator,
-        coarse=args.coarse,
-        visual_servo=not args.no_vs,
-        timeout_s=args.timeout,
-        record=record,
-        show_tree=args.show_tree,
-        checkpoint=checkpoint,
+def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
+    """The config overrides the shortcut flags of ``rtff run`` stand for."""
+    pairs: list[tuple[str, object]] = []
+    simple = (
+        ("seed", "task.seed"),
+        ("template", "panel.template"),
+        ("fabric", "cell.fabric"),
+        ("scale", "panel.scale"),
+        ("orientation", "task.orientation_deg"),
+        ("coarse", "coarse.type"),
+        ("timeout", "task.timeout_s"),
+        ("record", "recording.path"),
     )
+    for flag, key in simple:
+        value = getattr(args, flag, None)
+        if value is not None:
+            pairs.append((key, str(value) if isinstance(value, Path) else value))
+    if args.target is not None:
+        x, y, yaw = args.target
+        pairs.append(("task.targets", [{"x": x, "y": y, "yaw_deg": yaw}]))
+    if args.targets is not None:
+        targets = read_targets(args.targets)
+        pairs.append(("task.targets", [vars(t) for t in targets]))
+    if args.no_vs:
+        pairs.append(("tree.visual_servo", False))
+    if args.no_record:
+        pairs.append(("recording.path", None))
+    return pairs + estimator_overrides(args.estimator, args.checkpoint)
+
+
+def config_of(args: argparse.Namespace) -> RunConfig:
+    """The resolved config of ``rtff run``'s flags."""
+    return config_from_arguments(args, shortcut_overrides(args))
 
 
 class ProgressLine:
@@ -180,27 +189,55 @@ class ProgressLine:
             self.stream.flush()
 
 
+def describe_estimator(config: RunConfig) -> str:
+    """One line naming the estimator a config uses."""
+    kind = config.estimator.get_choice_name(type(config.estimator))
+    checkpoint = getattr(config.estimator, "checkpoint", None)
+    if kind == "oracle":
+        return "oracle (true mesh)"
+    return kind + (f" ({checkpoint})" if checkpoint is not None else "")
+
+
+def results_json(config: RunConfig, results: list[EpisodeResult]) -> dict:
+    """The JSON of a run: one target's summary and trace (several: under ``targets``), config."""
+    if len(results) == 1:
+        return {**results[0].to_json(), "config": encode(config)}
+    return {"targets": [r.to_json() for r in results], "config": encode(config)}
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the episode the flags describe, print its summary; the exit status."""
-    spec = spec_from_arguments(args)  # a ValueError names the bad flag's constraint
-    print(
-        "estimator       "
-        + (f"learned ({spec.checkpoint})" if spec.estimator == "learned" else "oracle (true mesh)")
-    )
+    """Run the task the flags describe, print its summary; the exit status."""
+    config = config_of(args)  # a ConfigError names the bad key and value
+    if args.json is not None:
+        _check_writable(args.json)
+    print(f"estimator       {describe_estimator(config)}")
     line = ProgressLine(sys.stdout)
     try:
-        result = run_episode(spec, line)
-    except NotAvailableError as error:
-        print(f"rtff: error: {error}", file=sys.stderr)
-        return 2
+        results = run_task(config, line, show_tree=args.show_tree)
     finally:
         line.close()
-    print(result.format_summary())
+    for k, result in enumerate(results):
+        if len(config.task.targets) > 1:
+            print(f"--- target {k + 1} of {len(config.task.targets)}")
+        print(result.format_summary())
+    if len(results) < len(config.task.targets):
+        print(f"stopped after {len(results)} of {len(config.task.targets)} targets")
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result.to_json(), indent=2, ensure_ascii=False) + "\n")
+        args.json.write_text(
+            json.dumps(results_json(config, results), indent=2, ensure_ascii=False) + "\n"
+        )
         print(f"summary JSON    {args.json}")
-    if spec.record is not None:
-        print(f"recording       {spec.record}")
-        print(f"open it with    .venv/bin/rerun {spec.record}")
+    if config.recording.path is not None:
+        print(f"recording       {config.recording.path}")
+        print(f"open it with    .venv/bin/rerun {config.recording.path}")
     return 0
+
+
+def _check_writable(path: Path) -> None:
+    """Refuse an output path that cannot be written, before the work starts."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("a"):
+            pass
+    except OSError as error:
+        raise ValueError(f"--json {path}: cannot write there ({error.strerror})") from None

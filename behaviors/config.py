@@ -217,9 +217,6 @@ class TreeConfig:
         grasp_points: how ``GraspForHandoff`` chooses its two grasp points.
         transfer: how pads lift, move and press (handoff and going home).
         home: where the pads go when the episode is done.
-        estimator_rate_hz: rate of the fabric-state estimator, Hz (the tree ticks at
-            ``control_rate_hz``).
-        control_rate_hz: tick rate of the tree, Hz.
         visual_servo: False builds the ablation "w/o VS": the coarse policy runs for
             ``coarse_only_duration_s`` and then the pads release and go home.
         coarse_only_duration_s: duration of the coarse policy in the w/o VS variant, s.
@@ -230,20 +227,11 @@ class TreeConfig:
     grasp_points: GraspPointConfig = field(default_factory=GraspPointConfig)
     transfer: PadTransferConfig = field(default_factory=PadTransferConfig)
     home: HomeConfig = field(default_factory=HomeConfig)
-    estimator_rate_hz: float = 10.0
-    control_rate_hz: float = 20.0
     visual_servo: bool = True
     coarse_only_duration_s: float = 90.0
 
     def __post_init__(self) -> None:
-        _positive("estimator_rate_hz", self.estimator_rate_hz)
-        _positive("control_rate_hz", self.control_rate_hz)
         _positive("coarse_only_duration_s", self.coarse_only_duration_s)
-        _require(
-            self.estimator_rate_hz <= self.control_rate_hz,
-            f"estimator_rate_hz ({self.estimator_rate_hz}) must not exceed control_rate_hz "
-            f"({self.control_rate_hz})",
-        )
         _require(
             self.transfer.press_force_n >= self.thresholds.grasp_force_n.enter,
             f"transfer.press_force_n ({self.transfer.press_force_n}) must reach the grasp force "

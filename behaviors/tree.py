@@ -25,8 +25,9 @@ ablation "w/o VS" (``TreeConfig.visual_servo=False``) Tasks is Safety ▸ Done (
 ReleaseAndGoHome) ▸ CoarsePhase. The action leaves only request
 commands; ``SendArmCommand`` passes the tick's request through the dual-arm controller.
 Hardware and models arrive through ``setup`` keyword arguments: ``arms``, ``camera``, ``clock``,
-``estimator``, ``controller``, ``coarse_policy``, ``visual_servo``, ``template`` and optionally
-``estop``.
+``estimates`` (the runtime's :class:`~perception.estimator.EstimateSource`), ``controller``,
+``coarse_policy``, ``visual_servo``, ``template`` and optionally ``estop``. The task's target
+reaches the tree through ``/task/target``, written by the runtime.
 """
 
 from __future__ import annotations
@@ -56,9 +57,7 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
     """The root of the RTFF tree for ``config`` (the full method, or the w/o VS ablation)."""
     cfg = config or TreeConfig()
     th = cfg.thresholds
-    sense = Sequence(
-        "Sense2BB", memory=False, children=[ReadArms(), EstimateFabric(cfg.estimator_rate_hz)]
-    )
+    sense = Sequence("Sense2BB", memory=False, children=[ReadArms(), EstimateFabric()])
     safety = py_trees.decorators.EternalGuard(
         name="Safety", child=StopAndLift(cfg.safety), condition=IsSafetyStopRequired(cfg.safety)
     )

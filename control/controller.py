@@ -57,6 +57,14 @@ class ControllerConfig:
                 f"smoother.max_angular_speed ({smoother.max_angular_speed})"
             )
 
+    def at_rate(self, control_rate_hz: float) -> ControllerConfig:
+        """This config with the safety filter and the smoothers at ``control_rate_hz``."""
+        return replace(
+            self,
+            safety=replace(self.safety, control_period=1.0 / control_rate_hz),
+            smoother=replace(self.smoother, control_rate_hz=control_rate_hz),
+        )
+
 
 @dataclass(frozen=True)
 class ControllerStep:

@@ -117,7 +117,7 @@ class SafetyFilterConfig:
     grasp_force: float = 2.0
     max_grasp_stretch: float = 0.005
     max_grasp_compression: float = 0.02
-    control_period: float = 0.05
+    control_period: float = field(default=0.05, metadata={"derived_from": "control_rate_hz"})
     reaction_time: float = 0.15
     angular_weight: float = 0.04
     solver: str = "daqp"
@@ -158,10 +158,17 @@ class SafetyFilterConfig:
             raise ValueError(f"solver {self.solver!r} is not an available casadi conic plugin")
 
     @property
+    def visible_table(self) -> Rectangle:
+        """The part of the table the camera sees: table ∩ camera view."""
+        lower = np.maximum(self.table.lower, self.camera_view.lower)
+        upper = np.minimum(self.table.upper, self.camera_view.upper)
+        return Rectangle(lower[0], upper[0], lower[1], upper[1])
+
+    @property
     def workspace(self) -> Rectangle:
-        """Where the pads may be: table ∩ camera view, shrunk by the margin."""
-        lower = np.maximum(self.table.lower, self.camera_view.lower) + self.workspace_margin
-        upper = np.minimum(self.table.upper, self.camera_view.upper) - self.workspace_margin
+        """Where the pads may be: :attr:`visible_table` shrunk by the margin."""
+        view = self.visible_table
+        lower, upper = view.lower + self.workspace_margin, view.upper - self.workspace_margin
         return Rectangle(lower[0], upper[0], lower[1], upper[1])
 
     @property

@@ -14,7 +14,7 @@ overshoot them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from ruckig import (
@@ -56,7 +56,7 @@ class SmootherConfig:
     max_angular_acceleration: float = 2.5
     max_angular_jerk: float = 50.0
     low_level_rate_hz: float = 500.0
-    control_rate_hz: float = 20.0
+    control_rate_hz: float = field(default=20.0, metadata={"derived_from": "control_rate_hz"})
 
     def __post_init__(self) -> None:
         for name in (

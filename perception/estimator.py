@@ -21,6 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import draccus
 import numpy as np
 
 from hardware.interfaces import DualArmState, RgbdFrame
@@ -31,6 +32,7 @@ from perception.metrics import (
     flatness,
     planar_pose_error,
 )
+from perception.template import TemplateMesh
 
 _TIME_QUANTUM_S = 1e-6  # sim times closer than this seed the same noise
 _TIME_EPSILON_S = 1e-9
@@ -77,6 +79,19 @@ class FabricEstimate:
             and np.all(np.isfinite(scalars))
         )
 
+    def against(self, target: np.ndarray) -> FabricEstimate:
+        """The same observation with its errors and pose measured against another target."""
+        errors = alignment_errors(self.vertices, target)
+        return FabricEstimate(
+            vertices=self.vertices,
+            errors=errors,
+            mean_error=errors.mean(axis=0),
+            flatness=self.flatness,
+            pose_error=planar_pose_error(self.vertices, target),
+            occlusion_fraction=self.occlusion_fraction,
+            timestamp=self.timestamp,
+        )
+
     @classmethod
     def from_vertices(
         cls,
@@ -102,24 +117,21 @@ class FabricEstimate:
 
 @runtime_checkable
 class FabricStateEstimator(Protocol):
-    """Estimates the fabric state from what the robot observes.
-
-    Attributes:
-        target: (N, 3) target mesh ``V*`` the estimates' errors are measured against.
-    """
-
-    target: np.ndarray
+    """Estimates the fabric state from what the robot observes, against the task's target."""
 
     def reset(self) -> None:
         """Forget everything from earlier calls (start of an episode)."""
 
-    def estimate(self, frame: RgbdFrame, arms: DualArmState, time: float) -> FabricEstimate | None:
+    def estimate(
+        self, frame: RgbdFrame, arms: DualArmState, time: float, target: np.ndarray
+    ) -> FabricEstimate | None:
         """The estimate for the observation at ``time``.
 
         Args:
             frame: the latest RGB-D frame.
             arms: the latest state of both arms (their pads occlude the fabric).
             time: current time, s (sim time in simulation).
+            target: (N, 3) target mesh ``V*`` the estimate's errors are measured against.
 
         Returns:
             A new estimate, or None when this call yields none (a dropped update, or no
@@ -127,17 +139,67 @@ class FabricStateEstimator(Protocol):
         """
 
 
+@runtime_checkable
+class EstimateSource(Protocol):
+    """The latest fabric estimate, made at the estimator's own rate (what the tree reads).
+
+    The runtime provides one: in simulation it runs the estimator in sim time, deterministically;
+    on a real cell on its own thread, so that reading never waits for the estimator.
+    """
+
+    def reset(self) -> None:
+        """Forget the latest estimate (start of an episode, or a new target)."""
+
+    def update(
+        self, frame: RgbdFrame, arms: DualArmState, now: float, target: np.ndarray
+    ) -> FabricEstimate | None:
+        """Offer the newest observation; the latest estimate against ``target``, None before one.
+
+        Args:
+            frame: the newest RGB-D frame.
+            arms: the newest state of both arms.
+            now: current time, s.
+            target: (N, 3) target mesh ``V*``.
+        """
+
+
 @dataclass(frozen=True)
-class OracleConfig:
-    """Degradation and occlusion model of :class:`OracleEstimator`.
+class EstimatorContext:
+    """What building an estimator needs besides its own config.
+
+    Attributes:
+        template: the panel's template mesh.
+        pad_radius_m: radius of the cell's pads seen from above, m (segmenters mask them out).
+        seed: the episode's seed (for estimators with noise).
+        truth: the true mesh, offered only by a simulated cell (None on a real one).
+    """
+
+    template: TemplateMesh
+    pad_radius_m: float
+    seed: int = 0
+    truth: Callable[[], np.ndarray] | None = None
+
+
+@dataclass(frozen=True)
+class EstimatorConfig(draccus.ChoiceRegistry):
+    """Base of the estimator choices; ``type`` in the config names the registered kind."""
+
+    def build(self, context: EstimatorContext) -> FabricStateEstimator:
+        """The estimator this config describes, for ``context``'s panel and cell."""
+        raise NotImplementedError(f"{type(self).__name__} does not implement build()")
+
+
+@EstimatorConfig.register_subclass("oracle")
+@dataclass(frozen=True)
+class OracleConfig(EstimatorConfig):
+    """The oracle (the simulator's true mesh), with its degradation model.
 
     Attributes:
         noise_std_m: standard deviation of the Gaussian noise on each vertex coordinate, m.
         drop_probability: probability that a call yields no estimate, [0, 1).
         latency_s: age of the observation an estimate describes, s.
-        pad_radius_m: radius of a pad seen from above; vertices under a pad count as occluded.
+        pad_radius_m: vertices within this xy distance of a pad count as occluded, m.
         flatness_tolerance_m: height tolerance of the flatness ``Φ``, m.
-        seed: seed of the noise and the drops.
     """
 
     noise_std_m: float = 0.0
@@ -145,7 +207,6 @@ class OracleConfig:
     latency_s: float = 0.0
     pad_radius_m: float = 0.04
     flatness_tolerance_m: float = DEFAULT_FLATNESS_TOLERANCE_M
-    seed: int = 0
 
     def __post_init__(self) -> None:
         for name in ("noise_std_m", "latency_s", "pad_radius_m", "flatness_tolerance_m"):
@@ -155,39 +216,43 @@ class OracleConfig:
         if not 0.0 <= self.drop_probability < 1.0:
             raise ValueError(f"drop_probability must lie in [0, 1), got {self.drop_probability}")
 
+    def build(self, context: EstimatorContext) -> OracleEstimator:  # noqa: D102
+        if context.truth is None:
+            raise ValueError(
+                "estimator.type oracle needs the ground truth of a simulated cell; this cell has "
+                "none (use estimator.type learned)"
+            )
+        return OracleEstimator(context.truth, self, context.seed)
+
 
 class OracleEstimator:
     """The true mesh, optionally degraded; implements :class:`FabricStateEstimator`.
 
     Args:
         truth: returns the current true (N, 3) mesh in Σw.
-        target: (N, 3) target mesh ``V*``.
         config: degradation and occlusion model.
+        seed: seed of the noise and the drops.
     """
 
     def __init__(
-        self,
-        truth: Callable[[], np.ndarray],
-        target: np.ndarray,
-        config: OracleConfig | None = None,
+        self, truth: Callable[[], np.ndarray], config: OracleConfig | None = None, seed: int = 0
     ) -> None:
         self.truth = truth
-        self.target = np.asarray(target, dtype=float)
         self.config = config or OracleConfig()
+        self.seed = int(seed)
         self._observations: deque[tuple[float, np.ndarray]] = deque()
 
     def reset(self) -> None:  # noqa: D102
         self._observations.clear()
 
     def estimate(  # noqa: D102
-        self, frame: RgbdFrame, arms: DualArmState, time: float
+        self, frame: RgbdFrame, arms: DualArmState, time: float, target: np.ndarray
     ) -> FabricEstimate | None:
         cfg = self.config
         vertices = np.array(self.truth(), dtype=float)
-        if vertices.shape != self.target.shape:
-            raise ValueError(
-                f"true mesh has shape {vertices.shape}, the target {self.target.shape}"
-            )
+        target = np.asarray(target, dtype=float)
+        if vertices.shape != target.shape:
+            raise ValueError(f"true mesh has shape {vertices.shape}, the target {target.shape}")
         self._observations.append((float(time), vertices))
         observed_until = time - cfg.latency_s + _TIME_EPSILON_S
         while len(self._observations) > 1 and self._observations[1][0] <= observed_until:
@@ -195,14 +260,14 @@ class OracleEstimator:
         observed_at, observed = self._observations[0]
         if observed_at > observed_until:
             return None
-        rng = np.random.default_rng((cfg.seed, round(time / _TIME_QUANTUM_S)))
+        rng = np.random.default_rng((self.seed, round(time / _TIME_QUANTUM_S)))
         if rng.random() < cfg.drop_probability:
             return None
         if cfg.noise_std_m > 0:
             observed = observed + rng.normal(0.0, cfg.noise_std_m, observed.shape)
         return FabricEstimate.from_vertices(
             observed,
-            self.target,
+            target,
             observed_at,
             occlusion_fraction(observed, arms, cfg.pad_radius_m),
             cfg.flatness_tolerance_m,

@@ -33,26 +33,34 @@ import torch
 from threadpoolctl import ThreadpoolController
 
 from hardware.interfaces import DualArmState, RgbdFrame
-from perception.estimator import FabricEstimate, occlusion_fraction
+from perception.estimator import (
+    EstimatorConfig,
+    EstimatorContext,
+    FabricEstimate,
+    occlusion_fraction,
+)
 from perception.gat import CheckpointError, MeshGAT, load_checkpoint
 from perception.metrics import DEFAULT_FLATNESS_TOLERANCE_M
 from perception.pointcloud import CloudConfig, EmptyCloudError, segmented_cloud
 from perception.rasterize import RasterConfig, rasterize_points
 from perception.refine import MeshRefiner, RefineConfig
-from perception.segmentation import GeometricSegmenter, Segmenter
+from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig, Segmenter
 from perception.template import TemplateMesh
 
 STAGES = ("segmentation", "point_cloud", "rasterisation", "gat", "refinement")
 
 
+@EstimatorConfig.register_subclass("learned")
 @dataclass(frozen=True)
-class LearnedEstimatorConfig:
-    """Settings of :class:`LearnedEstimator` besides the model.
+class LearnedEstimatorConfig(EstimatorConfig):
+    """The learned estimator (``estimator.type: learned``): its checkpoint and settings.
 
     Attributes:
+        checkpoint: the MeshGAT checkpoint (``.safetensors`` from ``rtff train-gat``); the
+            application fills in the shipped one when it is None.
         cloud: how the masked frame becomes ``Q^SEG`` (as for the training data).
         refine: the refinement (``steps=0`` skips it).
-        pad_radius_m: vertices within this xy distance of a pad count as occluded.
+        pad_radius_m: vertices within this xy distance of a pad count as occluded, m.
         flatness_tolerance_m: height tolerance of the flatness ``Φ``.
         blas_threads: threads of the BLAS libraries (numpy's, scipy's) while an estimate runs
             (restored after; None leaves them). One by default: the numpy stages make many small
@@ -65,6 +73,7 @@ class LearnedEstimatorConfig:
             18.4-22.1 ms on one (``python -m benchmarks perception``).
     """
 
+    checkpoint: Path | None = None
     cloud: CloudConfig = field(default_factory=CloudConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     pad_radius_m: float = 0.04
@@ -80,6 +89,20 @@ class LearnedEstimatorConfig:
         for name in ("blas_threads", "torch_threads"):
             if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1 or None, got {getattr(self, name)}")
+
+    def build(self, context: EstimatorContext) -> LearnedEstimator:
+        """The estimator of ``checkpoint``; its segmenter removes round pads of the cell's radius.
+
+        Raises:
+            ValueError: no checkpoint is set.
+            perception.gat.CheckpointError: the checkpoint is missing, corrupt or mismatched.
+        """
+        if self.checkpoint is None:
+            raise ValueError("estimator.checkpoint must name a MeshGAT .safetensors file")
+        segmenter = GeometricSegmenter(
+            GeometricSegmenterConfig().with_round_pads(context.pad_radius_m)
+        )
+        return load_learned_estimator(self.checkpoint, context.template, segmenter, self)
 
 
 @dataclass(frozen=True)
@@ -104,7 +127,6 @@ class LearnedEstimator:
     Args:
         model: the trained mesh predictor (its template is that of ``template``).
         template: the panel template (edges and rest lengths for the refinement).
-        target: (N, 3) target mesh ``V*`` in Σw.
         raster: the image geometry the model was trained on.
         segmenter: the fabric segmenter (default: :class:`GeometricSegmenter`).
         config: the other settings.
@@ -114,18 +136,12 @@ class LearnedEstimator:
         self,
         model: MeshGAT,
         template: TemplateMesh,
-        target: np.ndarray,
         raster: RasterConfig,
         segmenter: Segmenter | None = None,
         config: LearnedEstimatorConfig | None = None,
     ) -> None:
         self.config = config or LearnedEstimatorConfig()
-        self.target = np.asarray(target, dtype=float)
-        if self.target.shape != (template.n_vertices, 3):
-            raise ValueError(
-                f"target must be ({template.n_vertices}, 3) for this template, "
-                f"got {self.target.shape}"
-            )
+        self.n_vertices = template.n_vertices
         if model.n_vertices != template.n_vertices:
             raise ValueError(
                 f"model has {model.n_vertices} vertices, the template {template.n_vertices}"
@@ -149,21 +165,29 @@ class LearnedEstimator:
         """Nothing carries over between frames; kept for the interface."""
         self.last_times = StageTimes()
 
-    def estimate(self, frame: RgbdFrame, arms: DualArmState, time: float) -> FabricEstimate | None:
+    def estimate(
+        self, frame: RgbdFrame, arms: DualArmState, time: float, target: np.ndarray
+    ) -> FabricEstimate | None:
         """The estimate of ``frame``, or None when the mask leaves too few fabric points.
 
         Args:
             frame: the latest RGB-D frame.
             arms: both arms' states (their pads are removed from the mask).
             time: current time, s; the estimate describes the frame's capture time.
+            target: (N, 3) target mesh ``V*`` in Σw.
         """
+        target = np.asarray(target, dtype=float)
+        if target.shape != (self.n_vertices, 3):
+            raise ValueError(
+                f"target must be ({self.n_vertices}, 3) for this template, got {target.shape}"
+            )
         with self._thread_limits():
             vertices = self._predict(frame, arms)
         if vertices is None:
             return None
         return FabricEstimate.from_vertices(
             vertices,
-            self.target,
+            target,
             float(frame.timestamp),
             occlusion_fraction(vertices, arms, self.config.pad_radius_m),
             self.config.flatness_tolerance_m,
@@ -220,7 +244,6 @@ def checkpoint_raster(card: dict, model: MeshGAT) -> RasterConfig:
 def load_learned_estimator(
     checkpoint_path: str | Path,
     template: TemplateMesh,
-    target: np.ndarray,
     segmenter: Segmenter | None = None,
     config: LearnedEstimatorConfig | None = None,
     device: str | torch.device = "cpu",
@@ -230,7 +253,6 @@ def load_learned_estimator(
     Args:
         checkpoint_path: a ``.safetensors`` file written by ``rtff train-gat``.
         template: the panel template the checkpoint was trained for.
-        target: (N, 3) target mesh ``V*`` in Σw.
         segmenter: the fabric segmenter (default: :class:`GeometricSegmenter`).
         config: the other settings.
         device: where the model runs.
@@ -240,6 +262,4 @@ def load_learned_estimator(
             checkpoint, or made for another template.
     """
     model, card = load_checkpoint(checkpoint_path, template, device)
-    return LearnedEstimator(
-        model, template, target, checkpoint_raster(card, model), segmenter, config
-    )
+    return LearnedEstimator(model, template, checkpoint_raster(card, model), segmenter, config)

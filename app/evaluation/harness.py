@@ -12,16 +12,17 @@ import multiprocessing
 import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from tqdm import tqdm
 
-from app.evaluation.protocol import Trial
+from app.config import RunConfig, TargetConfig
+from app.config_files import encode
 from app.evaluation.variants import Variant
+from app.task import Trial
 
 EARLY_STOP_TRIALS = 5
-WITHOUT_VS_DURATION_S = 90.0
 
 
 @dataclass(frozen=True)
@@ -32,15 +33,32 @@ class TrialJob:
         variant: the evaluated variant.
         trial: the protocol trial.
         seed: the evaluation seed (shared by all variants).
-        timeout_s: sim-time limit of a full-method episode, s.
         record_path: where to write a rerun recording, or None.
     """
 
     variant: Variant
     trial: Trial
     seed: int
-    timeout_s: float
     record_path: str | None = None
+
+    def config(self) -> RunConfig:
+        """The trial's config: the variant's with the trial's seed, target, start and recording.
+
+        The w/o VS variant runs for the tree's coarse-only duration.
+        """
+        base, t = self.variant.config, self.trial
+        timeout = (
+            base.task.timeout_s if base.tree.visual_servo else base.tree.coarse_only_duration_s
+        )
+        task = replace(
+            base.task,
+            seed=self.seed * 1000 + t.wrinkle_seed,
+            targets=[TargetConfig(t.target.x, t.target.y, t.target.yaw_deg)],
+            orientation_deg=t.neckline_deg,
+            timeout_s=timeout,
+        )
+        path = None if self.record_path is None else Path(self.record_path)
+        return replace(base, task=task, recording=replace(base.recording, path=path))
 
 
 @dataclass(frozen=True)
@@ -59,31 +77,18 @@ class VariantRun:
 
 
 def run_trial(job: TrialJob) -> dict:
-    """Run one episode and return its summary with the trial's identity (JSON-ready)."""
-    from app.run_episode import EpisodeSpec, run_episode
+    """Run one episode; its summary with the trial's identity and resolved config (JSON-ready)."""
+    from app.run_episode import run_episode
 
-    v, t = job.variant, job.trial
-    spec = EpisodeSpec(
-        seed=job.seed * 1000 + t.wrinkle_seed,
-        target=(t.target.x, t.target.y, t.target.yaw_deg),
-        template=v.template,
-        fabric=v.fabric,
-        scale=v.scale,
-        orientation_deg=t.neckline_deg,
-        estimator=v.estimator,
-        coarse=v.coarse,
-        visual_servo=v.visual_servo,
-        timeout_s=job.timeout_s if v.visual_servo else WITHOUT_VS_DURATION_S,
-        record=job.record_path,
-        checkpoint=v.checkpoint,
-    )
-    result = run_episode(spec)
+    config = job.config()
+    result = run_episode(config)
     return {
-        "variant": v.name,
-        "trial": t.index,
-        "neckline_deg": t.neckline_deg,
-        "wrinkle_seed": t.wrinkle_seed,
+        "variant": job.variant.name,
+        "trial": job.trial.index,
+        "neckline_deg": job.trial.neckline_deg,
+        "wrinkle_seed": job.trial.wrinkle_seed,
         **result.to_json(),
+        "config": encode(config),
     }
 
 
@@ -108,7 +113,6 @@ def run_variants(
     seed: int,
     *,
     workers: int = 1,
-    timeout_s: float = 180.0,
     record_dir: Path | None = None,
     on_result: Callable[[dict], None] | None = None,
     show_progress: bool = True,
@@ -121,7 +125,6 @@ def run_variants(
         trials: the protocol's trials (shared by all variants).
         seed: the evaluation seed.
         workers: worker processes (1 runs in this process).
-        timeout_s: sim-time limit of a full-method episode, s.
         record_dir: write a rerun recording per trial there, or None.
         on_result: called with each trial's result as soon as it is known (e.g. to save it).
         show_progress: show a progress bar with the running mean terminal error.
@@ -169,7 +172,6 @@ def run_variants(
                     variant,
                     trial,
                     seed,
-                    timeout_s,
                     None
                     if record_dir is None
                     else str(record_dir / f"{slug(variant.name)}_trial{trial.index:02d}.rrd"),

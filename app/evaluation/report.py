@@ -5,8 +5,8 @@ Layout of ``--out DIR``::
     results.md        one row per variant, in the layout of the method's Table I
     results.csv       the same numbers, machine-readable
     results.json      {variant: {mean_error_m, std_error_m, mean_iou, std_iou, failures,
-                      trials, ...}}
-    trials/<variant>_trialNN.json   one summary per trial
+                      trials, ..., config}} with the resolved config of each variant
+    trials/<variant>_trialNN.json   one summary per trial, with the trial's resolved config
     plots/<variant>_trialNN.png     ‖ē‖ and Φ over time with the phases shaded
     plots/variants.png              terminal error and failures of every variant
 
@@ -26,6 +26,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from app.config_files import encode  # noqa: E402
 from app.evaluation.harness import VariantRun, slug  # noqa: E402
 
 PHASE_COLOURS = {
@@ -184,12 +185,14 @@ def write_report(out: Path, runs: list[VariantRun], title: str) -> list[dict]:
         writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    (out / "results.json").write_text(
-        json.dumps(
-            {r["variant"]: {k: v for k, v in r.items() if k != "variant"} for r in rows}, indent=2
-        )
-        + "\n"
-    )
+    report = {
+        r["variant"]: {
+            **{k: v for k, v in r.items() if k != "variant"},
+            "config": encode(run.variant.config),
+        }
+        for r, run in zip(rows, runs, strict=True)
+    }
+    (out / "results.json").write_text(json.dumps(report, indent=2) + "\n")
     for run in runs:
         for result in run.trials:
             plot_trial(

@@ -12,10 +12,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+import draccus
 import numpy as np
 
 from hardware.interfaces import DualArmCommand, DualArmState, RgbdFrame
 from perception.estimator import FabricEstimate
+from perception.template import TemplateMesh
 
 
 @dataclass(frozen=True)
@@ -46,3 +48,23 @@ class CoarsePolicy(Protocol):
 
     def act(self, observation: CoarseObservation) -> DualArmCommand:
         """The joint action ``a_t = [a_L, a_R]`` for this control tick."""
+
+
+@dataclass(frozen=True)
+class CoarsePolicyConfig(draccus.ChoiceRegistry):
+    """Base of the coarse-policy choices; ``type`` in the config names the registered kind."""
+
+    def with_cell(
+        self, control_period_s: float, workspace: tuple[float, float, float, float]
+    ) -> CoarsePolicyConfig:
+        """This config with the values that follow from the cell filled in (default: itself).
+
+        Args:
+            control_period_s: the tree's tick period, s.
+            workspace: ``(x_min, x_max, y_min, y_max)`` where the pads may go, m.
+        """
+        return self
+
+    def build(self, template: TemplateMesh) -> CoarsePolicy:
+        """The policy this config describes, for ``template``'s panel."""
+        raise NotImplementedError(f"{type(self).__name__} does not implement build()")

@@ -33,12 +33,12 @@ set aside until a different primitive has run, so the expert never loops on one 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from control.grasp_span import grasped_vertex
-from control.policies.base import CoarseObservation
+from control.policies.base import CoarseObservation, CoarsePolicyConfig
 from control.policies.pad_script import (
     PadMotionConfig,
     PadScript,
@@ -58,8 +58,9 @@ from perception.metrics import flatness, planar_pose_error
 from perception.template import TemplateMesh
 
 
+@CoarsePolicyConfig.register_subclass("expert")
 @dataclass(frozen=True)
-class ExpertConfig:
+class ExpertConfig(CoarsePolicyConfig):
     """Decision thresholds and step sizes of the scripted expert.
 
     Attributes:
@@ -121,8 +122,11 @@ class ExpertConfig:
     min_grasp_separation: float = 0.12
     max_grasp_separation: float = 0.45
     max_attempts: int = 4
-    workspace: tuple[float, float, float, float] = (-0.47, 0.47, -0.37, 0.37)
-    control_period: float = 0.05
+    workspace: tuple[float, float, float, float] = field(
+        default=(-0.47, 0.47, -0.37, 0.37),
+        metadata={"derived_from": "controller.safety (table ∩ camera_view less workspace_margin)"},
+    )
+    control_period: float = field(default=0.05, metadata={"derived_from": "control_rate_hz"})
 
     def __post_init__(self) -> None:
         positive = (
@@ -166,6 +170,14 @@ class ExpertConfig:
     def workspace_upper(self) -> np.ndarray:
         """(2,) upper-right corner of the pads' workspace, m."""
         return np.array([self.workspace[1], self.workspace[3]])
+
+    def with_cell(  # noqa: D102
+        self, control_period_s: float, workspace: tuple[float, float, float, float]
+    ) -> ExpertConfig:
+        return replace(self, control_period=control_period_s, workspace=tuple(workspace))
+
+    def build(self, template: TemplateMesh) -> ScriptedExpert:  # noqa: D102
+        return ScriptedExpert(template, self)
 
 
 @dataclass

@@ -1,0 +1,123 @@
+"""The assembly of a cell: everything one run needs, built from a :class:`~app.config.RunConfig`.
+
+:func:`assemble` resolves the plug-in choices of the config through their registries (the cell,
+the estimator, the coarse policy), builds the panel's template, the task's targets, the dual-arm
+controller, the visual-servoing law, the estimate source the runtime offers the tree and the tree
+itself, and sets the tree up with them. It clears the process-wide py_trees blackboard first, so
+a process assembles one run at a time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import py_trees
+
+from app.config import RunConfig
+from app.plugins import load_plugins
+from app.runtime import estimate_source
+from app.task import TargetPose, check_targets, sample_target
+from behaviors.tree import create_root
+from control.controller import DualArmController
+from control.impedance import ImpedanceController
+from control.policies.base import CoarsePolicy
+from control.visual_servo import VisualServo
+from hardware.cell import Cell, EpisodeStart
+from perception.estimator import EstimateSource, EstimatorContext
+from perception.template import TemplateMesh
+
+
+@dataclass
+class Assembly:
+    """A run, built and set up, ready for the runtime loop.
+
+    Attributes:
+        config: the resolved config it was built from.
+        template: the panel's template mesh.
+        targets: the task's target poses, in order.
+        target_meshes: (N, 3) flat target mesh of each pose.
+        cell: the cell, started.
+        estimates: the estimate source the tree reads.
+        coarse: the coarse policy.
+        controller: the dual-arm controller.
+        tree: the set-up behaviour tree.
+    """
+
+    config: RunConfig
+    template: TemplateMesh
+    targets: list[TargetPose]
+    target_meshes: list[np.ndarray]
+    cell: Cell
+    estimates: EstimateSource
+    coarse: CoarsePolicy
+    controller: DualArmController
+    tree: py_trees.trees.BehaviourTree
+
+    def close(self) -> None:
+        """Stop the estimate source's thread (if it has one) and disconnect the cell."""
+        close = getattr(self.estimates, "close", None)
+        if close is not None:
+            close()
+        self.cell.close()
+
+
+def task_targets(config: RunConfig, template: TemplateMesh) -> list[TargetPose]:
+    """The config's targets (each checked to fit the view), or one drawn from the task's seed.
+
+    Raises:
+        ValueError: a target puts the panel outside the camera's view of the table, or the panel
+            fits nowhere in it.
+    """
+    task = config.task
+    if not task.targets:
+        return [sample_target(template, task.seed, config.view, task.target_margin_m)]
+    targets = [TargetPose(t.x, t.y, t.yaw_deg) for t in task.targets]
+    check_targets(template, targets, config.view, task.target_margin_m)
+    return targets
+
+
+def assemble(config: RunConfig) -> Assembly:
+    """Build and set up everything ``config`` describes (see the module).
+
+    Raises:
+        ValueError: the config cannot be built (a target off the view, a bad checkpoint, an
+            estimator that needs ground truth on a cell without it, ...).
+    """
+    load_plugins()
+    py_trees.blackboard.Blackboard.clear()
+    template = config.panel.load()
+    targets = task_targets(config, template)
+    seed = config.task.seed
+    pad_laws = (ImpedanceController(config.impedance), ImpedanceController(config.impedance))
+    cell = config.cell.build(template, pad_laws, config.control_rate_hz, seed)
+    cell.start(EpisodeStart(seed=seed, neckline_deg=config.task.orientation_deg))
+    truth = None if cell.observer is None else cell.observer.vertices
+    estimator = config.estimator.build(
+        EstimatorContext(template, cell.pad_radius_m, seed=seed, truth=truth)
+    )
+    estimates = estimate_source(cell, estimator, config.estimator_rate_hz)
+    coarse = config.coarse.build(template)
+    controller = DualArmController(config.controller)
+    tree = py_trees.trees.BehaviourTree(create_root(config.tree))
+    tree.setup(
+        arms=cell.arms,
+        camera=cell.camera,
+        clock=cell.now,
+        estimates=estimates,
+        controller=controller,
+        coarse_policy=coarse,
+        visual_servo=VisualServo(config.visual_servo),
+        template=template,
+    )
+    return Assembly(
+        config=config,
+        template=template,
+        targets=targets,
+        target_meshes=[pose.mesh(template) for pose in targets],
+        cell=cell,
+        estimates=estimates,
+        coarse=coarse,
+        controller=controller,
+        tree=tree,
+    )

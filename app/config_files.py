@@ -1,0 +1,293 @@
+"""Reading, overriding, checking and writing the config tree (:class:`~app.config.RunConfig`).
+
+A run's config is the packaged ``app/configs/default.yaml`` (or the file ``--config`` names),
+then the command's shortcut flags (``--seed``, ``--estimator``, ...), then ``--set key=value``
+overrides with dotted keys (``--set tree.thresholds.flatness.enter=0.96``; the value is read as
+YAML, so ``[1, 2]``, ``null`` and ``true`` work). Setting a choice's ``type`` to another kind
+(``--set estimator.type=oracle``) starts that section afresh from the new kind's defaults.
+
+Errors are one line (:class:`ConfigError`) naming the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import io
+import typing
+from collections.abc import Iterable, Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import draccus
+import numpy as np
+import yaml
+
+from app.config import RunConfig
+from app.plugins import load_plugins
+
+CONFIGS = "configs"
+DEFAULT_CONFIG = "default.yaml"
+
+Override = tuple[str, Any]
+"""A dotted key and its value."""
+
+
+class ConfigError(ValueError):
+    """A config that cannot be read or built; the message is one line naming the key."""
+
+
+def packaged_config(name: str = DEFAULT_CONFIG) -> Path:
+    """The path of a config file shipped in the package (``app/configs/<name>``)."""
+    return Path(str(resources.files("app").joinpath(CONFIGS, name)))
+
+
+def parse_override(text: str) -> Override:
+    """``key=value`` as ``(key, value)``, the value read as YAML.
+
+    Raises:
+        ConfigError: no ``=``, an empty key, or a value that is not valid YAML.
+    """
+    key, sep, value = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"--set {text!r}: expected KEY=VALUE with a dotted key")
+    try:
+        return key, yaml.safe_load(value) if value.strip() else ""
+    except yaml.YAMLError as error:
+        raise ConfigError(f"--set {key}: {value!r} is not a valid YAML value ({error})") from None
+
+
+def read_yaml(path: Path) -> dict[str, Any]:
+    """The mapping in a YAML config file.
+
+    Raises:
+        ConfigError: a missing or unreadable file, or one that does not hold a mapping.
+    """
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file {path} does not exist") from None
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f"config file {path} cannot be read: {_one_line(error)}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"config file {path} must hold a mapping of keys, got {type(data).__name__}"
+        )
+    return data
+
+
+def load_config(
+    path: Path | None = None, overrides: Iterable[Override] = (), base: RunConfig | None = None
+) -> RunConfig:
+    """The resolved config of a file and its overrides.
+
+    Args:
+        path: a YAML config file; None reads the packaged ``default.yaml``.
+        overrides: ``(dotted key, value)`` pairs applied in order after the file.
+        base: the config whose values the file's keys change (default: ``RunConfig()``).
+
+    Raises:
+        ConfigError: an unknown key, a wrong type, an invalid value, an unknown ``type`` of a
+            plug-in point, or a derived value set to something else than what it follows from.
+    """
+    load_plugins()
+    given = read_yaml(packaged_config() if path is None else path)
+    for key, value in overrides:
+        _set(given, key.split("."), value)
+    data = _merge(encode(base or RunConfig()), given, RunConfig, "")
+    config = _decode(data)
+    _check_derived(given, config, "")
+    return config
+
+
+def encode(config: Any) -> dict[str, Any]:
+    """The config as plain YAML/JSON values (paths as strings), choices with their ``type``."""
+    return _plain(draccus.encode(config))
+
+
+def dump(config: RunConfig) -> str:
+    """The config as YAML text, as ``rtff config show`` prints it."""
+    stream = io.StringIO()
+    yaml.safe_dump(encode(config), stream, sort_keys=False, allow_unicode=True)
+    return stream.getvalue()
+
+
+def with_overrides(config: RunConfig, overrides: Iterable[Override]) -> RunConfig:
+    """``config`` with dotted overrides applied (as :func:`load_config` applies them)."""
+    given: dict[str, Any] = {}
+    for key, value in overrides:
+        _set(given, key.split("."), value)
+    config = _decode(_merge(encode(config), given, RunConfig, ""))
+    _check_derived(given, config, "")
+    return config
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _set(tree: dict[str, Any], parts: list[str], value: Any) -> None:
+    if any(not part for part in parts):
+        raise ConfigError(f"--set {'.'.join(parts)}: empty part in the dotted key")
+    node = tree
+    for k, part in enumerate(parts[:-1]):
+        child = node.get(part)
+        if not isinstance(child, dict):
+            if child is not None:
+                raise ConfigError(f"{'.'.join(parts[: k + 1])} is a value, not a section")
+            child = node[part] = {}
+        node = child
+    last = parts[-1]
+    if last == draccus.CHOICE_TYPE_KEY and node.get(last) not in (None, value):
+        node.clear()  # another kind: the section starts from that kind's defaults
+    node[last] = value
+
+
+def _section_types(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _choice_class(base: type, name: Any, path: str) -> type:
+    known = base.get_known_choices()
+    if name not in known:
+        raise ConfigError(
+            f"{path}.type: unknown kind {name!r}; known: {', '.join(sorted(known)) or 'none'}"
+        )
+    return known[name]
+
+
+def _merge(defaults: Any, given: Any, cls: Any, path: str) -> Any:
+    """``given`` laid over ``defaults`` (both plain), checking the keys against ``cls``."""
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)) or not isinstance(given, dict):
+        return given
+    if issubclass(cls, draccus.ChoiceRegistry):
+        kind = given.get("type", (defaults or {}).get("type"))
+        choice = _choice_class(cls, kind, path or "config")
+        if not isinstance(defaults, dict) or defaults.get("type") != kind:
+            defaults = {"type": kind, **encode(choice())}
+        cls = choice
+    if not isinstance(defaults, dict):
+        defaults = {}
+    hints = _section_types(cls)
+    fields = {f.name for f in dataclasses.fields(cls)}
+    merged = dict(defaults)
+    for key, value in given.items():
+        where = f"{path}.{key}" if path else key
+        if key == "type" and issubclass(cls, draccus.ChoiceRegistry):
+            merged[key] = value
+            continue
+        if key not in fields:
+            raise ConfigError(
+                f"{where}: unknown key; {path or 'the config'} has {', '.join(sorted(fields))}"
+            )
+        merged[key] = _merge(defaults.get(key), value, _dataclass_of(hints[key]), where)
+    return merged
+
+
+def _dataclass_of(hint: Any) -> Any:
+    """The dataclass a field's type names (through ``X | None``), else the hint itself."""
+    if dataclasses.is_dataclass(hint):
+        return hint
+    for arg in typing.get_args(hint):
+        if isinstance(arg, type) and dataclasses.is_dataclass(arg):
+            return arg
+    return hint
+
+
+def _decode(data: dict[str, Any]) -> RunConfig:
+    try:
+        return draccus.decode(RunConfig, data)
+    except (draccus.utils.DecodingError, draccus.utils.ParsingError, ValueError, TypeError):
+        raise ConfigError(_locate(RunConfig, data, "")) from None
+
+
+def _locate(cls: Any, data: Any, path: str) -> str:
+    """One line naming the innermost section of ``data`` that does not decode, and why."""
+    if isinstance(cls, type) and issubclass(cls, draccus.ChoiceRegistry) and isinstance(data, dict):
+        cls = cls.get_known_choices().get(data.get("type"), cls)
+        data = {k: v for k, v in data.items() if k != "type"}
+    if isinstance(cls, type) and dataclasses.is_dataclass(cls) and isinstance(data, dict):
+        hints = _section_types(cls)
+        for key, value in data.items():
+            where = f"{path}.{key}" if path else key
+            inner = _dataclass_of(hints[key])
+            try:
+                draccus.decode(hints[key], value)
+            except (draccus.utils.DecodingError, draccus.utils.ParsingError, ValueError, TypeError):
+                if isinstance(value, dict) and dataclasses.is_dataclass(inner):
+                    return _locate(inner, value, where)
+                return f"{where}: {value!r} is not a valid {_type_name(hints[key])}"
+        try:
+            draccus.decode(cls, data)
+        except (draccus.utils.ParsingError, ValueError, TypeError) as error:
+            return f"{path or 'config'}: {_cause(error)}"
+    return f"{path or 'config'}: {data!r} is not valid"
+
+
+def _cause(error: BaseException) -> str:
+    while error.__cause__ is not None or error.__context__ is not None:
+        error = error.__cause__ or error.__context__
+    return _one_line(error)
+
+
+def _one_line(error: BaseException) -> str:
+    return " ".join(str(error).split())
+
+
+def _type_name(hint: Any) -> str:
+    return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
+
+
+def _check_derived(given: Any, config: Any, path: str) -> None:
+    """Refuse a derived field that the input sets to another value than the one derived."""
+    if not isinstance(given, dict) or not dataclasses.is_dataclass(config):
+        return
+    for item in dataclasses.fields(config):
+        if item.name not in given:
+            continue
+        where = f"{path}.{item.name}" if path else item.name
+        value = getattr(config, item.name)
+        source = item.metadata.get("derived_from")
+        if source is not None and _plain(draccus.encode(value)) != _plain(given[item.name]):
+            raise ConfigError(
+                f"{where} follows from {source} (here {_plain(draccus.encode(value))}); set that "
+                f"instead of {given[item.name]!r}"
+            )
+        _check_derived(given[item.name], value, where)
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``--config`` and ``--set`` flags every command that builds a run takes."""
+    parser.add_argument(
+        "--config",
+        type=Path,
+        metavar="PATH",
+        help="YAML config file (default: the packaged app/configs/default.yaml)",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one key of the config, e.g. --set tree.thresholds.flatness.enter=0.96 "
+        "(repeatable; applied after the shortcut flags)",
+    )
+
+
+def config_from_arguments(args: argparse.Namespace, shortcuts: Iterable[Override]) -> RunConfig:
+    """The config of ``--config``, then the command's shortcut overrides, then ``--set``."""
+    overrides = [*shortcuts, *(parse_override(text) for text in args.overrides)]
+    return load_config(args.config, overrides)

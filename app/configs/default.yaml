@@ -1,0 +1,39 @@
+# The default run of rtff: `make run` and `rtff run` load this file.
+# Every key of the config tree can be changed here, in a copy passed with --config FILE, or on
+# the command line with --set key=value (`rtff config show` prints the whole resolved tree).
+# Units are SI: metres, seconds, newtons, radians (angles named *_deg are degrees).
+
+control_rate_hz: 20.0        # the tree's tick rate (the method's 20 Hz); control periods follow
+estimator_rate_hz: 10.0      # the fabric-state estimator's rate
+
+cell:
+  type: sim                  # the simulated dual-arm fabric table
+  fabric: default            # a material preset or a YAML file
+
+panel:
+  template: null             # CAD outline (.dxf/.json); null: the shipped T-shirt front panel
+  scale: 1.0
+
+task:
+  targets: []                # [{x: m, y: m, yaw_deg: deg}, ...] in turn; []: one random target
+  seed: 0                    # wrinkled start, random target and every noise source
+  orientation_deg: 0.0       # neckline orientation of the wrinkled start
+  timeout_s: 180.0           # time allowed for each target
+  target_margin_m: 0.02      # targets keep the panel this far inside the camera's view
+
+estimator:
+  type: learned              # learned (camera frames) | oracle (the simulator's true mesh)
+  checkpoint: null           # MeshGAT .safetensors; null: the shipped models/gat_default
+
+coarse:
+  type: expert               # the scripted expert
+
+tree:
+  visual_servo: true         # false: the "w/o VS" ablation (coarse policy only)
+  thresholds:
+    flatness: {enter: 0.95, leave: 0.93, above: true}        # Φ of the handoff (ε_Φ)
+    alignment_m: {enter: 0.05, leave: 0.06, above: false}    # ‖ē‖ of the handoff (ε_ē)
+    grasp_force_n: {enter: 2.5, leave: 2.0, above: true}     # F_z of servoing (F_z^g)
+
+recording:
+  path: runs/episode_seed{seed}.rrd   # rerun recording; {seed} is the task's seed; null: none
