@@ -57,14 +57,12 @@ def main() -> None:
     frames, pad_radius = _frames(template, FRAMES)
     segmenter = GeometricSegmenter(GeometricSegmenterConfig().with_round_pads(pad_radius))
     if CHECKPOINT.is_file():
-        estimator = load_learned_estimator(
-            CHECKPOINT, template, template.vertices, segmenter=segmenter
-        )
+        estimator = load_learned_estimator(CHECKPOINT, template, segmenter=segmenter)
         print(f"model: {CHECKPOINT.name}")
     else:
         model = MeshGAT(template, MeshGATConfig())
         raster = checkpoint_raster({}, model)
-        estimator = LearnedEstimator(model, template, template.vertices, raster, segmenter)
+        estimator = LearnedEstimator(model, template, raster, segmenter)
         print("model: untrained MeshGAT, default config (no shipped checkpoint found)")
     print(
         f"{FRAMES} simulated frames x {REPEATS} repeats, estimator defaults (BLAS on 1 thread, "
@@ -75,7 +73,7 @@ def main() -> None:
     for _ in range(REPEATS):
         for frame, arms in frames:
             start, start_cpu = time.perf_counter(), time.process_time()
-            estimate = estimator.estimate(frame, arms, 0.0)
+            estimate = estimator.estimate(frame, arms, 0.0, template.vertices)
             totals.append(time.perf_counter() - start)
             cpu.append(time.process_time() - start_cpu)
             if estimate is None:
@@ -96,7 +94,7 @@ def main() -> None:
         for _ in range(2):
             for frame, arms in frames:
                 start = time.perf_counter()
-                estimator.estimate(frame, arms, 0.0)
+                estimator.estimate(frame, arms, 0.0, template.vertices)
                 totals.append(time.perf_counter() - start)
                 gat.append(estimator.last_times.gat)
         print(f"  {name + ', gat stage':<36} {1e3 * np.median(gat):9.2f} ms")

@@ -4,8 +4,9 @@ Run: ``.venv/bin/python -m benchmarks.bench_tree`` (or through ``python -m bench
 Builds the real tree (:func:`behaviors.tree.create_root`) with the real
 :class:`~control.controller.DualArmController` (safety-filter QP and Ruckig smoothers), the
 visual-servoing law and the scripted expert, on arms, a camera and an estimator that return
-fixed values instantly, and prints the median wall time of ``tree.tick()`` in each phase. The
-issue's target is under 5 ms per tick.
+fixed values instantly (the estimator behind :class:`app.runtime.SimTimeEstimates` at the run's
+default rate, the target on the blackboard as the runtime writes it), and prints the median wall
+time of ``tree.tick()`` in each phase. The issue's target is under 5 ms per tick.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from dataclasses import replace
 import numpy as np
 import py_trees
 
+from app.runtime import SimTimeEstimates
+from behaviors import keys
 from behaviors.config import TreeConfig
 from behaviors.tree import create_root
 from benchmarks.timing import median_ms
@@ -30,6 +33,7 @@ from perception.metrics import place_mesh
 from perception.template import default_template
 
 PERIOD_S = 0.05
+ESTIMATOR_RATE_HZ = 10.0  # app.config.RunConfig's default
 TARGET_MS = 5.0
 
 
@@ -71,13 +75,12 @@ class _Camera:
 
 class _FixedEstimator:
     def __init__(self, estimate: FabricEstimate) -> None:
-        self.estimate_value = estimate
-        self.target = estimate.vertices - estimate.errors
+        self.estimate_value = estimate  # already measured against the task's target
 
     def reset(self) -> None:
         pass
 
-    def estimate(self, frame, arms, time) -> FabricEstimate:
+    def estimate(self, frame, arms, time, target) -> FabricEstimate:
         return replace(self.estimate_value, timestamp=time)
 
 
@@ -89,13 +92,17 @@ def _wrinkled(template) -> np.ndarray:
 def _ticker(template, vertices, target, pads_xy, forces):
     py_trees.blackboard.Blackboard.clear()
     clock = _Clock()
+    runtime = py_trees.blackboard.Client(name="bench runtime")
+    keys.register(runtime, writes=(keys.TARGET,))
+    keys.write(runtime, keys.TARGET, target)
+    estimator = _FixedEstimator(FabricEstimate.from_vertices(vertices, target, 0.0))
     root = create_root(TreeConfig())
     tree = py_trees.trees.BehaviourTree(root)
     tree.setup(
         arms=_Arms(clock, pads_xy, forces),
         camera=_Camera(clock),
         clock=clock,
-        estimator=_FixedEstimator(FabricEstimate.from_vertices(vertices, target, 0.0)),
+        estimates=SimTimeEstimates(estimator, ESTIMATOR_RATE_HZ),
         controller=DualArmController(),
         coarse_policy=ScriptedExpert(template),
         visual_servo=VisualServo(),

@@ -103,18 +103,23 @@ class FakeCamera:
 
 
 class ScriptedEstimator:
-    """Returns ``next`` (stamped with the call time), or None while ``next`` is None."""
+    """Returns ``next`` (stamped with the call time), or None while ``next`` is None.
 
-    def __init__(self, target: np.ndarray) -> None:
-        self.target = target
+    Records the time and the target of every call.
+    """
+
+    def __init__(self) -> None:
         self.next: FabricEstimate | None = None
         self.calls: list[float] = []
+        self.targets: list[np.ndarray] = []
 
     def reset(self) -> None:
         self.calls.clear()
+        self.targets.clear()
 
-    def estimate(self, frame, arms, time):
+    def estimate(self, frame, arms, time, target):
         self.calls.append(time)
+        self.targets.append(target)
         return None if self.next is None else replace(self.next, timestamp=time)
 
 

@@ -156,13 +156,14 @@ def test_lost_perception_falls_back_to_coarse_then_stops(template):
 
 
 def test_the_estimator_runs_at_its_own_rate_in_tick_time(template):
-    h = TreeHarness(template, scripted_config(estimator_rate_hz=10.0))
+    h = TreeHarness(template, scripted_config(), estimator_rate_hz=10.0)
     h.fabric(0.5, 0.2)
     for _ in range(6):
         h.tick()
     assert h.estimator.calls == pytest.approx([0.0, 0.1, 0.2])
     assert h.read(keys.ESTIMATE_AGE) == pytest.approx(0.05)
     assert h.read(keys.TARGET) is h.target
+    assert all(target is h.target for target in h.estimator.targets)  # the task's target
 
 
 def test_without_visual_servo_the_coarse_policy_runs_for_its_budget_then_releases(template):

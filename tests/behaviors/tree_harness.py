@@ -1,4 +1,8 @@
-"""A whole RTFF tree on fakes, ticked at 20 Hz of a settable clock."""
+"""A whole RTFF tree on fakes, ticked at 20 Hz of a settable clock.
+
+The harness plays the runtime's part: it writes the task's target to the blackboard and runs
+the scripted estimator behind :class:`app.runtime.SimTimeEstimates`.
+"""
 
 from __future__ import annotations
 
@@ -16,6 +20,7 @@ from behavior_fakes import (
     dual_state,
 )
 
+from app.runtime import SimTimeEstimates
 from behaviors import keys
 from behaviors.config import ConvergenceConfig, GuardThresholds, TreeConfig
 from behaviors.tree import create_root
@@ -27,33 +32,48 @@ PERIOD = 0.05
 HOME = ((-0.35, 0.0), (0.35, 0.0))
 
 
+TICK_RATE_HZ = 1.0 / PERIOD
+
+
 def scripted_config(**overrides) -> TreeConfig:
-    """Default thresholds, K = 3, estimator at the tick rate so every tick sees the script."""
-    values = dict(
-        thresholds=GuardThresholds(convergence=ConvergenceConfig(hold_ticks=3)),
-        estimator_rate_hz=20.0,
-    )
+    """Default thresholds, K = 3."""
+    values = dict(thresholds=GuardThresholds(convergence=ConvergenceConfig(hold_ticks=3)))
     return TreeConfig(**{**values, **overrides})
 
 
 class TreeHarness:
-    def __init__(self, template, config: TreeConfig | None = None, controller=None) -> None:
+    """The tree of ``config`` on fakes; the estimator runs at ``estimator_rate_hz`` of tick time.
+
+    By default the estimator runs at the tick rate, so every tick sees the script.
+    """
+
+    def __init__(
+        self,
+        template,
+        config: TreeConfig | None = None,
+        controller=None,
+        estimator_rate_hz: float = TICK_RATE_HZ,
+    ) -> None:
         self.template = template
         self.target = place_mesh(template.vertices, 0.02, 0.0, 0.05)
         self.clock = Clock()
         self.arms = FakeArms(self.clock)
-        self.estimator = ScriptedEstimator(self.target)
+        self.estimator = ScriptedEstimator()
+        self.estimates = SimTimeEstimates(self.estimator, estimator_rate_hz)
         self.policy = RecordingPolicy()
         self.controller = controller or PassThroughController()
         self.estop = False
         self.ticks = 0
         self.root = create_root(config or scripted_config())
+        self.runtime = py_trees.blackboard.Client(name="test runtime")
+        keys.register(self.runtime, writes=(keys.TARGET,))
+        keys.write(self.runtime, keys.TARGET, self.target)  # what the runtime does
         self.tree = py_trees.trees.BehaviourTree(self.root)
         self.tree.setup(
             arms=self.arms,
             camera=FakeCamera(self.clock),
             clock=self.clock,
-            estimator=self.estimator,
+            estimates=self.estimates,
             controller=self.controller,
             coarse_policy=self.policy,
             visual_servo=VisualServo(),

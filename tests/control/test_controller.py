@@ -108,6 +108,17 @@ def test_config_checks_rates_and_speed_limits_agree():
         ControllerConfig(smoother=SmootherConfig(max_linear_jerk=1.0))
 
 
+def test_at_rate_moves_the_filter_and_the_smoothers_to_one_new_rate():
+    default = ControllerConfig()
+    config = default.at_rate(25.0)
+    assert config.safety.control_period == pytest.approx(0.04)
+    assert config.smoother.control_rate_hz == 25.0
+    assert config.safety.max_linear_speed == default.safety.max_linear_speed
+    assert config.smoother.max_linear_jerk == default.smoother.max_linear_jerk
+    assert default.safety.control_period == 0.05  # the original is unchanged
+    assert DualArmController(config).config == config
+
+
 def test_visual_servo_through_the_controller_aligns_a_rigid_panel():
     template = default_template()
     target = place_mesh(template.vertices, 0.0, 0.0, 0.1)

@@ -285,3 +285,15 @@ def test_rectangle_validates_its_bounds():
     assert (workspace.x_min, workspace.x_max, workspace.y_min, workspace.y_max) == pytest.approx(
         (-0.4, 0.9, -0.9, 0.5)
     )
+
+
+def test_the_visible_table_is_the_table_within_the_camera_view():
+    config = SafetyFilterConfig(
+        table=Rectangle(-1.0, 1.0, -1.0, 1.0),
+        camera_view=Rectangle(-0.5, 2.0, -2.0, 0.6),
+        workspace_margin=0.1,
+    )
+    view = config.visible_table
+    assert (view.x_min, view.x_max, view.y_min, view.y_max) == pytest.approx((-0.5, 1.0, -1.0, 0.6))
+    np.testing.assert_allclose(config.workspace.lower, view.lower + 0.1)
+    np.testing.assert_allclose(config.workspace.upper, view.upper - 0.1)

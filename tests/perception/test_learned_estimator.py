@@ -54,9 +54,9 @@ def test_the_estimator_implements_the_interface_and_estimates_in_the_world_frame
     rectangle, frame, checkpoint
 ):
     target = place_mesh(rectangle.vertices, 0.0, 0.0, 0.0)
-    estimator = load_learned_estimator(checkpoint, rectangle, target)
+    estimator = load_learned_estimator(checkpoint, rectangle)
     assert isinstance(estimator, FabricStateEstimator)
-    estimate = estimator.estimate(frame, ARMS, time=2.0)
+    estimate = estimator.estimate(frame, ARMS, time=2.0, target=target)
     assert isinstance(estimate, FabricEstimate) and estimate.is_finite()
     assert estimate.vertices.shape == (rectangle.n_vertices, 3)
     assert estimate.timestamp == 1.25
@@ -74,41 +74,41 @@ def test_the_estimator_implements_the_interface_and_estimates_in_the_world_frame
 def test_refinement_pulls_the_mesh_towards_the_observed_points(rectangle, frame, checkpoint):
     target = rectangle.vertices
     plain = load_learned_estimator(
-        checkpoint, rectangle, target, config=LearnedEstimatorConfig(refine=RefineConfig(steps=0))
+        checkpoint, rectangle, config=LearnedEstimatorConfig(refine=RefineConfig(steps=0))
     )
     refined = load_learned_estimator(
-        checkpoint, rectangle, target, config=LearnedEstimatorConfig(refine=RefineConfig(steps=20))
+        checkpoint, rectangle, config=LearnedEstimatorConfig(refine=RefineConfig(steps=20))
     )
-    a, b = plain.estimate(frame, ARMS, 0.0), refined.estimate(frame, ARMS, 0.0)
+    a, b = plain.estimate(frame, ARMS, 0.0, target), refined.estimate(frame, ARMS, 0.0, target)
     assert plain.last_times.refinement < refined.last_times.refinement
     assert not np.allclose(a.vertices, b.vertices)
 
 
 def test_a_frame_without_fabric_yields_no_estimate(rectangle, checkpoint):
     empty, _ = render(np.array([[5.0, 5.0], [5.1, 5.0], [5.1, 5.1]]))
-    estimator = load_learned_estimator(checkpoint, rectangle, rectangle.vertices)
-    assert estimator.estimate(empty, ARMS, 0.0) is None
+    estimator = load_learned_estimator(checkpoint, rectangle)
+    assert estimator.estimate(empty, ARMS, 0.0, rectangle.vertices) is None
 
 
 def test_missing_corrupt_and_mismatched_checkpoints_raise_clear_errors(
     rectangle, template, checkpoint, tmp_path
 ):
     with pytest.raises(CheckpointError, match="does not exist"):
-        load_learned_estimator(tmp_path / "missing.safetensors", rectangle, rectangle.vertices)
+        load_learned_estimator(tmp_path / "missing.safetensors", rectangle)
     corrupt = tmp_path / "corrupt.safetensors"
     corrupt.write_bytes(b"garbage")
     with pytest.raises(CheckpointError, match="corrupt"):
-        load_learned_estimator(corrupt, rectangle, rectangle.vertices)
+        load_learned_estimator(corrupt, rectangle)
     with pytest.raises(CheckpointError, match="trained for template"):
-        load_learned_estimator(checkpoint, template, template.vertices)
+        load_learned_estimator(checkpoint, template)
 
 
-def test_inconsistent_parts_are_refused(rectangle):
+def test_inconsistent_parts_are_refused(rectangle, frame):
     model = MeshGAT(rectangle, TINY)
     with pytest.raises(ValueError, match="target"):
-        LearnedEstimator(model, rectangle, np.zeros((3, 3)), RASTER)
+        LearnedEstimator(model, rectangle, RASTER).estimate(frame, ARMS, 0.0, np.zeros((3, 3)))
     with pytest.raises(ValueError, match="does not match"):
-        LearnedEstimator(model, rectangle, rectangle.vertices, RasterConfig(resolution=64))
+        LearnedEstimator(model, rectangle, RasterConfig(resolution=64))
     with pytest.raises(ValueError, match="pad_radius_m"):
         LearnedEstimatorConfig(pad_radius_m=-1.0)
 
@@ -132,11 +132,11 @@ def test_blas_and_torch_are_held_to_the_configured_threads_and_restored(
 ):
     segmenter = _ThreadRecordingSegmenter()
     config = LearnedEstimatorConfig(blas_threads=blas, torch_threads=torch_threads)
-    estimator = load_learned_estimator(checkpoint, rectangle, rectangle.vertices, segmenter, config)
+    estimator = load_learned_estimator(checkpoint, rectangle, segmenter, config)
     before = torch.get_num_threads(), threadpool_info()
     torch.set_num_threads(3)
     try:
-        assert estimator.estimate(frame, ARMS, 0.0) is not None
+        assert estimator.estimate(frame, ARMS, 0.0, rectangle.vertices) is not None
         assert torch.get_num_threads() == 3
     finally:
         torch.set_num_threads(before[0])

@@ -3,6 +3,7 @@ import pytest
 from fabric_shapes import folded_flap, ridge
 from kinematic_arms import KinematicArms
 
+from control.policies.base import CoarsePolicyConfig
 from control.policies.expert import (
     ExpertConfig,
     ScriptedExpert,
@@ -159,6 +160,19 @@ def test_expert_config_is_validated():
         ExpertConfig(flat_enough=1.5)
     with pytest.raises(ValueError, match="max_attempts must be >= 1"):
         ExpertConfig(max_attempts=0)
+
+
+def test_the_expert_is_the_coarse_policy_choice_expert_and_takes_the_cells_values(template):
+    assert CoarsePolicyConfig.get_choice_class("expert") is ExpertConfig
+    default = ExpertConfig()
+    assert isinstance(default, CoarsePolicyConfig)
+    config = default.with_cell(0.04, (-0.3, 0.3, -0.2, 0.25))
+    assert config.control_period == 0.04 and config.workspace == (-0.3, 0.3, -0.2, 0.25)
+    np.testing.assert_array_equal(config.workspace_lower, [-0.3, -0.2])
+    np.testing.assert_array_equal(config.workspace_upper, [0.3, 0.25])
+    assert config.max_attempts == default.max_attempts
+    expert = config.build(template)
+    assert isinstance(expert, ScriptedExpert) and expert.config is config
 
 
 def test_a_folded_rim_flap_is_carried_back_from_an_anchor_behind_it(geometry, template):
