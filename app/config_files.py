@@ -98,10 +98,7 @@ def load_config(
     given = read_yaml(packaged_config() if path is None else path)
     for key, value in overrides:
         _set(given, key.split("."), value)
-    data = _merge(encode(base or RunConfig()), given, RunConfig, "")
-    config = _decode(data)
-    _check_derived(given, config, "")
-    return config
+    return _resolve(encode(base or RunConfig()), given)
 
 
 def encode(config: Any) -> dict[str, Any]:
@@ -121,9 +118,31 @@ def with_overrides(config: RunConfig, overrides: Iterable[Override]) -> RunConfi
     given: dict[str, Any] = {}
     for key, value in overrides:
         _set(given, key.split("."), value)
-    config = _decode(_merge(encode(config), given, RunConfig, ""))
-    _check_derived(given, config, "")
+    return _resolve(encode(config), given)
+
+
+def _resolve(defaults: dict[str, Any], given: dict[str, Any]) -> RunConfig:
+    """``given`` over ``defaults``; derived keys are set aside and must equal what is derived."""
+    derived: list[tuple[str, Any]] = []
+    config = _decode(_merge(defaults, given, RunConfig, "", derived))
+    for path, value in derived:
+        resolved = config
+        for part in path.split("."):
+            resolved = getattr(resolved, part)
+        resolved = _plain(draccus.encode(resolved))
+        if resolved != _plain(value):
+            source = _field_of(config, path).metadata["derived_from"]
+            raise ConfigError(
+                f"{path} follows from {source} (here {resolved}); set that instead of {value!r}"
+            )
     return config
+
+
+def _field_of(config: Any, path: str) -> dataclasses.Field:
+    *parents, name = path.split(".")
+    for part in parents:
+        config = getattr(config, part)
+    return next(f for f in dataclasses.fields(config) if f.name == name)
 
 
 def _plain(value: Any) -> Any:
@@ -168,8 +187,11 @@ def _choice_class(base: type, name: Any, path: str) -> type:
     return known[name]
 
 
-def _merge(defaults: Any, given: Any, cls: Any, path: str) -> Any:
-    """``given`` laid over ``defaults`` (both plain), checking the keys against ``cls``."""
+def _merge(defaults: Any, given: Any, cls: Any, path: str, derived: list) -> Any:
+    """``given`` laid over ``defaults`` (both plain), checking the keys against ``cls``.
+
+    Keys of derived fields are not laid over; they are appended to ``derived`` with their path.
+    """
     if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)) or not isinstance(given, dict):
         return given
     if issubclass(cls, draccus.ChoiceRegistry):
@@ -181,7 +203,7 @@ def _merge(defaults: Any, given: Any, cls: Any, path: str) -> Any:
     if not isinstance(defaults, dict):
         defaults = {}
     hints = _section_types(cls)
-    fields = {f.name for f in dataclasses.fields(cls)}
+    fields = {f.name: f for f in dataclasses.fields(cls)}
     merged = dict(defaults)
     for key, value in given.items():
         where = f"{path}.{key}" if path else key
@@ -192,7 +214,10 @@ def _merge(defaults: Any, given: Any, cls: Any, path: str) -> Any:
             raise ConfigError(
                 f"{where}: unknown key; {path or 'the config'} has {', '.join(sorted(fields))}"
             )
-        merged[key] = _merge(defaults.get(key), value, _dataclass_of(hints[key]), where)
+        if "derived_from" in fields[key].metadata:
+            derived.append((where, value))
+            continue
+        merged[key] = _merge(defaults.get(key), value, _dataclass_of(hints[key]), where, derived)
     return merged
 
 
@@ -209,7 +234,7 @@ def _dataclass_of(hint: Any) -> Any:
 def _decode(data: dict[str, Any]) -> RunConfig:
     try:
         return draccus.decode(RunConfig, data)
-    except (draccus.utils.DecodingError, draccus.utils.ParsingError, ValueError, TypeError):
+    except Exception:  # draccus raises whatever the decoders raise; _locate names the key
         raise ConfigError(_locate(RunConfig, data, "")) from None
 
 
@@ -225,20 +250,24 @@ def _locate(cls: Any, data: Any, path: str) -> str:
             inner = _dataclass_of(hints[key])
             try:
                 draccus.decode(hints[key], value)
-            except (draccus.utils.DecodingError, draccus.utils.ParsingError, ValueError, TypeError):
+            except Exception:
                 if isinstance(value, dict) and dataclasses.is_dataclass(inner):
                     return _locate(inner, value, where)
                 return f"{where}: {value!r} is not a valid {_type_name(hints[key])}"
         try:
             draccus.decode(cls, data)
-        except (draccus.utils.ParsingError, ValueError, TypeError) as error:
+        except Exception as error:
             return f"{path or 'config'}: {_cause(error)}"
     return f"{path or 'config'}: {data!r} is not valid"
 
 
 def _cause(error: BaseException) -> str:
-    while error.__cause__ is not None or error.__context__ is not None:
-        error = error.__cause__ or error.__context__
+    """The first error in the chain that is not draccus's wrapper around it."""
+    while isinstance(error, draccus.utils.ParsingError | draccus.utils.DecodingError):
+        inner = error.__cause__ or error.__context__
+        if inner is None:
+            break
+        error = inner
     return _one_line(error)
 
 
@@ -248,24 +277,6 @@ def _one_line(error: BaseException) -> str:
 
 def _type_name(hint: Any) -> str:
     return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
-
-
-def _check_derived(given: Any, config: Any, path: str) -> None:
-    """Refuse a derived field that the input sets to another value than the one derived."""
-    if not isinstance(given, dict) or not dataclasses.is_dataclass(config):
-        return
-    for item in dataclasses.fields(config):
-        if item.name not in given:
-            continue
-        where = f"{path}.{item.name}" if path else item.name
-        value = getattr(config, item.name)
-        source = item.metadata.get("derived_from")
-        if source is not None and _plain(draccus.encode(value)) != _plain(given[item.name]):
-            raise ConfigError(
-                f"{where} follows from {source} (here {_plain(draccus.encode(value))}); set that "
-                f"instead of {given[item.name]!r}"
-            )
-        _check_derived(given[item.name], value, where)
 
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:

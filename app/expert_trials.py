@@ -27,6 +27,7 @@ from app.config import RunConfig, TargetConfig
 from app.config_files import add_config_arguments, config_from_arguments
 from app.runtime import run_targets
 from app.task import Trial, protocol_trials, sample_targets
+from behaviors.config import GuardThresholds
 from perception.estimator import OracleConfig
 from perception.metrics import flatness, mean_alignment_error_norm, planar_pose_error
 
@@ -73,6 +74,14 @@ def coarse_only(config: RunConfig, max_time_s: float) -> RunConfig:
     )
 
 
+def handoff_reached(vertices: np.ndarray, target: np.ndarray, thresholds: GuardThresholds) -> bool:
+    """Whether the panel is flat and roughly aligned enough to enter the tree's handoff."""
+    return (
+        flatness(vertices) >= thresholds.flatness.enter
+        and mean_alignment_error_norm(vertices, target) <= thresholds.alignment_m.enter
+    )
+
+
 def run_trial(config: RunConfig, trial: Trial) -> TrialResult:
     """Run one trial on the runtime loop until the handoff condition holds or time runs out."""
     pose = trial.target
@@ -90,16 +99,12 @@ def run_trial(config: RunConfig, trial: Trial) -> TrialResult:
     thresholds = config.tree.thresholds
     start = truth.vertices()
     primitives: list[str] = []
-    handoff: list[float] = []
+    handoff_times: list[float] = []
     script = [None]
 
-    def handoff_reached() -> bool:
-        vertices = truth.vertices()
-        if (
-            flatness(vertices) >= thresholds.flatness.enter
-            and mean_alignment_error_norm(vertices, target) <= thresholds.alignment_m.enter
-        ):
-            handoff.append(run.cell.now())
+    def handoff() -> bool:
+        if handoff_reached(truth.vertices(), target, thresholds):
+            handoff_times.append(run.cell.now())
             return True
         return False
 
@@ -117,7 +122,7 @@ def run_trial(config: RunConfig, trial: Trial) -> TrialResult:
             config.control_period_s,
             config.task.timeout_s,
             on_tick=note_primitive,
-            until=handoff_reached,
+            until=handoff,
         )
     finally:
         run.close()
@@ -126,7 +131,7 @@ def run_trial(config: RunConfig, trial: Trial) -> TrialResult:
         trial=trial,
         initial_flatness=flatness(start),
         initial_error=mean_alignment_error_norm(start, target),
-        handoff_time=handoff[0] if handoff else None,
+        handoff_time=handoff_times[0] if handoff_times else None,
         flatness=flatness(end),
         error=mean_alignment_error_norm(end, target),
         angle_error=abs(planar_pose_error(end, target).theta),

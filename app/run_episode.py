@@ -24,7 +24,7 @@ from app.assembly import Assembly, assemble
 from app.config import RunConfig
 from app.config_files import encode
 from app.recording import EpisodeRecorder
-from app.runtime import run_targets
+from app.runtime import TargetRun, run_targets
 from behaviors import keys
 from perception.metrics import flatness, mean_alignment_error_norm, projected_iou
 
@@ -274,9 +274,10 @@ class EpisodeObserver:
                 )
             )
 
-    def finish(self, finished: bool, fault: str) -> EpisodeResult:
-        """The result of the current target, which ended (``finished``: the tree ended it)."""
-        run, index = self.run, self._index
+    def finish(self, outcome: TargetRun) -> EpisodeResult:
+        """Measure the end of the target that just ended, as the runtime reports it."""
+        run, index = self.run, outcome.index
+        finished, fault = outcome.finished, outcome.fault
         vertices, terminal_error, terminal_flatness = self._true_state()
         target = self._target
         iou = projected_iou(vertices, target, run.template.faces)
@@ -355,15 +356,16 @@ def run_task(
             )
             recorder.log_config(encode(config))
         observer = EpisodeObserver(run, progress, show_tree, recorder)
-        outcomes = run_targets(
+        run_targets(
             run.cell,
             run.tree,
             run.target_meshes,
             config.control_period_s,
             config.task.timeout_s,
             on_tick=observer.on_tick,
+            on_end=observer.finish,
         )
-        return [observer.finish(o.finished, o.fault) for o in outcomes]
+        return observer.results
     finally:
         if recorder is not None:
             recorder.close()

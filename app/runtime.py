@@ -112,8 +112,7 @@ class ThreadedEstimates:
         with self._lock:
             self._generation += 1
             self._latest = _Latest()
-            self._pending = None
-            self.estimator.reset()
+            self._pending = None  # the worker resets the estimator before its next estimate
 
     def update(  # noqa: D102
         self, frame: RgbdFrame, arms: DualArmState, now: float, target: np.ndarray
@@ -132,6 +131,7 @@ class ThreadedEstimates:
 
     def _work(self) -> None:
         next_start = self.clock()
+        reset_for = 0
         while True:
             with self._lock:
                 while self._pending is None and not self._stopped:
@@ -141,6 +141,9 @@ class ThreadedEstimates:
                 frame, arms, now, target = self._pending
                 self._pending = None
                 generation = self._generation
+            if generation != reset_for:
+                self.estimator.reset()
+                reset_for = generation
             try:
                 estimate = self.estimator.estimate(frame, arms, now, target)
             except Exception as error:  # a fault is the tree's to see, as an ageing estimate
@@ -292,6 +295,7 @@ def run_targets(
     on_tick: TickCallback | None = None,
     clock: WallClock | None = None,
     until: Callable[[], bool] | None = None,
+    on_end: Callable[[TargetRun], None] | None = None,
 ) -> list[TargetRun]:
     """Bring the panel to each target in turn; stops early at a safety stop.
 
@@ -306,6 +310,7 @@ def run_targets(
             for a simulated cell.
         until: checked before every tick; True ends the current target there (an observer's
             stop condition, e.g. the handoff condition on the true mesh).
+        on_end: called when a target ends, before the next one begins.
 
     Returns:
         One :class:`TargetRun` per target reached or tried.
@@ -317,8 +322,11 @@ def run_targets(
         clock.start()
     runs = []
     for index, target in enumerate(targets):
-        if index > 0:
+        if index > 0:  # the last tick ended the previous target; the next starts a period later
             tree.root.stop(Status.INVALID)
+            cell.advance()
+            if cell.realtime:
+                clock.wait()
         keys.write(board, keys.TARGET, target)
         ticks, finished, stopped = 0, False, False
         for _ in range(round(timeout_s / period_s)):
@@ -337,6 +345,8 @@ def run_targets(
                 clock.wait()
         fault = keys.read(board, keys.FAULT) or ""
         runs.append(TargetRun(index, ticks, finished, fault, stopped))
+        if on_end is not None:
+            on_end(runs[-1])
         if fault:
             break
     return runs

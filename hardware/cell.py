@@ -1,6 +1,6 @@
 """A cell: the arms, the camera and the clock the runtime ticks the tree on, and its config choice.
 
-A :class:`Cell` is what the runtime loop (``app.runtime``) runs: a simulated one steps its own
+A :class:`Cell` is what the application's runtime loop runs: a simulated one steps its own
 clock deterministically (``realtime`` is False and :meth:`Cell.advance` steps the physics by one
 control period), a real one lives on the wall clock (``realtime`` is True and
 :meth:`Cell.advance` returns at once: time passes by itself). Ground truth is offered only by a

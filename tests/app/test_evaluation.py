@@ -1,29 +1,39 @@
 import json
-import math
 import os
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
 
 from app.cli import main
+from app.config import RunConfig
 from app.evaluation.harness import TrialJob, run_variants, share_the_cores
-from app.evaluation.protocol import (
-    DEFAULT_FIELD_OF_VIEW,
-    TargetPose,
-    fits_in_view,
-    protocol_trials,
-    read_targets,
-    sample_targets,
-)
 from app.evaluation.report import CSV_COLUMNS, write_report
 from app.evaluation.variants import Variant, paper_suite
-from perception.metrics import target_mesh
+from app.task import TargetPose, fits_in_view, protocol_trials, read_targets, sample_targets
+from perception.estimator import OracleConfig
+
+VIEW = RunConfig().view
+ORACLE = RunConfig(estimator=OracleConfig())
+
+
+def variant(name: str, scale: float = 1.0, visual_servo: bool = True) -> Variant:
+    config = replace(
+        ORACLE,
+        panel=replace(ORACLE.panel, scale=scale),
+        tree=replace(ORACLE.tree, visual_servo=visual_servo),
+    )
+    return Variant(name, config)
+
+
+def targets_of(template, count: int, seed: int) -> list[TargetPose]:
+    return sample_targets(template, count, seed, VIEW, 0.02)
 
 
 def fake_trial(job: TrialJob) -> dict:
     """A deterministic stand-in episode: fails when the variant's scale is below 0.5."""
-    error = 0.2 if job.variant.scale < 0.5 else 0.001 * (1 + job.trial.index % 3)
+    error = 0.2 if job.variant.config.panel.scale < 0.5 else 0.001 * (1 + job.trial.index % 3)
     n = 5
     return {
         "variant": job.variant.name,
@@ -45,26 +55,25 @@ def fake_trial(job: TrialJob) -> dict:
 
 
 def test_protocol_has_20_distinct_targets_in_view_and_the_four_orientations(template):
-    targets = sample_targets(template, 20, seed=3)
+    targets = targets_of(template, 20, seed=3)
     assert len(set(targets)) == 20
-    x_min, x_max, y_min, y_max = DEFAULT_FIELD_OF_VIEW
     for pose in targets:
-        xy = target_mesh(template, pose.x, pose.y, math.radians(pose.yaw_deg))[:, :2]
-        assert x_min < xy[:, 0].min() and xy[:, 0].max() < x_max
-        assert y_min < xy[:, 1].min() and xy[:, 1].max() < y_max
+        xy = pose.mesh(template)[:, :2]
+        assert VIEW.x_min < xy[:, 0].min() and xy[:, 0].max() < VIEW.x_max
+        assert VIEW.y_min < xy[:, 1].min() and xy[:, 1].max() < VIEW.y_max
     yaws = np.array([p.yaw_deg for p in targets])
     assert yaws.min() < -90 and yaws.max() > 90  # any yaw
     trials = protocol_trials(targets)
     assert [t.neckline_deg for t in trials] == [0.0] * 5 + [90.0] * 5 + [180.0] * 5 + [270.0] * 5
     assert len({t.wrinkle_seed for t in trials}) == 20
     assert [t.target for t in trials] == targets
-    assert sample_targets(template, 20, seed=3) == targets
-    assert sample_targets(template, 20, seed=4) != targets
+    assert targets_of(template, 20, seed=3) == targets
+    assert targets_of(template, 20, seed=4) != targets
 
 
 def test_a_pose_outside_the_view_is_rejected(template):
-    assert fits_in_view(template, TargetPose(0.0, 0.0, 0.0))
-    assert not fits_in_view(template, TargetPose(0.45, 0.0, 0.0))
+    assert fits_in_view(template, TargetPose(0.0, 0.0, 0.0), VIEW, 0.02)
+    assert not fits_in_view(template, TargetPose(0.45, 0.0, 0.0), VIEW, 0.02)
 
 
 @pytest.mark.parametrize(
@@ -72,10 +81,10 @@ def test_a_pose_outside_the_view_is_rejected(template):
     [
         ("not json", "not valid JSON"),
         ("[]", "non-empty JSON list"),
-        ('[{"x": 0.1, "y": 0.0}]', "entry 0: field 'yaw_deg'"),
+        ('[{"x": 0.1, "y": 0.0}]', "entry 0: yaw_deg must be a number"),
         (
             '[{"x": 0.1, "y": 0.0, "yaw_deg": 0}, {"x": "a", "y": 0, "yaw_deg": 0}]',
-            "entry 1: field 'x'",
+            "entry 1: x must be a number",
         ),
         ('[{"x": 0.1, "y": 0.0, "yaw_deg": 0, "z": 1}]', "unknown fields ['z']"),
     ],
@@ -106,22 +115,36 @@ def test_bad_fabric_or_targets_file_reports_through_the_cli(tmp_path, capsys):
     assert "t.json" in capsys.readouterr().err
 
 
-def test_the_learned_estimator_needs_a_checkpoint():
-    with pytest.raises(ValueError, match="--checkpoint"):
-        Variant(estimator="learned")
-    assert Variant(estimator="learned", checkpoint="models/gat_default.safetensors").checkpoint
+def test_targets_off_the_view_are_refused_through_the_cli(tmp_path, capsys):
+    targets = tmp_path / "t.json"
+    targets.write_text('[{"x": 5, "y": 5, "yaw_deg": 0}]')
+    assert main(["evaluate", "--targets", str(targets), "--out", str(tmp_path / "o")]) == 2
+    assert "outside the camera's view" in capsys.readouterr().err
 
 
 def test_paper_suite_rows():
-    names = [v.name for v in paper_suite(Variant())]
+    rows = paper_suite(ORACLE)
+    names = [v.name for v in rows]
     assert names[:2] == ["Full", "w/o VS"] and names[-1] == "80 % scale"
     assert len([n for n in names if n.startswith("Type")]) == 5
+    assert not rows[1].config.tree.visual_servo and rows[-1].config.panel.scale == 0.8
+    assert {v.config.cell.fabric for v in rows[2:7]} == {n.split("(")[1][:-1] for n in names[2:7]}
+
+
+def test_a_trial_sets_the_seed_target_start_and_the_coarse_only_time(template):
+    trial = protocol_trials(targets_of(template, 7, seed=0))[6]
+    full = TrialJob(variant("Full"), trial, seed=2).config()
+    assert full.task.seed == 2006 and full.task.orientation_deg == 90.0
+    assert (full.task.targets[0].x, full.task.targets[0].y) == (trial.target.x, trial.target.y)
+    assert full.task.timeout_s == ORACLE.task.timeout_s
+    no_vs = TrialJob(variant("w/o VS", visual_servo=False), trial, seed=2).config()
+    assert no_vs.task.timeout_s == ORACLE.tree.coarse_only_duration_s
 
 
 def test_a_variant_stops_after_its_first_five_trials_all_fail(template):
-    trials = protocol_trials(sample_targets(template, 8, seed=0))
+    trials = protocol_trials(targets_of(template, 8, seed=0))
     runs = run_variants(
-        [Variant(name="bad", scale=0.4), Variant(name="good")],
+        [variant("bad", scale=0.4), variant("good")],
         trials,
         seed=0,
         show_progress=False,
@@ -132,17 +155,17 @@ def test_a_variant_stops_after_its_first_five_trials_all_fail(template):
 
 
 def test_results_do_not_depend_on_the_number_of_workers(template):
-    trials = protocol_trials(sample_targets(template, 6, seed=0))
-    variants = [Variant(name="a"), Variant(name="b", scale=0.8)]
+    trials = protocol_trials(targets_of(template, 6, seed=0))
+    variants = [variant("a"), variant("b", scale=0.8)]
     one = run_variants(variants, trials, 0, workers=1, show_progress=False, trial_runner=fake_trial)
     two = run_variants(variants, trials, 0, workers=2, show_progress=False, trial_runner=fake_trial)
     assert [r.trials for r in one] == [r.trials for r in two]
 
 
 def test_report_files_have_the_right_columns(tmp_path, template):
-    trials = protocol_trials(sample_targets(template, 6, seed=0))
+    trials = protocol_trials(targets_of(template, 6, seed=0))
     runs = run_variants(
-        [Variant(name="Full"), Variant(name="w/o VS", visual_servo=False, scale=0.4)],
+        [variant("Full"), variant("w/o VS", scale=0.4, visual_servo=False)],
         trials,
         0,
         show_progress=False,
@@ -158,6 +181,7 @@ def test_report_files_have_the_right_columns(tmp_path, template):
             row
         )
     assert summary["Full"]["failures"] == 0 and summary["w/o VS"]["failures"] == 5
+    assert summary["w/o VS"]["config"]["tree"]["visual_servo"] is False
     assert summary["Full"]["mean_error_m"] == pytest.approx(np.mean([0.001, 0.002, 0.003] * 2))
     table = (tmp_path / "results.md").read_text()
     assert "| Full |" in table and "stopped after 5 failures" in table
@@ -167,10 +191,10 @@ def test_report_files_have_the_right_columns(tmp_path, template):
 
 @pytest.mark.slow
 def test_real_episodes_are_bit_identical_with_one_or_two_workers(template):
-    trials = protocol_trials(sample_targets(template, 2, seed=1))
-    kwargs = dict(show_progress=False, timeout_s=1.5)
-    one = run_variants([Variant()], trials, 1, workers=1, **kwargs)
-    two = run_variants([Variant()], trials, 1, workers=2, **kwargs)
+    trials = protocol_trials(targets_of(template, 2, seed=1))
+    short = Variant("Full", replace(ORACLE, task=replace(ORACLE.task, timeout_s=1.5)))
+    one = run_variants([short], trials, 1, workers=1, show_progress=False)
+    two = run_variants([short], trials, 1, workers=2, show_progress=False)
     assert one[0].trials == two[0].trials
     assert [t["trial"] for t in one[0].trials] == [0, 1]
     assert one[0].trials[0]["sim_time_s"] == pytest.approx(1.5)

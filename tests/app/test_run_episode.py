@@ -1,34 +1,35 @@
 import json
 import math
-import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from app.cli import main
-from app.run_command import resolve_estimator
-from app.run_episode import (
-    SUMMARY_KEYS,
-    EpisodeSpec,
-    camera_view,
-    run_episode,
-    sample_target,
-)
-from control.controller import DualArmController
-from perception.metrics import place_mesh
+from app.config import RunConfig, TargetConfig, TaskConfig
+from app.run_command import estimator_overrides
+from app.run_episode import SUMMARY_KEYS, run_episode, run_task
+from app.task import sample_target
+from perception.estimator import OracleConfig
 
 SHORT = 1.0  # sim seconds: the tree's first phases, not a whole episode
+
+
+def oracle(**task) -> RunConfig:
+    return RunConfig(estimator=OracleConfig(), task=TaskConfig(**task))
 
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     path = tmp_path_factory.mktemp("recording") / "episode.rrd"
-    spec = EpisodeSpec(seed=1, timeout_s=SHORT, record=path)
-    return spec, run_episode(spec)
+    config = replace(
+        oracle(seed=1, timeout_s=SHORT), recording=replace(RunConfig().recording, path=path)
+    )
+    return config, run_episode(config)
 
 
 def test_a_short_episode_has_a_consistent_summary(recorded):
-    spec, result = recorded
+    _, result = recorded
     summary = result.to_json(include_trace=False)
     assert tuple(summary) == SUMMARY_KEYS
     json.dumps(summary)  # JSON-ready
@@ -52,61 +53,68 @@ def test_a_short_episode_has_a_consistent_summary(recorded):
     assert len(columns["time_s"]) == len(result.trace)
 
 
-def test_the_same_spec_gives_the_same_result_with_or_without_a_recording(recorded):
-    spec, result = recorded
-    again = run_episode(EpisodeSpec(seed=spec.seed, timeout_s=spec.timeout_s))
+def test_the_same_config_gives_the_same_result_with_or_without_a_recording(recorded):
+    config, result = recorded
+    again = run_episode(replace(config, recording=replace(config.recording, path=None)))
     assert again == result
     assert again.trace == result.trace
     assert json.dumps(again.to_json()) == json.dumps(result.to_json())
 
 
 def test_the_recording_is_a_non_empty_rerun_file(recorded):
-    spec, _ = recorded
-    data = spec.record.read_bytes()
+    config, _ = recorded
+    data = config.recording.path.read_bytes()
     assert len(data) > 10_000
     assert data[:3] == b"RRF"  # rerun's file magic
 
 
 def test_random_targets_lie_inside_the_camera_view(template):
-    view = camera_view(DualArmController())
-    targets = [sample_target(template, seed, view) for seed in range(20)]
-    assert targets[3] == sample_target(template, 3, view)
+    view = RunConfig().view
+    targets = [sample_target(template, seed, view, 0.02) for seed in range(20)]
+    assert targets[3] == sample_target(template, 3, view, 0.02)
     assert len(set(targets)) == 20
-    for x, y, yaw in targets:
-        xy = place_mesh(template.vertices, x, y, math.radians(yaw))[:, :2]
+    for pose in targets:
+        xy = pose.mesh(template)[:, :2]
         assert np.all(xy >= view.lower + 0.02 - 1e-9) and np.all(xy <= view.upper - 0.02 + 1e-9)
 
 
 def test_a_panel_too_large_for_the_view_is_refused(template):
     with pytest.raises(ValueError, match="does not fit into the camera view"):
-        sample_target(template.scaled(3.0), 0, camera_view(DualArmController()))
+        sample_target(template.scaled(3.0), 0, RunConfig().view, 0.02)
 
 
-@pytest.mark.parametrize(
-    ("field", "value", "message"),
-    [
-        ("seed", -1, "seed must be >= 0"),
-        ("target", (0.0, float("nan"), 0.0), "target must be three finite numbers"),
-        ("fabric", "silk", "unknown material"),
-        ("scale", 0.0, "scale must be finite and > 0"),
-        ("estimator", "magic", "estimator must be one of"),
-        ("coarse", "random", "coarse must be one of"),
-        ("timeout_s", -5.0, "timeout_s must be finite and > 0"),
-    ],
-)
-def test_the_spec_names_the_broken_constraint(field, value, message):
-    with pytest.raises(ValueError, match=message):
-        EpisodeSpec(**{field: value})
+def test_a_target_off_the_table_is_refused_before_anything_runs():
+    with pytest.raises(ValueError, match="outside the camera's view"):
+        run_task(oracle(targets=[TargetConfig(5.0, 5.0, 0.0)]))
 
 
-def test_rtff_run_prints_a_summary_and_writes_json(tmp_path, capsys):
+def test_three_targets_are_reached_in_turn():
+    poses = [
+        TargetConfig(0.0, 0.0, 0.0),
+        TargetConfig(0.1, 0.05, 20.0),
+        TargetConfig(-0.1, 0.0, -15.0),
+    ]
+    results = run_task(oracle(seed=6, targets=poses, timeout_s=90.0))
+    assert [r.target for r in results] == [(p.x, p.y, p.yaw_deg) for p in poses]
+    for result in results:
+        assert result.ended_by == "done" and result.converged, result.format_summary()
+        assert result.terminal_error_m <= 0.01
+    # each target's episode starts where the previous one ended, far from the new target
+    assert results[1].initial_error_m > 0.05 and results[2].initial_error_m > 0.05
+    assert results[1].trace[0].time_s > results[0].trace[-1].time_s
+
+
+def test_rtff_run_prints_a_summary_and_writes_json_with_the_config(tmp_path, capsys):
     path = tmp_path / "summary.json"
-    assert main(["run", "--seed", "2", "--timeout", "0.5", "--json", str(path), "--no-record"]) == 0
+    argv = ["run", "--seed", "2", "--timeout", "0.5", "--json", str(path), "--no-record"]
+    assert main([*argv, "--estimator", "oracle"]) == 0
     out = capsys.readouterr().out
     assert "terminal ‖ē_T‖" in out and "IoU" in out and "phase switches" in out
     assert "t=  0.00 s" in out  # the progress line
     summary = json.loads(path.read_text())
     assert set(SUMMARY_KEYS) <= set(summary) and summary["sim_time_s"] == pytest.approx(0.5)
+    assert summary["config"]["task"]["seed"] == 2
+    assert summary["config"]["estimator"]["type"] == "oracle"
 
 
 def test_rtff_run_rejects_bad_flags_with_exit_status_2(capsys):
@@ -120,30 +128,27 @@ def test_rtff_run_rejects_bad_flags_with_exit_status_2(capsys):
     assert "--target" in capsys.readouterr().err
     assert main(["run", "--scale", "-1", "--no-record"]) == 2
     assert "scale must be finite and > 0" in capsys.readouterr().err
+    assert main(["run", "--target", "5", "5", "0", "--no-record", "--estimator", "oracle"]) == 2
+    assert "outside the camera's view" in capsys.readouterr().err
 
 
 def test_auto_is_the_learned_estimator_when_the_shipped_checkpoint_exists(tmp_path):
     shipped, given = tmp_path / "shipped.safetensors", tmp_path / "given.safetensors"
-    assert resolve_estimator("auto", None, shipped) == ("oracle", None)
-    assert resolve_estimator("learned", None, shipped) == ("learned", None)  # refused by the spec
-    assert resolve_estimator("auto", given, shipped) == ("learned", given)
+    assert estimator_overrides("auto", None, shipped) == [("estimator.type", "oracle")]
+    assert estimator_overrides("learned", None, shipped) == [("estimator.type", "learned")]
+    assert estimator_overrides("auto", given, shipped) == [("estimator.checkpoint", str(given))]
     shipped.touch()
-    assert resolve_estimator("auto", None, shipped) == ("learned", shipped)
-    assert resolve_estimator("learned", None, shipped) == ("learned", shipped)
-    assert resolve_estimator("learned", given, shipped) == ("learned", given)
-    assert resolve_estimator("oracle", None, shipped) == ("oracle", None)
-    with pytest.raises(ValueError, match="the learned estimator needs a checkpoint"):
-        EpisodeSpec(estimator="learned")
+    assert estimator_overrides("auto", None, shipped) == []  # the config's: learned, shipped
+    assert estimator_overrides("learned", given, shipped) == [
+        ("estimator.type", "learned"),
+        ("estimator.checkpoint", str(given)),
+    ]
+    assert estimator_overrides("oracle", given, shipped) == [("estimator.type", "oracle")]
 
 
-def test_unavailable_components_are_refused_with_exit_status_2(capsys, monkeypatch, tmp_path):
+def test_unavailable_components_are_refused_with_exit_status_2(capsys, tmp_path):
     learned = ["run", "--estimator", "learned", "--no-record", "--timeout", "0.1"]
-    checkpoint = ["--checkpoint", str(tmp_path / "missing.safetensors")]
-    monkeypatch.setitem(sys.modules, "perception.learned_estimator", None)  # import fails
-    assert main(learned + checkpoint) == 2
-    assert "learned estimator is not available yet" in capsys.readouterr().err
-    monkeypatch.undo()
-    assert main(learned + checkpoint) == 2  # the checkpoint does not exist
+    assert main([*learned, "--checkpoint", str(tmp_path / "missing.safetensors")]) == 2
     assert "missing.safetensors" in capsys.readouterr().err
     assert main(["run", "--coarse", "mact", "--no-record", "--timeout", "0.1"]) == 2
-    assert "MACT coarse policy is not available yet" in capsys.readouterr().err
+    assert "coarse.type: unknown kind 'mact'; known: expert" in capsys.readouterr().err
