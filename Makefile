@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 # shipped models/gat_default.safetensors, or the oracle without it); the summary ends with where
 # the rerun recording is and the command that opens it.
 run: $(STAMP)
-	$(BIN)/rtff run --seed 0 --record runs/episode_seed0.rrd
+	$(BIN)/rtff run
 
 test: $(STAMP)
 	$(BIN)/ruff check .
