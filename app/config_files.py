@@ -1,7 +1,9 @@
-"""Reading, overriding, checking and writing the config tree (:class:`~app.config.RunConfig`).
+"""Reading, overriding, checking and writing config trees (a run's and other commands' roots).
 
-A run's config is the packaged ``app/configs/default.yaml`` (or the file ``--config`` names),
-then the command's shortcut flags (``--seed``, ``--estimator``, ...), then ``--set key=value``
+The root of a run is :class:`~app.config.RunConfig`; commands with another job (the data
+generator, the trainer) load their own root dataclass the same way. A run's config is the
+packaged ``app/configs/default.yaml`` (or the file ``--config`` names), then the command's
+shortcut flags (``--seed``, ``--estimator``, ...), then ``--set key=value``
 overrides with dotted keys (``--set tree.thresholds.flatness.enter=0.96``; the value is read as
 YAML, so ``[1, 2]``, ``null`` and ``true`` work). Setting a choice's ``type`` to another kind
 (``--set estimator.type=oracle``) starts that section afresh from the new kind's defaults.
@@ -81,24 +83,34 @@ def read_yaml(path: Path) -> dict[str, Any]:
 
 
 def load_config(
-    path: Path | None = None, overrides: Iterable[Override] = (), base: RunConfig | None = None
-) -> RunConfig:
+    path: Path | None = None,
+    overrides: Iterable[Override] = (),
+    base: Any = None,
+    root: type = RunConfig,
+    packaged: str | None = DEFAULT_CONFIG,
+) -> Any:
     """The resolved config of a file and its overrides.
 
     Args:
-        path: a YAML config file; None reads the packaged ``default.yaml``.
+        path: a YAML config file; None reads the packaged file ``packaged``.
         overrides: ``(dotted key, value)`` pairs applied in order after the file.
-        base: the config whose values the file's keys change (default: ``RunConfig()``).
+        base: the config whose values the file's keys change (default: ``root()``).
+        root: the config tree's root dataclass.
+        packaged: the packaged config file read when ``path`` is None (None: none, only
+            ``base``).
 
     Raises:
         ConfigError: an unknown key, a wrong type, an invalid value, an unknown ``type`` of a
             plug-in point, or a derived value set to something else than what it follows from.
     """
     load_plugins()
-    given = read_yaml(packaged_config() if path is None else path)
+    if path is not None:
+        given = read_yaml(path)
+    else:
+        given = {} if packaged is None else read_yaml(packaged_config(packaged))
     for key, value in overrides:
         _set(given, key.split("."), value)
-    return _resolve(encode(base or RunConfig()), given)
+    return _resolve(encode(root() if base is None else base), given, root)
 
 
 def encode(config: Any) -> dict[str, Any]:
@@ -106,25 +118,22 @@ def encode(config: Any) -> dict[str, Any]:
     return _plain(draccus.encode(config))
 
 
-def dump(config: RunConfig) -> str:
+def dump(config: Any) -> str:
     """The config as YAML text, as ``rtff config show`` prints it."""
     stream = io.StringIO()
     yaml.safe_dump(encode(config), stream, sort_keys=False, allow_unicode=True)
     return stream.getvalue()
 
 
-def with_overrides(config: RunConfig, overrides: Iterable[Override]) -> RunConfig:
+def with_overrides(config: Any, overrides: Iterable[Override]) -> Any:
     """``config`` with dotted overrides applied (as :func:`load_config` applies them)."""
-    given: dict[str, Any] = {}
-    for key, value in overrides:
-        _set(given, key.split("."), value)
-    return _resolve(encode(config), given)
+    return load_config(overrides=overrides, base=config, root=type(config), packaged=None)
 
 
-def _resolve(defaults: dict[str, Any], given: dict[str, Any]) -> RunConfig:
+def _resolve(defaults: dict[str, Any], given: dict[str, Any], root: type) -> Any:
     """``given`` over ``defaults``; derived keys are set aside and must equal what is derived."""
     derived: list[tuple[str, Any]] = []
-    config = _decode(_merge(defaults, given, RunConfig, "", derived))
+    config = _decode(root, _merge(defaults, given, root, "", derived))
     for path, value in derived:
         resolved = config
         for part in path.split("."):
@@ -231,11 +240,11 @@ def _dataclass_of(hint: Any) -> Any:
     return hint
 
 
-def _decode(data: dict[str, Any]) -> RunConfig:
+def _decode(root: type, data: dict[str, Any]) -> Any:
     try:
-        return draccus.decode(RunConfig, data)
+        return draccus.decode(root, data)
     except Exception:  # draccus raises whatever the decoders raise; _locate names the key
-        raise ConfigError(_locate(RunConfig, data, "")) from None
+        raise ConfigError(_locate(root, data, "")) from None
 
 
 def _locate(cls: Any, data: Any, path: str) -> str:
@@ -298,7 +307,19 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def config_from_arguments(args: argparse.Namespace, shortcuts: Iterable[Override]) -> RunConfig:
-    """The config of ``--config``, then the command's shortcut overrides, then ``--set``."""
+def config_from_arguments(
+    args: argparse.Namespace,
+    shortcuts: Iterable[Override],
+    root: type = RunConfig,
+    packaged: str | None = DEFAULT_CONFIG,
+) -> Any:
+    """The config of ``--config``, then the command's shortcut overrides, then ``--set``.
+
+    Args:
+        args: parsed flags with ``config`` and ``overrides`` (see :func:`add_config_arguments`).
+        shortcuts: the overrides the command's own flags stand for.
+        root: the config tree's root dataclass.
+        packaged: the packaged config file read without ``--config``.
+    """
     overrides = [*shortcuts, *(parse_override(text) for text in args.overrides)]
-    return load_config(args.config, overrides)
+    return load_config(args.config, overrides, root=root, packaged=packaged)
