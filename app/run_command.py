@@ -213,15 +213,22 @@ def run(args: argparse.Namespace) -> int:
     print(f"estimator       {describe_estimator(config)}")
     line = ProgressLine(sys.stdout)
     try:
-        results = run_task(config, line, show_tree=args.show_tree)
+        task = run_task(config, line, show_tree=args.show_tree)
     finally:
         line.close()
+    results = task.episodes
     for k, result in enumerate(results):
         if len(config.task.targets) > 1:
             print(f"--- target {k + 1} of {len(config.task.targets)}")
         print(result.format_summary())
     if len(results) < len(config.task.targets):
         print(f"stopped after {len(results)} of {len(config.task.targets)} targets")
+    if task.timing is not None:
+        t = task.timing
+        print(
+            f"control loop    {t.periods} periods, {t.overruns} overran "
+            f"(worst by {t.worst_overrun_s * 1e3:.1f} ms), p99 tick {t.p99_tick_s * 1e3:.1f} ms"
+        )
     if args.json is not None:
         args.json.write_text(
             json.dumps(results_json(config, results), indent=2, ensure_ascii=False) + "\n"

@@ -24,7 +24,7 @@ from app.assembly import Assembly, assemble
 from app.config import RunConfig
 from app.config_files import encode
 from app.recording import EpisodeRecorder
-from app.runtime import TargetRun, run_targets
+from app.runtime import OverrunReport, TargetRun, run_targets
 from behaviors import keys
 from perception.metrics import flatness, mean_alignment_error_norm, projected_iou
 
@@ -328,9 +328,22 @@ class EpisodeObserver:
         return tuple(f"{node.name}:{node.status.value}" for node in self.root.iterate())
 
 
+@dataclass(frozen=True)
+class TaskResult:
+    """The outcome of a task.
+
+    Attributes:
+        episodes: one result per target reached or tried, in order.
+        timing: how the control loop held its period on the wall clock (real-time cells only).
+    """
+
+    episodes: list[EpisodeResult]
+    timing: OverrunReport | None = None
+
+
 def run_task(
     config: RunConfig, progress: ProgressCallback | None = None, show_tree: bool = False
-) -> list[EpisodeResult]:
+) -> TaskResult:
     """Run the config's task in simulation: one :class:`EpisodeResult` per target reached or tried.
 
     A safety stop ends the task; the targets after it are not tried.
@@ -356,7 +369,7 @@ def run_task(
             )
             recorder.log_config(encode(config))
         observer = EpisodeObserver(run, progress, show_tree, recorder)
-        run_targets(
+        runtime = run_targets(
             run.cell,
             run.tree,
             run.target_meshes,
@@ -365,7 +378,7 @@ def run_task(
             on_tick=observer.on_tick,
             on_end=observer.finish,
         )
-        return observer.results
+        return TaskResult(observer.results, runtime.timing)
     finally:
         if recorder is not None:
             recorder.close()
@@ -380,4 +393,4 @@ def run_episode(config: RunConfig, progress: ProgressCallback | None = None) -> 
     """
     if len(config.task.targets) > 1:
         raise ValueError("run_episode runs one target; use run_task for a list of targets")
-    return run_task(config, progress)[0]
+    return run_task(config, progress).episodes[0]

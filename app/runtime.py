@@ -282,6 +282,19 @@ class TargetRun:
     stopped: bool = False
 
 
+@dataclass(frozen=True)
+class RuntimeResult:
+    """What the loop did.
+
+    Attributes:
+        targets: one :class:`TargetRun` per target reached or tried.
+        timing: how the wall clock held its period (real-time cells), else None.
+    """
+
+    targets: list[TargetRun]
+    timing: OverrunReport | None
+
+
 TickCallback = Callable[[int], None]
 """Called after every tick with the index of the current target."""
 
@@ -296,7 +309,7 @@ def run_targets(
     clock: WallClock | None = None,
     until: Callable[[], bool] | None = None,
     on_end: Callable[[TargetRun], None] | None = None,
-) -> list[TargetRun]:
+) -> RuntimeResult:
     """Bring the panel to each target in turn; stops early at a safety stop.
 
     Args:
@@ -313,7 +326,7 @@ def run_targets(
         on_end: called when a target ends, before the next one begins.
 
     Returns:
-        One :class:`TargetRun` per target reached or tried.
+        One :class:`TargetRun` per target reached or tried, and the wall clock's overruns.
     """
     board = py_trees.blackboard.Client(name="runtime")
     keys.register(board, writes=(keys.TARGET,), reads=(keys.FAULT,))
@@ -349,4 +362,4 @@ def run_targets(
             on_end(runs[-1])
         if fault:
             break
-    return runs
+    return RuntimeResult(runs, clock.report() if cell.realtime else None)

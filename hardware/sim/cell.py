@@ -3,6 +3,11 @@
 The default cell everything runs and is tested on. Its clock is sim time: :meth:`SimCell.advance`
 steps the physics by one control period, so an episode is a pure function of its config. Ground
 truth (the true mesh, the pads' true poses) is its :attr:`SimCell.observer`.
+
+With ``realtime: true`` the same simulation is paced by the wall clock, as a real cell is: the
+runtime sleeps to each period's deadline, measures overruns and runs the estimator on its own
+thread. That exercises the real-time path (timing, the estimator thread, estimate ages) without
+a robot; results then depend on the machine's speed and are not reproducible bit for bit.
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ class SimCellConfig(CellConfig):
         arm_bases: (x, y, z) of the left and right arm's base, m.
         arm_links: dimensions of the wrist and forearm shapes.
         initial_state: the random wrinkled-state generator.
+        realtime: pace the simulation by the wall clock (see the module).
     """
 
     fabric: str = "default"
@@ -44,6 +50,7 @@ class SimCellConfig(CellConfig):
     )
     arm_links: ArmLinkGeometry = field(default_factory=ArmLinkGeometry)
     initial_state: InitialStateConfig = field(default_factory=InitialStateConfig)
+    realtime: bool = False
 
     def __post_init__(self) -> None:
         load_material(self.fabric)  # a ValueError listing the presets if unknown
@@ -69,7 +76,8 @@ class SimCellConfig(CellConfig):
         control_rate_hz: float,
         seed: int,
     ) -> SimCell:
-        return SimCell(SimWorld(self.world_config(control_rate_hz, seed), panel, pad_controllers))
+        world = SimWorld(self.world_config(control_rate_hz, seed), panel, pad_controllers)
+        return SimCell(world, self.realtime)
 
 
 class SimCell:
@@ -77,12 +85,12 @@ class SimCell:
 
     Args:
         world: the simulated world.
+        realtime: whether the runtime paces it by the wall clock.
     """
 
-    realtime = False
-
-    def __init__(self, world: SimWorld) -> None:
+    def __init__(self, world: SimWorld, realtime: bool = False) -> None:
         self.world = world
+        self.realtime = realtime
         self.pad_radius_m = world.config.physics.pad_radius_m
 
     @property

@@ -94,7 +94,7 @@ def test_three_targets_are_reached_in_turn():
         TargetConfig(0.1, 0.05, 20.0),
         TargetConfig(-0.1, 0.0, -15.0),
     ]
-    results = run_task(oracle(seed=6, targets=poses, timeout_s=90.0))
+    results = run_task(oracle(seed=6, targets=poses, timeout_s=90.0)).episodes
     assert [r.target for r in results] == [(p.x, p.y, p.yaw_deg) for p in poses]
     for result in results:
         assert result.ended_by == "done" and result.converged, result.format_summary()

@@ -71,9 +71,10 @@ def test_the_wall_clock_holds_the_period_and_counts_overruns():
     leaf = TimedLeaf(clock, durations)
     tree = py_trees.trees.BehaviourTree(leaf)
     wall = WallClock(0.05, clock=clock, sleep=clock.sleep)
-    runs = run_targets(FakeRealCell(clock), tree, [TARGET], 0.05, 10.0, clock=wall)
+    result = run_targets(FakeRealCell(clock), tree, [TARGET], 0.05, 10.0, clock=wall)
+    runs, report = result.targets, result.timing
     assert runs[0].finished and runs[0].ticks == len(durations)
-    report = wall.report()
+    assert report == wall.report()
     assert report.periods == len(durations) - 1  # the last tick ends the target
     assert report.overruns == 2
     assert report.worst_overrun_s == pytest.approx(0.07)
