@@ -175,3 +175,22 @@ def test_sim_time_estimates_run_at_their_rate_and_follow_a_new_target():
     moved = TARGET + [0.1, 0.0, 0.0]
     again = source.update(None, ARMS, 0.5 - 0.025, moved)  # not due: the kept estimate, re-measured
     assert again.timestamp == pytest.approx(0.4) and again.mean_error_norm == pytest.approx(0.1)
+
+
+def test_a_simulated_cell_paced_by_the_wall_clock_runs_the_real_time_path():
+    from app.config import RunConfig, TaskConfig
+    from app.run_episode import run_task
+    from hardware.sim.cell import SimCellConfig
+    from perception.estimator import OracleConfig
+
+    config = RunConfig(
+        cell=SimCellConfig(realtime=True),
+        estimator=OracleConfig(),
+        task=TaskConfig(seed=6, timeout_s=0.5),
+    )
+    started = time.monotonic()
+    task = run_task(config)
+    assert time.monotonic() - started >= 0.45  # ten periods of 50 ms of wall time
+    assert task.timing is not None and task.timing.periods == 10
+    episode = task.episodes[0]
+    assert episode.ended_by == "timeout" and len(episode.trace) == 10
