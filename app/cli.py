@@ -53,7 +53,7 @@ def _load_template(outline: Path, args: argparse.Namespace) -> TemplateMesh:
 
 
 def _cmd_template(args: argparse.Namespace) -> int:
-    from app.template_report import plot_template, summarise
+    from perception.template_report import plot_template, summarise
 
     template = _load_template(args.outline, args)
     print(summarise(template))
@@ -63,7 +63,7 @@ def _cmd_template(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from app.metrics_demo import run_metrics_demo
+    from perception.metrics_demo import run_metrics_demo
 
     template = _load_template(args.template, args)
     print(run_metrics_demo(template, seed=args.seed))

@@ -1,9 +1,9 @@
 """Options of ``rtff train-gat`` and ``rtff eval-perception``, without importing torch.
 
 The commands run in :mod:`app.train_gat` and :mod:`app.eval_perception`; the defaults here are
-those of :class:`app.train_gat.TrainConfig`, :class:`perception.gat.MeshGATConfig` and
-:class:`app.eval_perception.EvalConfig` (a test keeps them equal), so that building the ``rtff``
-parser stays fast.
+those of :class:`perception.gat.training.TrainConfig`, :class:`perception.gat.MeshGATConfig`
+and :class:`perception.gat.evaluation.EvalConfig` (a test keeps them equal), so that building
+the ``rtff`` parser stays fast.
 """
 
 from __future__ import annotations

@@ -44,7 +44,6 @@ from pathlib import Path
 
 import numpy as np
 
-from app.provenance import code_version
 from control.impedance import ImpedanceController
 from hardware.sim import initial_states, manipulations
 from hardware.sim.camera import CameraConfig
@@ -55,6 +54,7 @@ from hardware.sim.physics import PhysicsConfig
 from hardware.sim.world import SimWorld, SimWorldConfig
 from perception.datasets import DatasetWriter, Sample, raster_header, template_header
 from perception.pointcloud import CloudConfig, EmptyCloudError, segmented_cloud
+from perception.provenance import code_version
 from perception.rasterize import DATASET_RESOLUTION, RasterConfig, rasterize_points
 from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
 from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh, default_template

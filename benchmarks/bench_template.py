@@ -2,9 +2,9 @@
 
 import shapely
 
-from app.metrics_demo import wrinkled_copy
 from benchmarks.timing import median_ms
 from perception import metrics
+from perception.metrics_demo import wrinkled_copy
 from perception.template import default_template
 
 

@@ -1,6 +1,6 @@
 from app.cli import main
 from app.config import RunConfig
-from app.expert_trials import handoff_reached
+from app.evaluation.expert_trials import handoff_reached
 from perception.metrics import place_mesh, target_mesh
 
 THRESHOLDS = RunConfig().tree.thresholds

@@ -10,7 +10,6 @@ from scipy.spatial import cKDTree
 
 from app import synthetic_data
 from app.cli import main
-from app.provenance import code_version
 from app.synthetic_data import (
     MANIPULATIONS,
     GenerateDataConfig,
@@ -20,6 +19,7 @@ from app.synthetic_data import (
 )
 from hardware.sim.materials import MATERIAL_PRESETS
 from perception.datasets import DatasetFormatError, DepthMeshDataset, read_template
+from perception.provenance import code_version
 from perception.rasterize import RasterConfig, rasterize_points
 from perception.segmentation import mask_iou
 from perception.template import default_template

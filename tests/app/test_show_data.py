@@ -7,8 +7,8 @@ import pytest
 from matplotlib.image import imread
 
 from app.cli import main
-from app.show_data import write_contact_sheet
 from app.synthetic_data import GenerateDataConfig, generate_data
+from perception.dataset_sheet import write_contact_sheet
 from perception.template import default_template
 
 

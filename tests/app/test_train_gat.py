@@ -11,10 +11,10 @@ from safetensors import safe_open
 from shapely import contains_xy
 
 from app import gat_cli
-from app.eval_perception import EvalConfig, run_evaluation
-from app.train_gat import TrainConfig, learning_rate_at, train
 from perception.datasets import DatasetWriter, Sample, raster_header, template_header
 from perception.gat import MeshGATConfig, load_checkpoint
+from perception.gat.evaluation import EvalConfig, run_evaluation
+from perception.gat.training import TrainConfig, learning_rate_at, train
 from perception.metrics import place_mesh
 from perception.rasterize import RasterConfig, image_to_points
 from perception.refine import RefineConfig

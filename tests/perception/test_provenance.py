@@ -1,7 +1,7 @@
 """Tests of the code-version record of generated data and trained models."""
 
-from app import provenance
-from app.provenance import code_version, describe
+from perception import provenance
+from perception.provenance import code_version, describe
 
 
 def test_the_checkout_reports_its_commit_and_the_installed_version():

@@ -1,0 +1,446 @@
+"""Training of :class:`~perception.gat.MeshGAT` on synthetic depth–mesh data (``rtff train-gat``).
+
+The loss (:mod:`perception.gat.losses`) is that of section IV-A of the method (eq. 4 to 6) on
+the predicted mesh,
+
+    ``L = L_Vtx + λ_k L_Key + λ_c L_Cham``,
+
+plus ``L_Vtx + λ_k L_Key`` of the model's earlier stages (its rigid stage and intermediate
+rounds), with ``L_Vtx`` the mean ℓ1 norm of the vertex errors, ``L_Key`` the same over the
+template's keypoints and ``L_Cham`` the one-sided Chamfer distance from ``Q^SIM`` (points of the
+augmented height image, so occluded pixels give none) to the predicted vertices. The model's
+orientation scorer learns alongside with a binary cross-entropy ``λ_o L_Orient`` (its weights
+are its own, so the term does not compete with the others) on the model's candidate frames of
+each image, labelled upright within 30° of the true orientation. The rounds learn in the
+candidate frame nearest to the true orientation, the frame that inference gives them when the
+scorer is right. Training uses the
+augmentations of :func:`perception.datasets.training_augmentation`; validation runs every epoch
+on the validation split under a fixed draw of occlusions (0–40 %) and depth noise, and picks
+the best checkpoint by its mean vertex error. The test split is never read here.
+
+Outputs in ``--out``: ``best.safetensors`` and ``last.safetensors`` (see
+:func:`perception.gat.checkpoint.save_checkpoint`), ``last.optimizer.safetensors`` (Adam's
+moments and the epoch, for ``--resume``), ``history.json`` (one record per epoch) and
+``model_card.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import load_file, save_file
+from torch.utils.data import DataLoader
+
+from perception.datasets import (
+    Compose,
+    DepthMeshDataset,
+    GaussianDepthNoise,
+    RandomOcclusion,
+    template_header,
+    training_augmentation,
+)
+from perception.gat import (
+    CheckpointError,
+    MeshGAT,
+    MeshGATConfig,
+    is_flipped,
+    load_checkpoint,
+    rigid_yaw,
+    save_checkpoint,
+)
+from perception.gat.losses import (
+    DepthPoints,
+    LossWeights,
+    orientation_loss,
+    training_frames,
+    training_loss,
+)
+from perception.provenance import code_version, describe
+from perception.rasterize import RasterConfig
+from perception.template import TemplateMesh, default_template
+
+LR_SCHEDULES = ("constant", "cosine")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """What ``rtff train-gat`` does.
+
+    Attributes:
+        data: the dataset directory (:mod:`perception.datasets`).
+        out: where checkpoints, history and the model card go.
+        epochs: training epochs (in total, counting those of a resumed run).
+        batch_size: samples per step.
+        learning_rate: Adam's (peak) learning rate.
+        lr_schedule: ``"constant"`` or ``"cosine"`` (decay to 1 % over ``epochs``).
+        weights: loss weights.
+        chamfer_points: points drawn per image for ``L_Cham``.
+        seed: seed of the weights, the shuffling and the augmentations.
+        threads: torch CPU threads.
+        device: ``"auto"`` (CUDA when present), ``"cpu"`` or ``"cuda"``.
+        max_minutes: stop after the epoch that would end past this wall time (None: no limit).
+        resume: continue from ``out/last.safetensors`` and its optimiser state.
+        model: the model's sizes (the image geometry comes from the dataset).
+        progress: show tqdm bars.
+    """
+
+    data: Path
+    out: Path
+    epochs: int = 50
+    batch_size: int = 16
+    learning_rate: float = 1e-4
+    lr_schedule: str = "constant"
+    weights: LossWeights = field(default_factory=LossWeights)
+    chamfer_points: int = 1024
+    seed: int = 0
+    threads: int = 2
+    device: str = "auto"
+    max_minutes: float | None = None
+    resume: bool = False
+    model: MeshGATConfig = field(default_factory=MeshGATConfig)
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("epochs", "batch_size", "chamfer_points", "threads"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if not self.learning_rate > 0.0:
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ValueError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule}")
+        if self.device not in ("auto", "cpu", "cuda"):
+            raise ValueError(f"device must be auto, cpu or cuda, got {self.device!r}")
+        if self.max_minutes is not None and not self.max_minutes > 0.0:
+            raise ValueError(f"max_minutes must be > 0, got {self.max_minutes}")
+
+
+def validation_transform(raster: RasterConfig) -> Compose:
+    """The validation draw: occlusions of 0–40 % of the fabric and the depth noise of training."""
+    return Compose((RandomOcclusion((0.0, 0.4)), GaussianDepthNoise(raster=raster)))
+
+
+class InMemoryDataset(DepthMeshDataset):
+    """A :class:`~perception.datasets.DepthMeshDataset` whose samples are read once, in order.
+
+    Shuffled access to a sharded dataset would reload a shard for nearly every item; reading the
+    split up front costs one pass over the files.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._samples = [super(InMemoryDataset, self).sample(i) for i in range(len(self))]
+
+    def sample(self, item: int):  # noqa: D102
+        return self._samples[item]
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` is CUDA when it is available, else the CPU."""
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("device cuda was asked for, but torch sees no CUDA device")
+    return torch.device(name)
+
+
+def check_dataset_template(dataset: DepthMeshDataset, template: TemplateMesh) -> None:
+    """Refuse a dataset made for another template (its vertices' hash differs)."""
+    header = dataset.header["template"]
+    if header.get("vertices_sha1") != template_header(template)["vertices_sha1"]:
+        raise ValueError(
+            f"dataset {dataset.root} was made for template {header['name']!r} with "
+            f"{header['n_vertices']} vertices, not for {template.name!r} with "
+            f"{template.n_vertices} (or the vertices differ)"
+        )
+
+
+@torch.no_grad()
+def evaluate_split(model: MeshGAT, loader: DataLoader, device: torch.device) -> dict[str, float]:
+    """Mean vertex and keypoint errors (metres) of the model over a loader.
+
+    Also the fraction of images whose canonical frame is more than 90° from the panel's
+    orientation (``flip_rate``).
+    """
+    model.eval()
+    errors, keypoint_errors, flips = [], [], []
+    for batch in loader:
+        depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
+        predicted, frames = model.predict_with_frames(depth)
+        distances = torch.linalg.vector_norm(predicted - truth, dim=-1)
+        errors.append(distances.mean(dim=1).cpu())
+        flips.append(is_flipped(frames, rigid_yaw(model.rest, truth)).cpu())
+        if model.keypoints.numel():
+            keypoint_errors.append(distances[:, model.keypoints].mean(dim=1).cpu())
+    result = {
+        "mve_m": float(torch.cat(errors).mean()),
+        "flip_rate": float(torch.cat(flips).float().mean()),
+    }
+    if keypoint_errors:
+        result["mke_m"] = float(torch.cat(keypoint_errors).mean())
+    return result
+
+
+def learning_rate_at(config: TrainConfig, epoch: int) -> float:
+    """The learning rate of an epoch (0-based) under the configured schedule."""
+    if config.lr_schedule == "constant":
+        return config.learning_rate
+    progress = epoch / max(config.epochs - 1, 1)
+    return config.learning_rate * (0.01 + 0.99 * 0.5 * (1.0 + math.cos(math.pi * progress)))
+
+
+def save_optimizer(path: Path, model: MeshGAT, optimizer: torch.optim.Adam, state: dict) -> None:
+    """Adam's moments by parameter name, with the training state (epoch, ...) in the metadata."""
+    names = {id(p): name for name, p in model.named_parameters()}
+    tensors = {}
+    for group in optimizer.param_groups:
+        for parameter in group["params"]:
+            moments = optimizer.state.get(parameter)
+            if not moments:
+                continue
+            name = names[id(parameter)]
+            tensors[f"{name}/exp_avg"] = moments["exp_avg"].detach().cpu().contiguous()
+            tensors[f"{name}/exp_avg_sq"] = moments["exp_avg_sq"].detach().cpu().contiguous()
+            tensors[f"{name}/step"] = torch.as_tensor(moments["step"]).reshape(1).float().cpu()
+    temporary = path.with_name(f".{path.name}.tmp")
+    save_file(tensors, str(temporary), metadata={"state": json.dumps(state)})
+    temporary.replace(path)
+
+
+def load_optimizer(path: Path, model: MeshGAT, optimizer: torch.optim.Adam) -> dict:
+    """Restore what :func:`save_optimizer` wrote; returns the training state."""
+    from safetensors import safe_open
+
+    if not path.is_file():
+        raise CheckpointError(f"cannot resume: {path} is missing")
+    with safe_open(str(path), framework="pt") as handle:
+        state = json.loads((handle.metadata() or {})["state"])
+    tensors = load_file(str(path))
+    device = next(model.parameters()).device
+    for name, parameter in model.named_parameters():
+        if f"{name}/exp_avg" not in tensors:
+            continue
+        optimizer.state[parameter] = {
+            "step": tensors[f"{name}/step"].reshape(()).clone(),
+            "exp_avg": tensors[f"{name}/exp_avg"].to(device),
+            "exp_avg_sq": tensors[f"{name}/exp_avg_sq"].to(device),
+        }
+    return state
+
+
+def train(
+    config: TrainConfig, template: TemplateMesh | None = None, command: str | None = None
+) -> dict:
+    """Train (or resume) and write the outputs; returns the final training state.
+
+    Args:
+        config: what to do.
+        template: the panel (default: the shipped one with the dataset's vertex count).
+        command: the command line recorded in the model card.
+
+    Raises:
+        ValueError: the dataset does not fit the template.
+        perception.gat.CheckpointError: ``resume`` without a usable last checkpoint.
+    """
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    device = resolve_device(config.device)
+    probe = DepthMeshDataset(config.data, "train")
+    template = template or default_template(n_vertices=probe.header["template"]["n_vertices"])
+    check_dataset_template(probe, template)
+    raster = probe.raster
+    model_config = replace(config.model, image_size=raster.resolution, extent_m=raster.extent_m)
+    train_set = InMemoryDataset(config.data, "train", training_augmentation(raster), config.seed)
+    val_set = InMemoryDataset(config.data, "val", validation_transform(raster), config.seed)
+    if len(train_set) == 0 or len(val_set) == 0:
+        raise ValueError(f"dataset {config.data} needs train and val samples (>= 10 samples)")
+    out = Path(config.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model = MeshGAT(template, model_config).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    state = {"epoch": 0, "best_mve_m": math.inf, "best_epoch": None, "seconds": 0.0}
+    history: list[dict] = []
+    if config.resume:
+        model, _ = load_checkpoint(out / "last.safetensors", template, device)
+        if model.config != model_config:
+            raise CheckpointError(f"{out / 'last.safetensors'} was made with another model config")
+        optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+        state = load_optimizer(out / "last.optimizer.safetensors", model, optimizer)
+        history = json.loads((out / "history.json").read_text())
+    state["commands"] = [*state.get("commands", []), command or "rtff train-gat"]
+    state["datasets"] = [*state.get("datasets", []), str(config.data)]
+    state["starts"] = [*state.get("starts", []), state["epoch"] + 1]
+    generator = torch.Generator().manual_seed(config.seed + 7919 * state["epoch"])
+    loader = DataLoader(
+        train_set, batch_size=config.batch_size, shuffle=True, drop_last=True, generator=generator
+    )
+    val_loader = DataLoader(val_set, batch_size=config.batch_size)
+    depth_points = DepthPoints(raster, config.chamfer_points)
+    started = time.perf_counter()
+    epoch_seconds = 0.0
+    from tqdm import tqdm
+
+    for epoch in range(state["epoch"], config.epochs):
+        elapsed = state["seconds"] + time.perf_counter() - started
+        if config.max_minutes and elapsed + epoch_seconds > 60.0 * config.max_minutes:
+            break
+        epoch_start = time.perf_counter()
+        for group in optimizer.param_groups:
+            group["lr"] = learning_rate_at(config, epoch)
+        train_set.set_epoch(epoch)
+        model.train()
+        sums = np.zeros(5)
+        bar = tqdm(loader, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not config.progress)
+        for batch in bar:
+            depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
+            points, valid = depth_points(depth, generator)
+            with torch.no_grad():
+                candidates = model.candidate_yaws(depth)
+                true_yaw = rigid_yaw(model.rest, truth)
+            frames = training_frames(candidates, true_yaw)
+            terms = training_loss(
+                model.forward_rounds(depth, frames),
+                truth,
+                model.keypoints,
+                points,
+                valid,
+                config.weights,
+            )
+            orientation = orientation_loss(model, depth, candidates, true_yaw, generator)
+            total = terms.total + config.weights.orientation * orientation
+            optimizer.zero_grad(set_to_none=True)
+            total.backward()
+            optimizer.step()
+            sums += [
+                float(total.detach()),
+                terms.vertex,
+                terms.keypoint,
+                terms.chamfer,
+                float(orientation.detach()),
+            ]
+            bar.set_postfix(loss=f"{float(total.detach()):.4f}", vtx_mm=f"{terms.vertex * 1e3:.1f}")
+        sums /= max(len(loader), 1)
+        metrics = evaluate_split(model, val_loader, device)
+        epoch_seconds = time.perf_counter() - epoch_start
+        record = {
+            "epoch": epoch + 1,
+            "learning_rate": learning_rate_at(config, epoch),
+            "train_loss": sums[0],
+            "train_vertex_m": sums[1],
+            "train_keypoint_m": sums[2],
+            "train_chamfer_m": sums[3],
+            "train_orientation": sums[4],
+            **{f"val_{k}": v for k, v in metrics.items()},
+            "seconds": epoch_seconds,
+        }
+        history.append(record)
+        state["epoch"] = epoch + 1
+        state["seconds"] += epoch_seconds
+        started = time.perf_counter()
+        card = {
+            "epoch": epoch + 1,
+            "val": metrics,
+            "train_seconds": state["seconds"],
+            "raster": asdict(raster),
+        }
+        if metrics["mve_m"] < state["best_mve_m"]:
+            state["best_mve_m"], state["best_epoch"] = metrics["mve_m"], epoch + 1
+            save_checkpoint(out / "best.safetensors", model, card, half=True)
+        save_checkpoint(out / "last.safetensors", model, card)
+        save_optimizer(out / "last.optimizer.safetensors", model, optimizer, state)
+        (out / "history.json").write_text(json.dumps(history, indent=1))
+        print(
+            f"epoch {epoch + 1}: train loss {sums[0]:.4f}, val MVE {metrics['mve_m'] * 1e3:.2f} mm"
+            + (f", MKE {metrics['mke_m'] * 1e3:.2f} mm" if "mke_m" in metrics else "")
+            + f", flipped {metrics['flip_rate']:.0%}"
+            + f" ({epoch_seconds:.0f} s)",
+            flush=True,
+        )
+        write_model_card(out / "model_card.md", config, model, train_set, state, history, command)
+    return state
+
+
+def hardware_description(device: torch.device, threads: int) -> str:
+    """One line on where training ran."""
+    if device.type == "cuda":
+        return f"CUDA {torch.cuda.get_device_name(device)}"
+    model = platform.processor()
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file():
+        names = [line for line in cpuinfo.read_text().splitlines() if line.startswith("model name")]
+        model = names[0].split(":", 1)[1].strip() if names else model
+    cores = os.cpu_count()
+    return (
+        f"CPU {platform.machine()} {model or ''} ({cores} cores), {threads} torch thread(s), "
+        f"torch {torch.__version__}"
+    )
+
+
+def write_model_card(
+    path: Path,
+    config: TrainConfig,
+    model: MeshGAT,
+    train_set: DepthMeshDataset,
+    state: dict,
+    history: list[dict],
+    command: str | None,
+) -> None:
+    """The training half of the model card (``rtff eval-perception --card`` adds the test)."""
+    manifest = train_set.manifest
+    parameters = sum(p.numel() for p in model.parameters())
+    best = next((r for r in history if r["epoch"] == state["best_epoch"]), history[-1])
+    lines = [
+        "# MeshGAT checkpoint",
+        "",
+        "## Training",
+        "",
+        "- commands (a resumed run continues the one before; epochs count from the start):",
+        *(
+            f"  - `{c}` (from epoch {e})"
+            for c, e in zip(state["commands"], state["starts"], strict=True)
+        ),
+        f"- seed: {config.seed}",
+        f"- data: `{config.data}`: {manifest['count']} samples ({manifest['splits']}), "
+        f"generator seed {manifest['header']['generator'].get('seed')}, "
+        f"{train_set.raster.resolution}² images over {train_set.raster.extent_m} m",
+        "- data made by: "
+        + (
+            "; ".join(
+                f"{describe(run.get('code'))} from {run.get('started_utc', '?')}"
+                for run in manifest.get("provenance", [])
+            )
+            or "not recorded in the dataset's manifest"
+        ),
+        f"- training code: {describe(code_version())}",
+        f"- template: {json.dumps(model.template_identity)}",
+        f"- model: {parameters / 1e6:.2f} M parameters, config {json.dumps(asdict(model.config))}",
+        f"- optimiser: Adam, learning rate {config.learning_rate:g} ({config.lr_schedule}), "
+        f"batch {config.batch_size}, loss weights λ_k = {config.weights.keypoint:g}, "
+        f"λ_c = {config.weights.chamfer:g}, λ_o = {config.weights.orientation:g}",
+        f"- epochs run: {state['epoch']} of {config.epochs}; training time "
+        f"{state['seconds'] / 60:.1f} min",
+        f"- hardware: {hardware_description(resolve_device(config.device), config.threads)}",
+        f"- best epoch (lowest validation MVE): {state['best_epoch']}: validation MVE "
+        f"{best['val_mve_m'] * 1e3:.2f} mm"
+        + (f", MKE {best['val_mke_m'] * 1e3:.2f} mm" if "val_mke_m" in best else "")
+        + " (validation split, 0–40 % synthetic occlusion)",
+        "",
+        "| epoch | lr | train loss | train L_Vtx (mm) | train L_Orient | val MVE (mm) | "
+        "val MKE (mm) | val flipped | s |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    lines += [
+        f"| {r['epoch']} | {r['learning_rate']:.2e} | {r['train_loss']:.4f} | "
+        f"{r['train_vertex_m'] * 1e3:.2f} | {r['train_orientation']:.3f} | "
+        f"{r['val_mve_m'] * 1e3:.2f} | {r.get('val_mke_m', float('nan')) * 1e3:.2f} | "
+        f"{r['val_flip_rate']:.0%} | {r['seconds']:.0f} |"
+        for r in history
+    ]
+    path.write_text("\n".join(lines) + "\n")
