@@ -285,7 +285,10 @@ def test_the_walk_covers_the_packages():
         modules
     )
     assert {_top(m) for m in modules} == set(LAYERS)
-    assert any(i.source == "app.cli" and i.target == "perception.template" for i in all_imports())
+    assert any(
+        i.source == "app.commands.template" and i.target == "perception.template"
+        for i in all_imports()
+    )
 
 
 def test_cycles_are_found_and_reported_as_paths():

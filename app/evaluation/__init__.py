@@ -1,4 +1,5 @@
-"""The evaluation harness: the method's protocol, its variants and the report.
+"""The evaluation harness: the method's protocol, its variants and the report; the expert trials.
 
-Entry point: ``rtff evaluate`` (:mod:`app.evaluation.command`).
+Commands: ``rtff evaluate`` (:mod:`app.commands.evaluate`) and ``rtff expert-trials``
+(:mod:`app.commands.expert_trials`).
 """

@@ -1,6 +1,9 @@
+import subprocess
+import sys
+
 import pytest
 
-from app.cli import main
+from app.cli import build_parser, command_modules, main
 from perception.template import default_panel_path
 
 
@@ -38,3 +41,46 @@ def test_view_tree_draws_the_tree_without_a_robot(tmp_path, capsys):
     assert "HasTimeElapsed" in out and "ServoPhase" not in out
     assert (tmp_path / "rtff_tree.dot").read_text().startswith("digraph")
     assert "RunCoarsePolicy" in (tmp_path / "rtff_tree.txt").read_text()
+
+
+COMMANDS = [
+    "template",
+    "demo",
+    "evaluate",
+    "run",
+    "view-tree",
+    "config",
+    "generate-data",
+    "show-data",
+    "train-gat",
+    "eval-perception",
+    "expert-trials",
+]
+
+
+def test_every_command_module_is_one_command_in_its_order():
+    modules = command_modules()
+    assert [m.NAME for m in modules] == COMMANDS
+    assert [m.ORDER for m in modules] == sorted(m.ORDER for m in modules)
+    for module in modules:
+        assert module.HELP and "\n" not in module.HELP and module.DESCRIPTION
+        assert callable(module.add_arguments) and callable(module.run)
+    listing = build_parser().format_help()
+    assert [name for name in COMMANDS if f"    {name}" in listing] == COMMANDS
+
+
+def test_listing_the_commands_imports_no_library_behind_them():
+    probe = (
+        "import sys; from app.cli import build_parser; build_parser().format_help(); "
+        "print(sorted(m for m in ('torch', 'rerun', 'app.config', 'app.config_files', "
+        "'hardware.sim.world', 'py_trees') if m in sys.modules))"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    assert done.stdout.strip() == "[]"
+
+
+def test_config_without_an_action_exits_with_usage(capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main(["config"])
+    assert stopped.value.code == 2
+    assert "rtff config: error" in capsys.readouterr().err

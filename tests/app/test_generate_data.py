@@ -222,7 +222,7 @@ def test_configs_reject_bad_values(build, message):
 
 def test_command_line_options_reach_the_config():
     from app.cli import build_parser
-    from app.generate_data import config_from_arguments
+    from app.commands.generate_data import config_from_arguments
 
     args = build_parser().parse_args(
         [

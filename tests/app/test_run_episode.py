@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from app.cli import main
+from app.commands.run import estimator_overrides
 from app.config import RunConfig, TargetConfig, TaskConfig
-from app.run_command import estimator_overrides
 from app.run_episode import SUMMARY_KEYS, run_episode, run_task
 from app.task import sample_target
 from perception.estimator import OracleConfig

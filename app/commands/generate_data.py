@@ -10,12 +10,21 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from perception.rasterize import DATASET_RESOLUTION
-from perception.template import DEFAULT_VERTEX_COUNT, TemplateMesh
+NAME = "generate-data"
+ORDER = 70
+HELP = "generate the synthetic depth-mesh dataset"
+DESCRIPTION = (
+    "Randomised manipulations of the simulated panel (pinned pinch-drags, compression, shearing, "
+    "drops, one- and two-pad drags), each final state rendered through the camera, segmentation, "
+    "point cloud and rasteriser; sharded, resumable, deterministic per seed, 80/10/10 split."
+)
 
 
-def add_generate_arguments(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``rtff generate-data``."""
+    from perception.rasterize import DATASET_RESOLUTION
+    from perception.template import DEFAULT_VERTEX_COUNT
+
     parser.add_argument("--out", type=Path, required=True, help="dataset directory")
     parser.add_argument(
         "--samples", "--count", dest="count", type=int, default=1000, help="number of samples"
@@ -96,9 +105,10 @@ def config_from_arguments(args: argparse.Namespace):
     return dataclasses.replace(base, **changes)
 
 
-def run_generate(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Run ``rtff generate-data`` from parsed arguments; prints a summary line."""
     from app.synthetic_data import generate_data
+    from perception.template import TemplateMesh
 
     config = config_from_arguments(args)
     template = None

@@ -1,6 +1,5 @@
-"""Tests of ``rtff train-gat`` (training, resume, card) and ``rtff eval-perception``."""
+"""Tests of MeshGAT training (schedule, checkpoints, resume, card) and its evaluation."""
 
-import argparse
 import json
 from dataclasses import replace
 
@@ -10,7 +9,6 @@ import shapely
 from safetensors import safe_open
 from shapely import contains_xy
 
-from app import gat_cli
 from perception.datasets import DatasetWriter, Sample, raster_header, template_header
 from perception.gat import MeshGATConfig, load_checkpoint
 from perception.gat.evaluation import EvalConfig, run_evaluation
@@ -81,39 +79,6 @@ def test_train_config_validation_names_the_broken_constraint():
         TrainConfig(data=".", out=".", lr_schedule="step")
 
 
-def test_command_line_defaults_are_the_config_defaults():
-    parser = argparse.ArgumentParser()
-    gat_cli.add_train_arguments(parser)
-    args = parser.parse_args(["--data", "d", "--out", "o"])
-    config, model = TrainConfig(data="d", out="o"), MeshGATConfig()
-    assert (args.epochs, args.batch_size, args.lr, args.lr_schedule) == (
-        config.epochs,
-        config.batch_size,
-        config.learning_rate,
-        config.lr_schedule,
-    )
-    assert (args.lambda_key, args.lambda_cham, args.seed, args.threads) == (
-        config.weights.keypoint,
-        config.weights.chamfer,
-        config.seed,
-        config.threads,
-    )
-    assert (args.encoder_width, args.hidden, args.heads, args.layers, args.iterations) == (
-        model.encoder_width,
-        model.hidden,
-        model.heads,
-        model.layers,
-        model.iterations,
-    )
-    evaluation = argparse.ArgumentParser()
-    gat_cli.add_eval_arguments(evaluation)
-    eval_args = evaluation.parse_args(["--data", "d", "--checkpoint", "c"])
-    eval_config = EvalConfig(data="d", checkpoint="c", out="o")
-    assert tuple(eval_args.levels) == eval_config.levels
-    assert eval_args.refine_steps == eval_config.refine.steps
-    assert (eval_args.seed, eval_args.threads) == (eval_config.seed, eval_config.threads)
-
-
 def test_training_writes_checkpoints_and_a_card_and_resumes(dataset, rectangle, tmp_path):
     out = tmp_path / "run"
     config = TrainConfig(
@@ -173,13 +138,3 @@ def test_resume_without_a_checkpoint_and_a_dataset_of_another_template_are_refus
         train(config, rectangle)
     with pytest.raises(ValueError, match="made for template"):
         train(replace(config, resume=False), template)
-
-
-def test_the_rtff_parser_has_both_commands():
-    from app.cli import build_parser
-
-    parser = build_parser()
-    train_args = parser.parse_args(["train-gat", "--data", "d", "--out", "o", "--resume"])
-    assert train_args.handler.__name__ == "_cmd_train_gat" and train_args.resume
-    eval_args = parser.parse_args(["eval-perception", "--data", "d", "--checkpoint", "c"])
-    assert eval_args.handler.__name__ == "_cmd_eval_perception"

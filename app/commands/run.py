@@ -21,19 +21,28 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
-from app.config import SHIPPED_CHECKPOINT, RunConfig
-from app.config_files import add_config_arguments, config_from_arguments, encode
-from app.run_episode import EpisodeProgress, EpisodeResult, run_task
-from app.task import read_targets
+if TYPE_CHECKING:
+    from app.config import RunConfig
+    from app.run_episode import EpisodeProgress, EpisodeResult
 
+NAME = "run"
+ORDER = 40
+HELP = "run one RTFF episode in simulation"
+DESCRIPTION = (
+    "Random wrinkled start, random (or given) target, estimator, coarse policy and the behaviour "
+    "tree at 20 Hz of sim time until Done, a safety stop or the timeout; prints a progress line "
+    "and a summary, writes a rerun recording."
+)
 ESTIMATOR_CHOICES = ("auto", "oracle", "learned")
 _LOG_PERIOD_S = 5.0  # progress line period when the output is not a terminal
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The flags of ``rtff run``."""
+    """The flags of ``rtff run`` (also those of ``rtff config show``)."""
+    from app.config_files import add_config_arguments
+
     add_config_arguments(parser)
     parser.add_argument("--seed", type=int, help="task.seed: episode seed (default: 0)")
     targets = parser.add_mutually_exclusive_group()
@@ -95,13 +104,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def estimator_overrides(
-    estimator: str, checkpoint: Path | None, shipped: Path = SHIPPED_CHECKPOINT
+    estimator: str, checkpoint: Path | None, shipped: Path | None = None
 ) -> list[tuple[str, object]]:
     """The overrides of ``--estimator`` and ``--checkpoint``.
 
-    ``auto`` keeps the config's estimator when a checkpoint is given or the shipped one exists,
-    else it is the oracle; ``learned`` and ``oracle`` set the type.
+    ``auto`` keeps the config's estimator when a checkpoint is given or the shipped one
+    (``shipped``, default :data:`app.config.SHIPPED_CHECKPOINT`) exists, else it is the oracle;
+    ``learned`` and ``oracle`` set the type.
     """
+    if shipped is None:
+        from app.config import SHIPPED_CHECKPOINT
+
+        shipped = SHIPPED_CHECKPOINT
     overrides: list[tuple[str, object]] = []
     if estimator == "auto" and checkpoint is None and not shipped.is_file():
         estimator = "oracle"
@@ -114,6 +128,8 @@ def estimator_overrides(
 
 def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
     """The config overrides the shortcut flags of ``rtff run`` stand for."""
+    from app.task import read_targets
+
     pairs: list[tuple[str, object]] = []
     simple = (
         ("seed", "task.seed"),
@@ -144,6 +160,8 @@ def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
 
 def config_of(args: argparse.Namespace) -> RunConfig:
     """The resolved config of ``rtff run``'s flags."""
+    from app.config_files import config_from_arguments
+
     return config_from_arguments(args, shortcut_overrides(args))
 
 
@@ -200,6 +218,8 @@ def describe_estimator(config: RunConfig) -> str:
 
 def results_json(config: RunConfig, results: list[EpisodeResult]) -> dict:
     """The JSON of a run: one target's summary and trace (several: under ``targets``), config."""
+    from app.config_files import encode
+
     if len(results) == 1:
         return {**results[0].to_json(), "config": encode(config)}
     return {"targets": [r.to_json() for r in results], "config": encode(config)}
@@ -207,6 +227,8 @@ def results_json(config: RunConfig, results: list[EpisodeResult]) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Run the task the flags describe, print its summary; the exit status."""
+    from app.run_episode import run_task
+
     config = config_of(args)  # a ConfigError names the bad key and value
     if args.json is not None:
         _check_writable(args.json)

@@ -1,20 +1,28 @@
-"""Options of ``rtff train-gat`` and ``rtff eval-perception``, without importing torch.
+"""``rtff train-gat``: the command line of :func:`perception.gat.training.train`.
 
-The commands run in :mod:`app.train_gat` and :mod:`app.eval_perception`; the defaults here are
-those of :class:`perception.gat.training.TrainConfig`, :class:`perception.gat.MeshGATConfig`
-and :class:`perception.gat.evaluation.EvalConfig` (a test keeps them equal), so that building
-the ``rtff`` parser stays fast.
+The flags' defaults are those of :class:`perception.gat.training.TrainConfig` and
+:class:`perception.gat.MeshGATConfig`, written out here (a test keeps them equal) so that
+parsing does not import torch.
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
+import sys
+from dataclasses import replace
 from pathlib import Path
 
-OCCLUSION_LEVELS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
+NAME = "train-gat"
+ORDER = 90
+HELP = "train the MeshGAT mesh predictor on a generated dataset"
+DESCRIPTION = (
+    "L_Vtx + λ_k L_Key + λ_c L_Cham with the dataset's augmentations, validation every epoch, "
+    "best/last safetensors checkpoints, a model card, resume."
+)
 
 
-def add_train_arguments(parser: argparse.ArgumentParser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``rtff train-gat``."""
     parser.add_argument("--data", type=Path, required=True, help="dataset directory")
     parser.add_argument("--out", type=Path, required=True, help="output directory")
@@ -43,20 +51,37 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
 
-def add_eval_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``rtff eval-perception``."""
-    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
-    parser.add_argument("--checkpoint", type=Path, required=True, help="MeshGAT .safetensors")
-    parser.add_argument("--out", type=Path, default=Path("eval_perception"), help="output folder")
-    parser.add_argument(
-        "--levels",
-        type=float,
-        nargs="+",
-        default=list(OCCLUSION_LEVELS),
-        help="occluded fractions (default: 0 0.1 ... 0.6)",
+def run(args: argparse.Namespace) -> int:
+    """Run ``rtff train-gat`` from parsed arguments."""
+    from perception.gat import MeshGATConfig
+    from perception.gat.losses import LossWeights
+    from perception.gat.training import TrainConfig, train
+
+    model = replace(
+        MeshGATConfig(),
+        encoder_width=args.encoder_width,
+        hidden=args.hidden,
+        heads=args.heads,
+        layers=args.layers,
+        iterations=args.iterations,
     )
-    parser.add_argument("--seed", type=int, default=0, help="occluder seed (default: 0)")
-    parser.add_argument("--max-samples", type=int, help="only the first test samples")
-    parser.add_argument("--refine-steps", type=int, default=5, help="Adam steps (default: 5)")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads (default: 2)")
-    parser.add_argument("--card", type=Path, help="model card to add the results to")
+    config = TrainConfig(
+        data=args.data,
+        out=args.out,
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        learning_rate=args.lr,
+        lr_schedule=args.lr_schedule,
+        weights=LossWeights(args.lambda_key, args.lambda_cham, args.lambda_orientation),
+        seed=args.seed,
+        threads=args.threads,
+        device=args.device,
+        max_minutes=args.max_minutes,
+        resume=args.resume,
+        model=model,
+        progress=not args.no_progress,
+    )
+    command = "rtff " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    state = train(config, command=command)
+    print(f"best validation MVE {state['best_mve_m'] * 1e3:.2f} mm at epoch {state['best_epoch']}")
+    return 0

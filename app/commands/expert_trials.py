@@ -6,19 +6,25 @@ The trials run in :mod:`app.evaluation.expert_trials`.
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
-from app.config_files import add_config_arguments, config_from_arguments
-from app.evaluation.expert_trials import (
-    TABLE_HEADER,
-    TrialResult,
-    format_row,
-    format_summary,
-    run_protocol,
+if TYPE_CHECKING:
+    from app.evaluation.expert_trials import TrialResult
+
+NAME = "expert-trials"
+ORDER = 110
+HELP = "the scripted expert alone on the 20-episode protocol (issue 5's acceptance)"
+DESCRIPTION = (
+    "4 neckline orientations x 5 wrinkle seeds with 20 pre-sampled targets: oracle estimate -> "
+    "scripted expert -> dual-arm controller -> simulator at 20 Hz; prints when each episode "
+    "first reaches the handoff condition (Φ >= 0.95, ‖ē‖ <= 0.05 m)."
 )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``rtff expert-trials`` options."""
+    from app.config_files import add_config_arguments
+
     add_config_arguments(parser)
     parser.add_argument(
         "--episodes",
@@ -40,6 +46,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the protocol, printing a row per trial and the summary."""
+    from app.config_files import config_from_arguments
+    from app.evaluation.expert_trials import (
+        TABLE_HEADER,
+        format_row,
+        format_summary,
+        run_protocol,
+    )
+
     if not args.max_time > 0:
         raise ValueError(f"--max-time must be > 0, got {args.max_time}")
     if args.episodes and not all(0 <= i < 20 for i in args.episodes):

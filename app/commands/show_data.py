@@ -5,8 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+NAME = "show-data"
+ORDER = 80
+HELP = "draw a contact sheet of a dataset"
+DESCRIPTION = "Write a PNG of samples: depth, fabric mask and the true mesh over the depth."
 
-def add_show_arguments(parser: argparse.ArgumentParser) -> None:
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``rtff show-data``."""
     parser.add_argument("root", type=Path, help="dataset directory")
     parser.add_argument(
@@ -20,7 +25,7 @@ def add_show_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="augmentation seed (default: 0)")
 
 
-def run_show(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """Run ``rtff show-data`` from parsed arguments; prints the PNG's path."""
     from perception.dataset_sheet import write_contact_sheet
 

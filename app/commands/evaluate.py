@@ -18,11 +18,19 @@ import argparse
 import time
 from pathlib import Path
 
-from app.config_files import add_config_arguments, config_from_arguments
+NAME = "evaluate"
+ORDER = 30
+HELP = "run the method's evaluation protocol and write a report"
+DESCRIPTION = (
+    "20 seeded targets x (4 neckline orientations x 5 wrinkle seeds) per variant; writes "
+    "results.md/.csv/.json, per-trial JSON and plots to --out."
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``rtff evaluate``."""
+    from app.config_files import add_config_arguments
+
     add_config_arguments(parser)
     parser.add_argument("--out", type=Path, default=Path("runs/evaluate"), help="report folder")
     parser.add_argument("--suite", choices=["paper"], help="run the rows of Table I that exist")
@@ -73,6 +81,7 @@ def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation described by ``args`` and write its report; returns the exit code."""
+    from app.config_files import config_from_arguments
     from app.evaluation.harness import run_variants
     from app.evaluation.report import write_report, write_trial
     from app.evaluation.variants import Variant, describe, paper_suite

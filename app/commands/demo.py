@@ -1,0 +1,33 @@
+"""``rtff demo``: the template and the alignment metrics, no robot needed.
+
+The demo itself is :func:`perception.metrics_demo.run_metrics_demo`.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from app.commands.template import add_panel_arguments, load_panel
+
+NAME = "demo"
+ORDER = 20
+HELP = "template and alignment-metrics demo"
+DESCRIPTION = (
+    "Mesh the panel, place a random flat target, perturb a copy with a rigid offset and a "
+    "wrinkle, and print every alignment metric between the two."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags of ``rtff demo``."""
+    add_panel_arguments(parser, outline_required=False)
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print the metrics of a wrinkled, offset copy of the panel against a random target."""
+    from perception.metrics_demo import run_metrics_demo
+
+    template = load_panel(args.template, args)
+    print(run_metrics_demo(template, seed=args.seed))
+    return 0

@@ -1,0 +1,44 @@
+"""``rtff view-tree``: draw the RTFF behaviour tree without any robot or model.
+
+The drawing is :func:`app.view_tree.draw_tree`; the tree's config is the ``tree`` section of the
+config tree (``--config``, ``--set``), with ``--no-vs`` for the w/o VS variant.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "view-tree"
+ORDER = 50
+HELP = "draw the behaviour tree (ASCII, dot, SVG/PNG with Graphviz)"
+DESCRIPTION = "Draw the RTFF behaviour tree without any robot or model."
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags of ``rtff view-tree``."""
+    from app.config_files import add_config_arguments
+
+    parser.add_argument(
+        "--out", type=Path, default=Path("outputs/tree"), help="folder (default: outputs/tree)"
+    )
+    parser.add_argument("--no-vs", action="store_true", help="the w/o VS variant")
+    parser.add_argument(
+        "--blackboard", action="store_true", help="draw the blackboard keys each node uses"
+    )
+    add_config_arguments(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Draw the tree, print its ASCII drawing and the files written."""
+    from app.config_files import config_from_arguments
+    from app.view_tree import draw_tree
+
+    config = config_from_arguments(args, [("tree.visual_servo", False)] if args.no_vs else [])
+    drawing = draw_tree(args.out, config.tree, blackboard=args.blackboard)
+    print(drawing.ascii)
+    for kind, path in drawing.files.items():
+        print(f"{kind:<4} {path}")
+    if drawing.missing:
+        print(drawing.missing)
+    return 0
