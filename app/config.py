@@ -20,7 +20,6 @@ import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from app.recording import RecordingConfig
 from behaviors.config import TreeConfig
 from control.controller import ControllerConfig
 from control.impedance import ImpedanceConfig
@@ -31,7 +30,7 @@ from control.visual_servo import VisualServoConfig
 from hardware.cell import CellConfig
 from hardware.sim.cell import SimCellConfig
 from perception.estimator import EstimatorConfig
-from perception.learned_estimator import LearnedEstimatorConfig
+from perception.learned_estimator_config import LearnedEstimatorConfig
 from perception.template import TemplateMesh, default_panel_path
 
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "gat_default.safetensors"
@@ -108,6 +107,37 @@ class TaskConfig:
             raise ValueError(f"timeout_s must be finite and > 0, got {self.timeout_s}")
         if not (math.isfinite(self.target_margin_m) and self.target_margin_m >= 0):
             raise ValueError(f"target_margin_m must be finite and >= 0, got {self.target_margin_m}")
+
+
+@dataclass(frozen=True)
+class RecordingConfig:
+    """Whether and how much of an episode goes into the recording.
+
+    Attributes:
+        path: the ``.rrd`` file to write, or None for no recording.
+        image_period_s: time between logged RGB-D images, s.
+        mesh_period_s: time between logged true and estimated meshes, s.
+        depth_stride: keep every n-th depth pixel in both directions.
+        jpeg_quality: JPEG quality of the RGB images, 1-100.
+        error_colour_max_m: per-vertex error drawn fully red, m.
+    """
+
+    path: Path | None = None
+    image_period_s: float = 0.5
+    mesh_period_s: float = 0.1
+    depth_stride: int = 4
+    jpeg_quality: int = 80
+    error_colour_max_m: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("image_period_s", "mesh_period_s", "error_colour_max_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {value}")
+        if self.depth_stride < 1:
+            raise ValueError(f"depth_stride must be >= 1, got {self.depth_stride}")
+        if not 1 <= self.jpeg_quality <= 100:
+            raise ValueError(f"jpeg_quality must lie in [1, 100], got {self.jpeg_quality}")
 
 
 @dataclass(frozen=True)

@@ -19,51 +19,19 @@ Images and meshes are the bulk of the file, hence their periods; the rest is sma
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import yaml
 
+from app.config import RecordingConfig
 from hardware.interfaces import DualArmState, RgbdFrame
 
 TIMELINE = "sim_time"
 _GREEN = np.array([40, 180, 70], dtype=float)
 _RED = np.array([220, 40, 30], dtype=float)
 _FORCE_ARROW_M_PER_N = 0.01  # a 4 N press draws a 4 cm arrow
-
-
-@dataclass(frozen=True)
-class RecordingConfig:
-    """Whether and how much of an episode goes into the recording.
-
-    Attributes:
-        path: the ``.rrd`` file to write, or None for no recording.
-        image_period_s: time between logged RGB-D images, s.
-        mesh_period_s: time between logged true and estimated meshes, s.
-        depth_stride: keep every n-th depth pixel in both directions.
-        jpeg_quality: JPEG quality of the RGB images, 1-100.
-        error_colour_max_m: per-vertex error drawn fully red, m.
-    """
-
-    path: Path | None = None
-    image_period_s: float = 0.5
-    mesh_period_s: float = 0.1
-    depth_stride: int = 4
-    jpeg_quality: int = 80
-    error_colour_max_m: float = 0.05
-
-    def __post_init__(self) -> None:
-        for name in ("image_period_s", "mesh_period_s", "error_colour_max_m"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be finite and > 0, got {value}")
-        if self.depth_stride < 1:
-            raise ValueError(f"depth_stride must be >= 1, got {self.depth_stride}")
-        if not 1 <= self.jpeg_quality <= 100:
-            raise ValueError(f"jpeg_quality must lie in [1, 100], got {self.jpeg_quality}")
 
 
 def error_colours(vertices: np.ndarray, target: np.ndarray, max_error_m: float) -> np.ndarray:

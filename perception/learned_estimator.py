@@ -25,7 +25,7 @@ from __future__ import annotations
 import time as clock
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,76 +33,16 @@ import torch
 from threadpoolctl import ThreadpoolController
 
 from hardware.interfaces import DualArmState, RgbdFrame
-from perception.estimator import (
-    EstimatorConfig,
-    EstimatorContext,
-    FabricEstimate,
-    occlusion_fraction,
-)
+from perception.estimator import FabricEstimate, occlusion_fraction
 from perception.gat import CheckpointError, MeshGAT, load_checkpoint
-from perception.metrics import DEFAULT_FLATNESS_TOLERANCE_M
-from perception.pointcloud import CloudConfig, EmptyCloudError, segmented_cloud
+from perception.learned_estimator_settings import LearnedEstimatorSettings
+from perception.pointcloud import EmptyCloudError, segmented_cloud
 from perception.rasterize import RasterConfig, rasterize_points
-from perception.refine import MeshRefiner, RefineConfig
-from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig, Segmenter
+from perception.refine import MeshRefiner
+from perception.segmentation import GeometricSegmenter, Segmenter
 from perception.template import TemplateMesh
 
 STAGES = ("segmentation", "point_cloud", "rasterisation", "gat", "refinement")
-
-
-@EstimatorConfig.register_subclass("learned")
-@dataclass(frozen=True)
-class LearnedEstimatorConfig(EstimatorConfig):
-    """The learned estimator (``estimator.type: learned``): its checkpoint and settings.
-
-    Attributes:
-        checkpoint: the MeshGAT checkpoint (``.safetensors`` from ``rtff train-gat``); the
-            application fills in the shipped one when it is None.
-        cloud: how the masked frame becomes ``Q^SEG`` (as for the training data).
-        refine: the refinement (``steps=0`` skips it).
-        pad_radius_m: vertices within this xy distance of a pad count as occluded, m.
-        flatness_tolerance_m: height tolerance of the flatness ``Φ``.
-        blas_threads: threads of the BLAS libraries (numpy's, scipy's) while an estimate runs
-            (restored after; None leaves them). One by default: the numpy stages make many small
-            matrix products, and after each one an idle OpenBLAS thread spins on the other core
-            (measured on this 2-core VM: the process used twice the CPU time of the call, and
-            torch's second thread could not run beside it).
-        torch_threads: torch threads while the model runs (restored after); None (the default)
-            leaves torch's setting, all cores unless the caller set it. Measured on this 2-core
-            VM with the BLAS libraries held to one thread: GAT stage 13.6 ms on two threads,
-            18.4-22.1 ms on one (``python -m benchmarks perception``).
-    """
-
-    checkpoint: Path | None = None
-    cloud: CloudConfig = field(default_factory=CloudConfig)
-    refine: RefineConfig = field(default_factory=RefineConfig)
-    pad_radius_m: float = 0.04
-    flatness_tolerance_m: float = DEFAULT_FLATNESS_TOLERANCE_M
-    blas_threads: int | None = 1
-    torch_threads: int | None = None
-
-    def __post_init__(self) -> None:
-        if not (np.isfinite(self.pad_radius_m) and self.pad_radius_m >= 0.0):
-            raise ValueError(f"pad_radius_m must be finite and >= 0, got {self.pad_radius_m}")
-        if not self.flatness_tolerance_m > 0.0:
-            raise ValueError(f"flatness_tolerance_m must be > 0, got {self.flatness_tolerance_m}")
-        for name in ("blas_threads", "torch_threads"):
-            if getattr(self, name) is not None and getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1 or None, got {getattr(self, name)}")
-
-    def build(self, context: EstimatorContext) -> LearnedEstimator:
-        """The estimator of ``checkpoint``; its segmenter removes round pads of the cell's radius.
-
-        Raises:
-            ValueError: no checkpoint is set.
-            perception.gat.CheckpointError: the checkpoint is missing, corrupt or mismatched.
-        """
-        if self.checkpoint is None:
-            raise ValueError("estimator.checkpoint must name a MeshGAT .safetensors file")
-        segmenter = GeometricSegmenter(
-            GeometricSegmenterConfig().with_round_pads(context.pad_radius_m)
-        )
-        return load_learned_estimator(self.checkpoint, context.template, segmenter, self)
 
 
 @dataclass(frozen=True)
@@ -138,9 +78,9 @@ class LearnedEstimator:
         template: TemplateMesh,
         raster: RasterConfig,
         segmenter: Segmenter | None = None,
-        config: LearnedEstimatorConfig | None = None,
+        config: LearnedEstimatorSettings | None = None,
     ) -> None:
-        self.config = config or LearnedEstimatorConfig()
+        self.config = config or LearnedEstimatorSettings()
         self.n_vertices = template.n_vertices
         if model.n_vertices != template.n_vertices:
             raise ValueError(
@@ -245,7 +185,7 @@ def load_learned_estimator(
     checkpoint_path: str | Path,
     template: TemplateMesh,
     segmenter: Segmenter | None = None,
-    config: LearnedEstimatorConfig | None = None,
+    config: LearnedEstimatorSettings | None = None,
     device: str | torch.device = "cpu",
 ) -> LearnedEstimator:
     """A :class:`LearnedEstimator` from a MeshGAT checkpoint.

@@ -9,7 +9,7 @@ from app.config_files import ConfigError, dump, load_config, packaged_config, pa
 from app.run_episode import run_episode
 from control.policies.expert import ExpertConfig
 from perception.estimator import OracleConfig
-from perception.learned_estimator import LearnedEstimatorConfig
+from perception.learned_estimator_config import LearnedEstimatorConfig
 
 
 def test_the_packaged_default_is_make_run():

@@ -11,12 +11,8 @@ from threadpoolctl import threadpool_info
 from hardware.interfaces import ArmState, DualArmState
 from perception.estimator import FabricEstimate, FabricStateEstimator
 from perception.gat import CheckpointError, MeshGAT, MeshGATConfig, save_checkpoint
-from perception.learned_estimator import (
-    STAGES,
-    LearnedEstimator,
-    LearnedEstimatorConfig,
-    load_learned_estimator,
-)
+from perception.learned_estimator import STAGES, LearnedEstimator, load_learned_estimator
+from perception.learned_estimator_config import LearnedEstimatorConfig
 from perception.metrics import place_mesh
 from perception.rasterize import RasterConfig
 from perception.refine import RefineConfig

@@ -1,0 +1,45 @@
+"""The learned estimator's config choice (``estimator.type: learned``), kept apart from the model.
+
+Importing this module registers the choice without importing torch; :meth:`LearnedEstimatorConfig.
+build` imports the model's module (:mod:`perception.learned_estimator`) only when a run needs it.
+That module imports :class:`~perception.learned_estimator_settings.LearnedEstimatorSettings`,
+never this one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from perception.estimator import EstimatorConfig, EstimatorContext, FabricStateEstimator
+from perception.learned_estimator_settings import LearnedEstimatorSettings
+from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
+
+
+@EstimatorConfig.register_subclass("learned")
+@dataclass(frozen=True)
+class LearnedEstimatorConfig(LearnedEstimatorSettings, EstimatorConfig):
+    """The learned estimator: its checkpoint and its settings (see the settings' attributes).
+
+    Attributes:
+        checkpoint: the MeshGAT checkpoint (``.safetensors`` from ``rtff train-gat``); the
+            application fills in the shipped one when it is None.
+    """
+
+    checkpoint: Path | None = None
+
+    def build(self, context: EstimatorContext) -> FabricStateEstimator:
+        """The estimator of ``checkpoint``; its segmenter removes round pads of the cell's radius.
+
+        Raises:
+            ValueError: no checkpoint is set.
+            perception.gat.CheckpointError: the checkpoint is missing, corrupt or mismatched.
+        """
+        if self.checkpoint is None:
+            raise ValueError("estimator.checkpoint must name a MeshGAT .safetensors file")
+        from perception.learned_estimator import load_learned_estimator  # torch: only when built
+
+        segmenter = GeometricSegmenter(
+            GeometricSegmenterConfig().with_round_pads(context.pad_radius_m)
+        )
+        return load_learned_estimator(self.checkpoint, context.template, segmenter, self)
