@@ -104,13 +104,22 @@ def load_config(
             plug-in point, or a derived value set to something else than what it follows from.
     """
     load_plugins()
+    defaults = encode(base) if base is not None else _defaults(root)
     if path is not None:
         given = read_yaml(path)
     else:
         given = {} if packaged is None else read_yaml(packaged_config(packaged))
     for key, value in overrides:
         _set(given, key.split("."), value)
-    return _resolve(encode(root() if base is None else base), given, root)
+    return _resolve(defaults, given, root)
+
+
+def _defaults(root: type) -> dict[str, Any]:
+    """The encoded default of ``root``; empty when it has required fields (the input names them)."""
+    try:
+        return encode(root())
+    except TypeError:
+        return {}
 
 
 def encode(config: Any) -> dict[str, Any]:
@@ -312,6 +321,7 @@ def config_from_arguments(
     shortcuts: Iterable[Override],
     root: type = RunConfig,
     packaged: str | None = DEFAULT_CONFIG,
+    base: Any = None,
 ) -> Any:
     """The config of ``--config``, then the command's shortcut overrides, then ``--set``.
 
@@ -320,6 +330,21 @@ def config_from_arguments(
         shortcuts: the overrides the command's own flags stand for.
         root: the config tree's root dataclass.
         packaged: the packaged config file read without ``--config``.
+        base: the config the file's keys change (default: ``root()``).
     """
     overrides = [*shortcuts, *(parse_override(text) for text in args.overrides)]
-    return load_config(args.config, overrides, root=root, packaged=packaged)
+    return load_config(args.config, overrides, base=base, root=root, packaged=packaged)
+
+
+def given_flags(args: argparse.Namespace, keys: Mapping[str, str]) -> list[Override]:
+    """``(config key, value)`` of each flag in ``keys`` (flag name -> dotted key) that was given.
+
+    A flag counts as given when its value is not None (paths become strings), so such flags
+    default to None and the config's own value stands otherwise.
+    """
+    pairs = []
+    for flag, key in keys.items():
+        value = getattr(args, flag)
+        if value is not None:
+            pairs.append((key, str(value) if isinstance(value, Path) else value))
+    return pairs

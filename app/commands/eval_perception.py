@@ -1,7 +1,8 @@
 """``rtff eval-perception``: the command line of :mod:`perception.gat.evaluation`.
 
-The flags' defaults are those of :class:`perception.gat.evaluation.EvalConfig`, written out here
-(a test keeps them equal) so that parsing does not import torch.
+Every flag is a shortcut for a key of :class:`perception.gat.evaluation.EvalConfig`, which can
+also come from ``--config FILE`` and ``--set key=value``; the defaults named in the help are the
+config's (a test keeps them equal), and parsing does not import torch.
 """
 
 from __future__ import annotations
@@ -20,40 +21,55 @@ OCCLUSION_LEVELS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
 """The default of ``--levels``: :data:`perception.gat.evaluation.OCCLUSION_LEVELS`."""
 
 
+SHORTCUTS = {
+    "data": "data",
+    "checkpoint": "checkpoint",
+    "out": "out",
+    "levels": "levels",
+    "seed": "seed",
+    "max_samples": "max_samples",
+    "refine_steps": "refine.steps",
+    "threads": "threads",
+}
+"""Flag -> key of :class:`perception.gat.evaluation.EvalConfig` it stands for."""
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``rtff eval-perception``."""
-    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
-    parser.add_argument("--checkpoint", type=Path, required=True, help="MeshGAT .safetensors")
-    parser.add_argument("--out", type=Path, default=Path("eval_perception"), help="output folder")
+    """The options of ``rtff eval-perception``; each names the key of the config it sets."""
+    from app.config_files import add_config_arguments
+
+    add_config_arguments(parser)
+    parser.add_argument("--data", type=Path, help="data: dataset directory (required)")
+    parser.add_argument("--checkpoint", type=Path, help="checkpoint: MeshGAT .safetensors")
+    parser.add_argument("--out", type=Path, help="out: output folder (default: eval_perception)")
     parser.add_argument(
         "--levels",
         type=float,
         nargs="+",
-        default=list(OCCLUSION_LEVELS),
-        help="occluded fractions (default: 0 0.1 ... 0.6)",
+        help="levels: occluded fractions (default: "
+        + " ".join(f"{level:g}" for level in OCCLUSION_LEVELS)
+        + ")",
     )
-    parser.add_argument("--seed", type=int, default=0, help="occluder seed (default: 0)")
-    parser.add_argument("--max-samples", type=int, help="only the first test samples")
-    parser.add_argument("--refine-steps", type=int, default=5, help="Adam steps (default: 5)")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads (default: 2)")
+    parser.add_argument("--seed", type=int, help="seed of the occluders (default: 0)")
+    parser.add_argument("--max-samples", type=int, help="max_samples: only the first test ones")
+    parser.add_argument("--refine-steps", type=int, help="refine.steps: Adam steps (default: 5)")
+    parser.add_argument("--threads", type=int, help="threads: torch threads (default: 2)")
     parser.add_argument("--card", type=Path, help="model card to add the results to")
+
+
+def config_of(args: argparse.Namespace):
+    """The :class:`~perception.gat.evaluation.EvalConfig` of ``--config``, flags and ``--set``."""
+    from app.config_files import config_from_arguments, given_flags
+    from perception.gat.evaluation import EvalConfig
+
+    return config_from_arguments(args, given_flags(args, SHORTCUTS), root=EvalConfig, packaged=None)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rtff eval-perception`` from parsed arguments."""
-    from perception.gat.evaluation import EvalConfig, results_table, run_evaluation
-    from perception.refine import RefineConfig
+    from perception.gat.evaluation import results_table, run_evaluation
 
-    config = EvalConfig(
-        data=args.data,
-        checkpoint=args.checkpoint,
-        out=args.out,
-        levels=tuple(args.levels),
-        seed=args.seed,
-        refine=RefineConfig(steps=args.refine_steps),
-        max_samples=args.max_samples,
-        threads=args.threads,
-    )
+    config = config_of(args)
     results = run_evaluation(config, args.card)
     print(results_table(results))
     print(f"written to {config.out}")

@@ -7,7 +7,6 @@ The generator itself is :mod:`app.synthetic_data` (imported when the command run
 from __future__ import annotations
 
 import argparse
-import dataclasses
 from pathlib import Path
 
 NAME = "generate-data"
@@ -22,15 +21,17 @@ DESCRIPTION = (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``rtff generate-data``."""
+    from app.config_files import add_config_arguments
     from perception.rasterize import DATASET_RESOLUTION
     from perception.template import DEFAULT_VERTEX_COUNT
 
+    add_config_arguments(parser)
     parser.add_argument("--out", type=Path, required=True, help="dataset directory")
     parser.add_argument(
-        "--samples", "--count", dest="count", type=int, default=1000, help="number of samples"
+        "--samples", "--count", dest="count", type=int, help="count: samples (default: 1000)"
     )
-    parser.add_argument("--seed", type=int, default=0, help="dataset seed (default: 0)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes (default: 1)")
+    parser.add_argument("--seed", type=int, help="seed: dataset seed (default: 0)")
+    parser.add_argument("--workers", type=int, help="workers: worker processes (default: 1)")
     parser.add_argument(
         "--shard-size", type=int, help="samples per shard file (default: 100; test size 50)"
     )
@@ -79,30 +80,39 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
+SHORTCUTS = {
+    "count": "count",
+    "seed": "seed",
+    "workers": "workers",
+    "shard_size": "shard_size",
+    "resolution": "raster.resolution",
+    "scale_range": "scale_range",
+    "manipulations": "manipulations",
+    "vertices": "template_vertices",
+}
+"""Flag -> key of :class:`app.synthetic_data.GenerateDataConfig` it stands for."""
+
+
 def config_from_arguments(args: argparse.Namespace):
     """The generation config of parsed ``rtff generate-data`` arguments.
+
+    The defaults (or, with ``--test-size``, the tests' cheap configuration), then ``--config``,
+    then the flags, then ``--set``.
 
     Returns:
         The :class:`app.synthetic_data.GenerateDataConfig` (the generator is imported here, not
         with this module, so that the ``rtff`` command starts fast).
     """
+    from app.config_files import config_from_arguments as resolve
+    from app.config_files import encode, given_flags
     from app.synthetic_data import GenerateDataConfig, MaterialRanges
 
     base = GenerateDataConfig.test_size() if args.test_size else GenerateDataConfig()
-    changes: dict = {"count": args.count, "seed": args.seed, "workers": args.workers}
-    if args.shard_size is not None:
-        changes["shard_size"] = args.shard_size
-    if args.resolution is not None:
-        changes["raster"] = dataclasses.replace(base.raster, resolution=args.resolution)
+    shortcuts = given_flags(args, SHORTCUTS)
     if args.materials:
-        changes["materials"] = MaterialRanges.spanning(args.materials, args.material_widen)
-    if args.scale_range is not None:
-        changes["scale_range"] = tuple(args.scale_range)
-    if args.manipulations:
-        changes["manipulations"] = tuple(args.manipulations)
-    if args.vertices is not None:
-        changes["template_vertices"] = args.vertices
-    return dataclasses.replace(base, **changes)
+        ranges = MaterialRanges.spanning(args.materials, args.material_widen)
+        shortcuts.append(("materials", encode(ranges)))
+    return resolve(args, shortcuts, root=GenerateDataConfig, packaged=None, base=base)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -45,7 +45,7 @@ class EvalConfig:
     Attributes:
         data: the dataset directory (its ``test`` split is used).
         checkpoint: the MeshGAT checkpoint.
-        out: where the table, the JSON and the plot go.
+        out: where the table, the JSON and the plot go (default: ``eval_perception``).
         levels: occluded fractions of the fabric's pixels, each in [0, 1).
         seed: seed of the occluders.
         refine: the refinement settings.
@@ -56,7 +56,7 @@ class EvalConfig:
 
     data: Path
     checkpoint: Path
-    out: Path
+    out: Path = Path("eval_perception")
     levels: tuple[float, ...] = OCCLUSION_LEVELS
     seed: int = 0
     refine: RefineConfig = field(default_factory=RefineConfig)

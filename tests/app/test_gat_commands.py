@@ -1,46 +1,77 @@
-"""Tests of the ``rtff train-gat`` and ``rtff eval-perception`` commands' flags."""
+"""Tests of the ``rtff train-gat``, ``rtff eval-perception`` and ``rtff generate-data`` configs."""
 
 import argparse
+from pathlib import Path
 
-from app.cli import build_parser
-from app.commands import eval_perception, train_gat
+import pytest
+
+from app.cli import build_parser, main
+from app.commands import eval_perception, generate_data, train_gat
+from app.config_files import ConfigError, dump
+from app.synthetic_data import GenerateDataConfig
 from perception.gat import MeshGATConfig
 from perception.gat.evaluation import OCCLUSION_LEVELS, EvalConfig
+from perception.gat.losses import LossWeights
 from perception.gat.training import TrainConfig
 
 
-def test_command_line_defaults_are_the_config_defaults():
+def parse(module, argv):
     parser = argparse.ArgumentParser()
-    train_gat.add_arguments(parser)
-    args = parser.parse_args(["--data", "d", "--out", "o"])
-    config, model = TrainConfig(data="d", out="o"), MeshGATConfig()
-    assert (args.epochs, args.batch_size, args.lr, args.lr_schedule) == (
-        config.epochs,
-        config.batch_size,
-        config.learning_rate,
-        config.lr_schedule,
+    module.add_arguments(parser)
+    return parser.parse_args(argv)
+
+
+def test_without_flags_the_configs_are_the_defaults():
+    assert train_gat.config_of(parse(train_gat, ["--data", "d", "--out", "o"])) == TrainConfig(
+        data=Path("d"), out=Path("o")
     )
-    assert (args.lambda_key, args.lambda_cham, args.seed, args.threads) == (
-        config.weights.keypoint,
-        config.weights.chamfer,
-        config.seed,
-        config.threads,
-    )
-    assert (args.encoder_width, args.hidden, args.heads, args.layers, args.iterations) == (
-        model.encoder_width,
-        model.hidden,
-        model.heads,
-        model.layers,
-        model.iterations,
-    )
-    evaluation = argparse.ArgumentParser()
-    eval_perception.add_arguments(evaluation)
-    eval_args = evaluation.parse_args(["--data", "d", "--checkpoint", "c"])
-    eval_config = EvalConfig(data="d", checkpoint="c", out="o")
-    assert tuple(eval_args.levels) == eval_config.levels
+    args = parse(eval_perception, ["--data", "d", "--checkpoint", "c"])
+    assert eval_perception.config_of(args) == EvalConfig(data=Path("d"), checkpoint=Path("c"))
     assert eval_perception.OCCLUSION_LEVELS == OCCLUSION_LEVELS
-    assert eval_args.refine_steps == eval_config.refine.steps
-    assert (eval_args.seed, eval_args.threads) == (eval_config.seed, eval_config.threads)
+    args = parse(generate_data, ["--out", "o"])
+    assert generate_data.config_from_arguments(args) == GenerateDataConfig()
+
+
+def test_flags_set_their_keys():
+    argv = ["--data", "d", "--out", "o", "--epochs", "7", "--lr", "3e-4", "--lambda-cham", "0.2"]
+    config = train_gat.config_of(parse(train_gat, [*argv, "--heads", "2", "--no-progress"]))
+    assert (config.epochs, config.learning_rate, config.model.heads) == (7, 3e-4, 2)
+    assert config.weights == LossWeights(1.0, 0.2, 1.0) and not config.progress
+    assert config.model == MeshGATConfig(heads=2)
+    args = parse(eval_perception, ["--data", "d", "--checkpoint", "c", "--refine-steps", "0"])
+    assert eval_perception.config_of(args).refine.steps == 0
+
+
+def test_a_config_file_sets_keys_that_flags_and_set_override(tmp_path):
+    path = tmp_path / "train.yaml"
+    path.write_text("data: runs/data\nout: runs/model\nepochs: 12\nmodel:\n  heads: 8\n")
+    args = parse(train_gat, ["--config", str(path), "--epochs", "20", "--set", "model.layers=2"])
+    config = train_gat.config_of(args)
+    assert config.data == Path("runs/data") and config.epochs == 20
+    assert (config.model.heads, config.model.layers) == (8, 2)
+    (tmp_path / "resolved.yaml").write_text(dump(config))
+    again = train_gat.config_of(parse(train_gat, ["--config", str(tmp_path / "resolved.yaml")]))
+    assert again == config
+
+
+def test_generate_data_takes_a_config_on_top_of_the_test_size(tmp_path):
+    path = tmp_path / "data.yaml"
+    path.write_text("count: 30\npad_pressing: 0.25\n")
+    args = parse(generate_data, ["--out", "o", "--test-size", "--config", str(path)])
+    config = generate_data.config_from_arguments(args)
+    base = GenerateDataConfig.test_size()
+    assert (config.count, config.pad_pressing, config.raster) == (30, 0.25, base.raster)
+    args = parse(generate_data, ["--out", "o", "--set", "pad_pressing=2"])
+    with pytest.raises(ConfigError, match="pad_pressing must be a probability"):
+        generate_data.config_from_arguments(args)
+
+
+def test_missing_required_keys_and_unknown_keys_are_one_line_errors(capsys):
+    assert main(["train-gat", "--out", "o"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("rtff: error:") and "data" in err and "\n" not in err
+    assert main(["eval-perception", "--data", "d", "--checkpoint", "c", "--set", "bogus=1"]) == 2
+    assert "bogus: unknown key" in capsys.readouterr().err
 
 
 def test_the_rtff_parser_has_both_commands():
