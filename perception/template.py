@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from perception.meshing import boundary_loop, mesh_polygon, triangle_angles_deg
+from perception.meshing import PlanarMesh, boundary_loop, mesh_polygon, triangle_angles_deg
 from perception.outline import Outline, OutlineError, read_outline
 
 DEFAULT_VERTEX_COUNT = 562
@@ -135,7 +135,7 @@ class TemplateMesh:
         spacing = np.sqrt(2.0 * centred.area / (np.sqrt(3.0) * n_vertices))
         names, fixed = _fixed_points(centred, spacing)
         try:
-            planar = mesh_polygon(centred.points, n_vertices, fixed)
+            planar = _meshed(centred.points, n_vertices, fixed)
         except ValueError as error:
             raise OutlineError(outline.source, f"cannot mesh outline: {error}") from error
         vertices = np.column_stack([planar.vertices, np.zeros(len(planar.vertices))])
@@ -188,6 +188,30 @@ class TemplateMesh:
             self.outline * factor,
             self.name,
         )
+
+
+_MESH_CACHE: dict[tuple, PlanarMesh] = {}
+_MESH_CACHE_SIZE = 16
+
+
+def _meshed(polygon: np.ndarray, n_vertices: int, fixed: np.ndarray) -> PlanarMesh:
+    """:func:`~perception.meshing.mesh_polygon`, remembered for the process; returns copies.
+
+    Meshing is pure and is the slow part of loading a template, which every episode does.
+    """
+    polygon, fixed = np.ascontiguousarray(polygon), np.ascontiguousarray(fixed)
+    key = (polygon.shape, polygon.tobytes(), n_vertices, fixed.shape, fixed.tobytes())
+    if key not in _MESH_CACHE:
+        if len(_MESH_CACHE) >= _MESH_CACHE_SIZE:
+            _MESH_CACHE.pop(next(iter(_MESH_CACHE)))
+        _MESH_CACHE[key] = mesh_polygon(polygon, n_vertices, fixed)
+    mesh = _MESH_CACHE[key]
+    return PlanarMesh(mesh.vertices.copy(), mesh.faces.copy())
+
+
+def clear_mesh_cache() -> None:
+    """Forget the meshes remembered by :meth:`TemplateMesh.from_outline` (for tests)."""
+    _MESH_CACHE.clear()
 
 
 def default_panel_path() -> Path:

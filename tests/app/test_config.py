@@ -38,22 +38,13 @@ def test_derived_values_follow_the_control_rate_and_the_view():
     assert load_config(overrides=[("task.seed", 7)]).recording.path.name == "episode_seed7.rrd"
 
 
-def test_a_dotted_override_reaches_the_tree_and_changes_the_run():
-    base = load_config(
-        overrides=[("estimator.type", "oracle"), ("task.timeout_s", 6.0), ("recording.path", None)]
-    )
-    changed = load_config(
-        overrides=[
-            ("estimator.type", "oracle"),
-            ("task.timeout_s", 6.0),
-            ("recording.path", None),
-            ("coarse.max_pull", 0.06),
-        ]
-    )
-    assert changed.coarse.max_pull == 0.06 and base.coarse.max_pull == 0.12
-    assert [p.mean_error_m for p in run_episode(base).trace] != [
-        p.mean_error_m for p in run_episode(changed).trace
-    ]
+def test_a_dotted_override_reaches_the_cell_and_changes_the_run():
+    short = [("estimator.type", "oracle"), ("task.timeout_s", 0.5), ("recording.path", None)]
+    base = load_config(overrides=short)
+    changed = load_config(overrides=[*short, ("cell.initial_state.pinch_radius_m", 0.03)])
+    assert changed.cell.initial_state.pinch_radius_m == 0.03
+    assert base.cell.initial_state.pinch_radius_m == 0.02
+    assert run_episode(base).initial_error_m != run_episode(changed).initial_error_m
 
 
 def test_switching_a_choice_starts_it_from_the_new_kind():

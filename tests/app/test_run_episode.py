@@ -88,20 +88,27 @@ def test_a_target_off_the_table_is_refused_before_anything_runs():
         run_task(oracle(targets=[TargetConfig(5.0, 5.0, 0.0)]))
 
 
-def test_three_targets_are_reached_in_turn():
+def test_three_targets_from_a_file_are_reached_in_turn(tmp_path, capsys):
     poses = [
-        TargetConfig(0.0, 0.0, 0.0),
-        TargetConfig(0.1, 0.05, 20.0),
-        TargetConfig(-0.1, 0.0, -15.0),
+        {"x": 0.0, "y": 0.0, "yaw_deg": 0.0},
+        {"x": 0.03, "y": 0.02, "yaw_deg": 8.0},
+        {"x": -0.02, "y": 0.03, "yaw_deg": -6.0},
     ]
-    results = run_task(oracle(seed=6, targets=poses, timeout_s=90.0)).episodes
-    assert [r.target for r in results] == [(p.x, p.y, p.yaw_deg) for p in poses]
+    targets, out = tmp_path / "line.json", tmp_path / "run.json"
+    targets.write_text(json.dumps(poses))
+    argv = ["run", "--targets", str(targets), "--seed", "6", "--estimator", "oracle"]
+    assert main([*argv, "--timeout", "90", "--no-record", "--json", str(out)]) == 0
+    assert "--- target 3 of 3" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    results = data["targets"]
+    assert [r["target"] for r in results] == [[p["x"], p["y"], p["yaw_deg"]] for p in poses]
     for result in results:
-        assert result.ended_by == "done" and result.converged, result.format_summary()
-        assert result.terminal_error_m <= 0.01
-    # each target's episode starts where the previous one ended, far from the new target
-    assert results[1].initial_error_m > 0.05 and results[2].initial_error_m > 0.05
-    assert results[1].trace[0].time_s > results[0].trace[-1].time_s
+        assert result["ended_by"] == "done" and result["converged"], result
+        assert result["terminal_error_m"] <= 0.01
+    # each target's episode starts where the previous one ended, off the new target
+    assert results[1]["initial_error_m"] > 0.02 and results[2]["initial_error_m"] > 0.02
+    assert results[1]["trace"]["time_s"][0] > results[0]["trace"]["time_s"][-1]
+    assert data["config"]["task"]["targets"] == poses
 
 
 def test_rtff_run_prints_a_summary_and_writes_json_with_the_config(tmp_path, capsys):

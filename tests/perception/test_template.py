@@ -5,7 +5,12 @@ import pytest
 
 from perception.meshing import doubled_signed_areas
 from perception.outline import Outline, OutlineError, read_outline, write_outline_dxf
-from perception.template import TemplateMesh, default_panel_path, default_template
+from perception.template import (
+    TemplateMesh,
+    clear_mesh_cache,
+    default_panel_path,
+    default_template,
+)
 
 CAD_KEYPOINTS_MM = {
     "neckline": (0.0, 470.0),
@@ -56,9 +61,22 @@ def test_keypoint_sides_follow_the_drawing(template):
 
 
 def test_mesh_is_deterministic():
-    a, b = default_template(), default_template()
+    clear_mesh_cache()
+    a = default_template()
+    clear_mesh_cache()
+    b = default_template()
     np.testing.assert_array_equal(a.vertices, b.vertices)
     np.testing.assert_array_equal(a.faces, b.faces)
+
+
+def test_a_remembered_mesh_is_a_copy_that_later_loads_do_not_share():
+    a = default_template()
+    original = a.vertices[0, 0]
+    a.vertices[0, 0] += 1.0
+    a.faces[0] = 0
+    b = default_template()
+    assert b.vertices[0, 0] == original and b.faces[0].tolist() != [0, 0, 0]
+    assert not np.shares_memory(a.faces, b.faces)
 
 
 @pytest.mark.parametrize("count", [60, 300, 1000])
