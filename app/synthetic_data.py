@@ -48,7 +48,7 @@ from control.impedance import ImpedanceController
 from hardware.sim import initial_states, manipulations
 from hardware.sim.camera import CameraConfig
 from hardware.sim.initial_states import InitialStateConfig
-from hardware.sim.manipulations import PadDragConfig, TwoHandLiftConfig
+from hardware.sim.manipulations import PadDragConfig, TwoHandLiftConfig, check_range
 from hardware.sim.materials import FabricMaterial, load_material
 from hardware.sim.physics import PhysicsConfig
 from hardware.sim.world import SimWorld, SimWorldConfig
@@ -71,14 +71,6 @@ MATERIAL_FIELDS = (
 )
 RANDOMISED_FIELDS = MATERIAL_FIELDS[:4]
 MAX_ATTEMPTS = 5
-
-
-def _bounds(value: tuple[float, float], name: str, low: float = 0.0, strict: bool = True) -> None:
-    ok = len(value) == 2 and value[0] <= value[1]
-    ok = ok and (value[0] > low if strict else value[0] >= low)
-    if not ok:
-        relation = ">" if strict else ">="
-        raise ValueError(f"{name} must be (min, max) with min <= max and min {relation} {low}")
 
 
 @dataclass(frozen=True)
@@ -107,8 +99,8 @@ class MaterialRanges:
         for name in RANDOMISED_FIELDS:
             object.__setattr__(self, name, tuple(float(v) for v in getattr(self, name)))
         for name in ("thickness_m", "areal_density_kg_m2", "youngs_modulus_pa"):
-            _bounds(getattr(self, name), name)
-        _bounds(self.poisson_ratio, "poisson_ratio", strict=False)
+            check_range(getattr(self, name), name)
+        check_range(self.poisson_ratio, "poisson_ratio", strict=False)
         if not self.poisson_ratio[1] < 0.5:
             raise ValueError(f"poisson_ratio must lie in [0, 0.5), got {self.poisson_ratio}")
 
@@ -201,7 +193,7 @@ class GenerateDataConfig:
             )
         object.__setattr__(self, "scale_range", tuple(float(v) for v in self.scale_range))
         object.__setattr__(self, "manipulations", tuple(self.manipulations))
-        _bounds(self.scale_range, "scale_range")
+        check_range(self.scale_range, "scale_range")
         unknown = sorted(set(self.manipulations) - set(MANIPULATIONS))
         if not self.manipulations or unknown:
             raise ValueError(

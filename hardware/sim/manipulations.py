@@ -33,7 +33,20 @@ class ManipulationError(RuntimeError):
     """A manipulation that cannot be made on this state (no patch at the requested distance)."""
 
 
-def _bounds(value: tuple[float, float], name: str, low: float = 0.0, strict: bool = True) -> None:
+def check_range(
+    value: tuple[float, float], name: str, low: float = 0.0, strict: bool = True
+) -> None:
+    """Refuse a ``(min, max)`` range with ``min > max`` or ``min`` not above ``low``.
+
+    Args:
+        value: the range.
+        name: its name in the message.
+        low: the bound ``min`` must exceed (or reach, with ``strict=False``).
+        strict: whether ``min`` must be strictly above ``low``.
+
+    Raises:
+        ValueError: names the range and the broken constraint.
+    """
     ok = len(value) == 2 and value[0] <= value[1]
     ok = ok and (value[0] > low if strict else value[0] >= low)
     if not ok:
@@ -66,7 +79,7 @@ class PadDragConfig:
 
     def __post_init__(self) -> None:
         for name in ("press_force_n", "speed_m_s", "drag_s", "pad_distance_m"):
-            _bounds(getattr(self, name), name)
+            check_range(getattr(self, name), name)
         if self.press_s <= 0.0 or self.release_s <= 0.0:
             raise ValueError(
                 f"press_s and release_s must be > 0, got {self.press_s}, {self.release_s}"
@@ -97,8 +110,8 @@ class TwoHandLiftConfig:
 
     def __post_init__(self) -> None:
         for name in ("gap_m", "lift_m", "move_s"):
-            _bounds(getattr(self, name), name)
-        _bounds(self.move_m, "move_m", strict=False)
+            check_range(getattr(self, name), name)
+        check_range(self.move_m, "move_m", strict=False)
         if self.settle_s < 0.0:
             raise ValueError(f"settle_s must be >= 0, got {self.settle_s}")
 
