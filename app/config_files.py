@@ -192,10 +192,6 @@ def _set(tree: dict[str, Any], parts: list[str], value: Any) -> None:
     node[last] = value
 
 
-def _section_types(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
 def _choice_class(base: type, name: Any, path: str) -> type:
     known = base.get_known_choices()
     if name not in known:
@@ -220,7 +216,7 @@ def _merge(defaults: Any, given: Any, cls: Any, path: str, derived: list) -> Any
         cls = choice
     if not isinstance(defaults, dict):
         defaults = {}
-    hints = _section_types(cls)
+    hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     merged = dict(defaults)
     for key, value in given.items():
@@ -262,7 +258,7 @@ def _locate(cls: Any, data: Any, path: str) -> str:
         cls = cls.get_known_choices().get(data.get("type"), cls)
         data = {k: v for k, v in data.items() if k != "type"}
     if isinstance(cls, type) and dataclasses.is_dataclass(cls) and isinstance(data, dict):
-        hints = _section_types(cls)
+        hints = typing.get_type_hints(cls)
         for key, value in data.items():
             where = f"{path}.{key}" if path else key
             inner = _dataclass_of(hints[key])
