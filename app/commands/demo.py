@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 
+from app.commands._arguments import index
 from app.commands.template import add_panel_arguments, load_panel
 
 NAME = "demo"
@@ -21,7 +22,7 @@ DESCRIPTION = (
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``rtff demo``."""
     add_panel_arguments(parser, outline_required=False)
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    parser.add_argument("--seed", type=index, default=0, help="random seed (default: 0)")
 
 
 def run(args: argparse.Namespace) -> int:

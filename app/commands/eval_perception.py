@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from app.commands._arguments import check_output_folder, count, fraction, index
+
 NAME = "eval-perception"
 ORDER = 100
 HELP = "MVE/MKE under occlusion and Chamfer before/after refinement on the test split"
@@ -44,16 +46,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, help="out: output folder (default: eval_perception)")
     parser.add_argument(
         "--levels",
-        type=float,
+        type=fraction,
         nargs="+",
         help="levels: occluded fractions (default: "
         + " ".join(f"{level:g}" for level in OCCLUSION_LEVELS)
         + ")",
     )
-    parser.add_argument("--seed", type=int, help="seed of the occluders (default: 0)")
-    parser.add_argument("--max-samples", type=int, help="max_samples: only the first test ones")
-    parser.add_argument("--refine-steps", type=int, help="refine.steps: Adam steps (default: 5)")
-    parser.add_argument("--threads", type=int, help="threads: torch threads (default: 2)")
+    parser.add_argument("--seed", type=index, help="seed of the occluders (default: 0)")
+    parser.add_argument("--max-samples", type=count, help="max_samples: only the first test ones")
+    parser.add_argument("--refine-steps", type=index, help="refine.steps: Adam steps (default: 5)")
+    parser.add_argument("--threads", type=count, help="threads: torch threads (default: 2)")
     parser.add_argument("--card", type=Path, help="model card to add the results to")
 
 
@@ -70,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.gat.evaluation import results_table, run_evaluation
 
     config = config_of(args)
+    check_output_folder("--out", config.out)
     results = run_evaluation(config, args.card)
     print(results_table(results))
     print(f"written to {config.out}")

@@ -18,6 +18,8 @@ import argparse
 import time
 from pathlib import Path
 
+from app.commands._arguments import check_output_folder, count, index, positive
+
 NAME = "evaluate"
 ORDER = 30
 HELP = "run the method's evaluation protocol and write a report"
@@ -49,13 +51,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "models/gat_default.safetensors)",
     )
     parser.add_argument("--fabric", help="cell.fabric: material preset or YAML file")
-    parser.add_argument("--scale", type=float, help="panel.scale: the panel's scale factor")
+    parser.add_argument("--scale", type=positive, help="panel.scale: the panel's scale factor")
     parser.add_argument("--template", help="panel.template: outline (DXF or JSON)")
     parser.add_argument("--targets", type=Path, help='JSON list of {"x", "y", "yaw_deg"}')
-    parser.add_argument("--trials", type=int, default=20, help="trials per variant (default 20)")
-    parser.add_argument("--seed", type=int, default=0, help="protocol seed (targets, wrinkles)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes")
-    parser.add_argument("--timeout", type=float, help="task.timeout_s: episode limit, sim s")
+    parser.add_argument("--trials", type=count, default=20, help="trials per variant (default 20)")
+    parser.add_argument("--seed", type=index, default=0, help="protocol seed (targets, wrinkles)")
+    parser.add_argument("--workers", type=count, default=1, help="worker processes")
+    parser.add_argument("--timeout", type=positive, help="task.timeout_s: episode limit, sim s")
     parser.add_argument("--record", action="store_true", help="write a rerun recording per trial")
 
 
@@ -87,11 +89,8 @@ def run(args: argparse.Namespace) -> int:
     from app.evaluation.variants import Variant, describe, paper_suite
     from app.task import check_targets, protocol_trials, read_targets, sample_targets
 
-    if args.trials < 1:
-        raise ValueError(f"--trials must be >= 1, got {args.trials}")
-    if args.workers < 1:
-        raise ValueError(f"--workers must be >= 1, got {args.workers}")
     base = config_from_arguments(args, shortcut_overrides(args))
+    check_output_folder("--out", args.out)
     variants = paper_suite(base) if args.suite == "paper" else [Variant(describe(base), base)]
     template = base.panel.load()
     margin = base.task.target_margin_m

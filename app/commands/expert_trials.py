@@ -11,6 +11,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from app.evaluation.expert_trials import TrialResult
 
+from app.commands._arguments import index, positive
+
 NAME = "expert-trials"
 ORDER = 110
 HELP = "the scripted expert alone on the 20-episode protocol (issue 5's acceptance)"
@@ -28,16 +30,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser)
     parser.add_argument(
         "--episodes",
-        type=int,
+        type=index,
         nargs="+",
         metavar="I",
         help="run only these protocol trials, 0-19 (default: all)",
     )
     parser.add_argument(
-        "--max-time", type=float, default=90.0, help="sim seconds per trial (default: 90)"
+        "--max-time", type=positive, default=90.0, help="sim seconds per trial (default: 90)"
     )
     parser.add_argument(
-        "--target-seed", type=int, default=0, help="seed of the pre-sampled targets (default: 0)"
+        "--target-seed", type=index, default=0, help="seed of the pre-sampled targets (default: 0)"
     )
     parser.add_argument(
         "--primitives", action="store_true", help="list the primitives of failed trials"
@@ -54,8 +56,6 @@ def run(args: argparse.Namespace) -> int:
         run_protocol,
     )
 
-    if not args.max_time > 0:
-        raise ValueError(f"--max-time must be > 0, got {args.max_time}")
     if args.episodes and not all(0 <= i < 20 for i in args.episodes):
         raise ValueError(f"--episodes must lie in 0..19, got {args.episodes}")
     config = config_from_arguments(args, [])

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from app.commands._arguments import check_output_folder, count, index, non_negative, positive
+
 NAME = "generate-data"
 ORDER = 70
 HELP = "generate the synthetic depth-mesh dataset"
@@ -28,16 +30,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser)
     parser.add_argument("--out", type=Path, required=True, help="dataset directory")
     parser.add_argument(
-        "--samples", "--count", dest="count", type=int, help="count: samples (default: 1000)"
+        "--samples", "--count", dest="count", type=count, help="count: samples (default: 1000)"
     )
-    parser.add_argument("--seed", type=int, help="seed: dataset seed (default: 0)")
-    parser.add_argument("--workers", type=int, help="workers: worker processes (default: 1)")
+    parser.add_argument("--seed", type=index, help="seed: dataset seed (default: 0)")
+    parser.add_argument("--workers", type=count, help="workers: worker processes (default: 1)")
     parser.add_argument(
-        "--shard-size", type=int, help="samples per shard file (default: 100; test size 50)"
+        "--shard-size", type=count, help="samples per shard file (default: 100; test size 50)"
     )
     parser.add_argument(
         "--resolution",
-        type=int,
+        type=count,
         help=f"D^SIM pixels per side (default: {DATASET_RESOLUTION}; test size 32)",
     )
     parser.add_argument(
@@ -49,14 +51,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--material-widen",
-        type=float,
+        type=non_negative,
         default=0.0,
         help="widen the --materials ranges by this fraction at each end (default: 0)",
     )
     parser.add_argument(
         "--scale-range",
         nargs=2,
-        type=float,
+        type=positive,
         metavar=("MIN", "MAX"),
         help="uniform range of the panel scale (default: 0.95 1.05)",
     )
@@ -70,7 +72,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--template", type=Path, help="panel outline, .dxf or .json (default: the shipped panel)"
     )
     parser.add_argument(
-        "--vertices", type=int, help=f"template vertices (default: {DEFAULT_VERTEX_COUNT})"
+        "--vertices", type=count, help=f"template vertices (default: {DEFAULT_VERTEX_COUNT})"
     )
     parser.add_argument(
         "--test-size",
@@ -121,6 +123,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.template import TemplateMesh
 
     config = config_from_arguments(args)
+    check_output_folder("--out", args.out)
     template = None
     if args.template is not None:
         template = TemplateMesh.load(args.template, n_vertices=config.template_vertices)

@@ -23,6 +23,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
+from app.commands._arguments import check_output_file, finite, index, positive
+
 if TYPE_CHECKING:
     from app.config import RunConfig
     from app.run_episode import EpisodeProgress, EpisodeResult
@@ -44,11 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from app.config_files import add_config_arguments
 
     add_config_arguments(parser)
-    parser.add_argument("--seed", type=int, help="task.seed: episode seed (default: 0)")
+    parser.add_argument("--seed", type=index, help="task.seed: episode seed (default: 0)")
     targets = parser.add_mutually_exclusive_group()
     targets.add_argument(
         "--target",
-        type=float,
+        type=finite,
         nargs=3,
         metavar=("X", "Y", "YAW"),
         help="task.targets: one target, x, y in metres and yaw in degrees (default: random in "
@@ -64,10 +66,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--template", type=Path, help="panel.template: outline, .dxf or .json (default: T-shirt)"
     )
     parser.add_argument("--fabric", help="cell.fabric: material preset or YAML file")
-    parser.add_argument("--scale", type=float, help="panel.scale (default: 1.0)")
+    parser.add_argument("--scale", type=positive, help="panel.scale (default: 1.0)")
     parser.add_argument(
         "--orientation",
-        type=float,
+        type=finite,
         metavar="DEG",
         help="task.orientation_deg: neckline orientation of the wrinkled start (default: 0)",
     )
@@ -88,7 +90,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="estimator.checkpoint: MeshGAT .safetensors of the learned estimator",
     )
     parser.add_argument("--coarse", help="coarse.type: the coarse policy (default: expert)")
-    parser.add_argument("--timeout", type=float, help="task.timeout_s: limit per target, s")
+    parser.add_argument("--timeout", type=positive, help="task.timeout_s: limit per target, s")
     parser.add_argument("--json", type=Path, metavar="PATH", help="write the summary as JSON")
     record = parser.add_mutually_exclusive_group()
     record.add_argument(
@@ -231,7 +233,9 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_of(args)  # a ConfigError names the bad key and value
     if args.json is not None:
-        _check_writable(args.json)
+        check_output_file("--json", args.json)
+    if config.recording.path is not None:
+        check_output_file("--record", config.recording.path)
     print(f"estimator       {describe_estimator(config)}")
     line = ProgressLine(sys.stdout)
     try:
@@ -260,13 +264,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"recording       {config.recording.path}")
         print(f"open it with    .venv/bin/rerun {config.recording.path}")
     return 0
-
-
-def _check_writable(path: Path) -> None:
-    """Refuse an output path that cannot be written, before the work starts."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("a"):
-            pass
-    except OSError as error:
-        raise ValueError(f"--json {path}: cannot write there ({error.strerror})") from None

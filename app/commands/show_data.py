@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from app.commands._arguments import check_output_file, count, index
+
 NAME = "show-data"
 ORDER = 80
 HELP = "draw a contact sheet of a dataset"
@@ -17,17 +19,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out", type=Path, default=Path("dataset_samples.png"), help="PNG to write"
     )
-    parser.add_argument("--count", type=int, default=8, help="samples to draw (default: 8)")
+    parser.add_argument("--count", type=count, default=8, help="samples to draw (default: 8)")
     parser.add_argument("--split", default="all", choices=("train", "val", "test", "all"))
     parser.add_argument(
         "--augment", action="store_true", help="apply the training augmentations first"
     )
-    parser.add_argument("--seed", type=int, default=0, help="augmentation seed (default: 0)")
+    parser.add_argument("--seed", type=index, default=0, help="augmentation seed (default: 0)")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rtff show-data`` from parsed arguments; prints the PNG's path."""
     from perception.dataset_sheet import write_contact_sheet
 
+    check_output_file("--out", args.out)
     print(write_contact_sheet(args.root, args.out, args.count, args.split, args.augment, args.seed))
     return 0

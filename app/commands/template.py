@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from perception.template import TemplateMesh
 
+from app.commands._arguments import check_output_file, count, positive
+
 NAME = "template"
 ORDER = 10
 HELP = "mesh a panel outline and report it"
@@ -43,12 +45,12 @@ def add_panel_arguments(parser: argparse.ArgumentParser, outline_required: bool)
         )
     parser.add_argument(
         "--vertices",
-        type=int,
+        type=count,
         default=DEFAULT_VERTEX_COUNT,
         help="number of mesh vertices (default: %(default)s)",
     )
     parser.add_argument(
-        "--scale", type=float, default=1.0, help="uniform scale of the panel (default: 1.0)"
+        "--scale", type=positive, default=1.0, help="uniform scale of the panel (default: 1.0)"
     )
     parser.add_argument(
         "--units", choices=sorted(UNIT_SCALE), help="units of the outline file, if it declares none"
@@ -87,6 +89,8 @@ def run(args: argparse.Namespace) -> int:
     """Mesh the outline, print the summary and write the picture."""
     from perception.template_report import plot_template, summarise
 
+    if args.png is not None:
+        check_output_file("--png", args.png)
     template = load_panel(args.outline, args)
     print(summarise(template))
     png = args.png or Path(f"{template.name}_template.png")

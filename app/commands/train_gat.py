@@ -12,6 +12,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from app.commands._arguments import check_output_folder, count, index, non_negative, positive
+
 NAME = "train-gat"
 ORDER = 90
 HELP = "train the MeshGAT mesh predictor on a generated dataset"
@@ -51,26 +53,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser)
     parser.add_argument("--data", type=Path, help="data: dataset directory (required)")
     parser.add_argument("--out", type=Path, help="out: output directory (required)")
-    parser.add_argument("--epochs", type=int, help="epochs in total (default: 50)")
-    parser.add_argument("--batch-size", type=int, help="batch_size (default: 16)")
-    parser.add_argument("--lr", type=float, help="learning_rate of Adam (default: 1e-4)")
+    parser.add_argument("--epochs", type=count, help="epochs in total (default: 50)")
+    parser.add_argument("--batch-size", type=count, help="batch_size (default: 16)")
+    parser.add_argument("--lr", type=positive, help="learning_rate of Adam (default: 1e-4)")
     parser.add_argument("--lr-schedule", choices=("constant", "cosine"), help="constant")
-    parser.add_argument("--lambda-key", type=float, help="weights.keypoint λ_k (default: 1)")
-    parser.add_argument("--lambda-cham", type=float, help="weights.chamfer λ_c (default: 0.5)")
+    parser.add_argument("--lambda-key", type=non_negative, help="weights.keypoint λ_k (default: 1)")
+    parser.add_argument(
+        "--lambda-cham", type=non_negative, help="weights.chamfer λ_c (default: 0.5)"
+    )
     parser.add_argument(
         "--lambda-orientation",
-        type=float,
+        type=non_negative,
         help="weights.orientation λ_o of the orientation classifier's cross-entropy (default: 1)",
     )
-    parser.add_argument("--seed", type=int, help="seed (default: 0)")
-    parser.add_argument("--threads", type=int, help="threads: torch CPU threads (default: 2)")
+    parser.add_argument("--seed", type=index, help="seed (default: 0)")
+    parser.add_argument("--threads", type=count, help="threads: torch CPU threads (default: 2)")
     parser.add_argument("--device", choices=("auto", "cpu", "cuda"), help="device (auto)")
-    parser.add_argument("--max-minutes", type=float, help="max_minutes: wall-time budget")
-    parser.add_argument("--encoder-width", type=int, help="model.encoder_width (16)")
-    parser.add_argument("--hidden", type=int, help="model.hidden: channels per head (16)")
-    parser.add_argument("--heads", type=int, help="model.heads: attention heads (4)")
-    parser.add_argument("--layers", type=int, help="model.layers: GATv2 layers per round (3)")
-    parser.add_argument("--iterations", type=int, help="model.iterations: prediction rounds (2)")
+    parser.add_argument("--max-minutes", type=positive, help="max_minutes: wall-time budget")
+    parser.add_argument("--encoder-width", type=count, help="model.encoder_width (16)")
+    parser.add_argument("--hidden", type=count, help="model.hidden: channels per head (16)")
+    parser.add_argument("--heads", type=count, help="model.heads: attention heads (4)")
+    parser.add_argument("--layers", type=count, help="model.layers: GATv2 layers per round (3)")
+    parser.add_argument("--iterations", type=count, help="model.iterations: prediction rounds (2)")
     parser.add_argument("--resume", action="store_true", help="continue from out/last.safetensors")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
 
@@ -97,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from perception.gat.training import train
 
     config = config_of(args)
+    check_output_folder("--out", config.out)
     command = "rtff " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     state = train(config, command=command)
     print(f"best validation MVE {state['best_mve_m'] * 1e3:.2f} mm at epoch {state['best_epoch']}")

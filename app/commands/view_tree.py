@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from app.commands._arguments import check_output_folder
+
 NAME = "view-tree"
 ORDER = 50
 HELP = "draw the behaviour tree (ASCII, dot, SVG/PNG with Graphviz)"
@@ -35,6 +37,7 @@ def run(args: argparse.Namespace) -> int:
     from app.view_tree import draw_tree
 
     config = config_from_arguments(args, [("tree.visual_servo", False)] if args.no_vs else [])
+    check_output_folder("--out", args.out)
     drawing = draw_tree(args.out, config.tree, blackboard=args.blackboard)
     print(drawing.ascii)
     for kind, path in drawing.files.items():

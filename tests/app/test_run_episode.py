@@ -133,8 +133,8 @@ def test_rtff_run_rejects_bad_flags_with_exit_status_2(capsys):
         main(["run", "--target", "0.1", "0.2"])
     assert exit_info.value.code == 2
     assert "--target" in capsys.readouterr().err
-    assert main(["run", "--scale", "-1", "--no-record"]) == 2
-    assert "scale must be finite and > 0" in capsys.readouterr().err
+    assert main(["run", "--set", "panel.scale=-1", "--no-record"]) == 2
+    assert "panel: scale must be finite and > 0" in capsys.readouterr().err
     assert main(["run", "--target", "5", "5", "0", "--no-record", "--estimator", "oracle"]) == 2
     assert "outside the camera's view" in capsys.readouterr().err
 

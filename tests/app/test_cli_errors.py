@@ -1,0 +1,88 @@
+"""Every command's user errors: one line on stderr naming the flag, exit status 2, no traceback."""
+
+import pytest
+
+from app.cli import main
+
+PANEL = "perception/data/tshirt_front_panel.dxf"
+
+BAD_NUMBERS = [
+    (["run", "--timeout", "-1"], "argument --timeout: must be a finite number > 0, got -1"),
+    (["run", "--seed", "-3"], "argument --seed: must be an integer >= 0, got -3"),
+    (["run", "--scale", "0"], "argument --scale: must be a finite number > 0, got 0"),
+    (["run", "--orientation", "nan"], "argument --orientation: must be a finite number, got nan"),
+    (["run", "--target", "0", "x", "0"], "argument --target: must be a finite number, got 'x'"),
+    (["evaluate", "--trials", "0"], "argument --trials: must be an integer >= 1, got 0"),
+    (["evaluate", "--workers", "-1"], "argument --workers: must be an integer >= 1, got -1"),
+    (["expert-trials", "--max-time", "-2"], "argument --max-time: must be a finite number > 0"),
+    (["expert-trials", "--episodes", "-1"], "argument --episodes: must be an integer >= 0"),
+    (["template", PANEL, "--vertices", "0"], "argument --vertices: must be an integer >= 1"),
+    (["template", PANEL, "--scale", "inf"], "argument --scale: must be a finite number > 0"),
+    (["demo", "--seed", "1.5"], "argument --seed: must be an integer >= 0, got '1.5'"),
+    (["show-data", "d", "--count", "0"], "argument --count: must be an integer >= 1"),
+    (["generate-data", "--out", "d", "--workers", "0"], "argument --workers: must be an"),
+    (["generate-data", "--out", "d", "--material-widen", "-1"], "argument --material-widen:"),
+    (["train-gat", "--epochs", "0"], "argument --epochs: must be an integer >= 1, got 0"),
+    (["train-gat", "--lr=-1e-4"], "argument --lr: must be a finite number > 0"),
+    (["eval-perception", "--levels", "2"], "argument --levels: must be a number in [0, 1], got 2"),
+]
+
+
+@pytest.mark.parametrize(("argv", "message"), BAD_NUMBERS)
+def test_a_bad_number_is_refused_naming_the_flag(argv, message, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+
+
+@pytest.fixture
+def blocked(tmp_path):
+    """A path under a file: no folder can be made there."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    return blocker / "out"
+
+
+@pytest.mark.parametrize(
+    ("argv", "flag"),
+    [
+        (["run", "--estimator", "oracle", "--no-record", "--json", "{out}.json"], "--json"),
+        (["run", "--estimator", "oracle", "--record", "{out}.rrd"], "--record"),
+        (["evaluate", "--out", "{out}"], "--out"),
+        (["template", PANEL, "--png", "{out}.png"], "--png"),
+        (["view-tree", "--out", "{out}"], "--out"),
+        (["show-data", "d", "--out", "{out}.png"], "--out"),
+        (["generate-data", "--out", "{out}", "--test-size"], "--out"),
+        (["train-gat", "--data", "d", "--out", "{out}"], "--out"),
+        (["eval-perception", "--data", "d", "--checkpoint", "c", "--out", "{out}"], "--out"),
+    ],
+)
+def test_an_unwritable_output_is_refused_before_the_work_starts(argv, flag, blocked, capsys):
+    argv = [a.replace("{out}", str(blocked)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"rtff: error: {flag} {argv[argv.index(flag) + 1]}: cannot write there " + (
+        f"({blocked.parent} is a file, not a folder)"
+    )
+    assert "\n" not in err
+
+
+def test_an_output_folder_that_is_a_file_is_refused(tmp_path, capsys):
+    path = tmp_path / "report"
+    path.write_text("")
+    assert main(["view-tree", "--out", str(path)]) == 2
+    assert capsys.readouterr().err.strip() == f"rtff: error: --out {path}: is a file, not a folder"
+
+
+def test_a_writable_output_is_left_as_it_was(tmp_path):
+    from app.commands._arguments import check_output_file, check_output_folder
+
+    new, kept = tmp_path / "new" / "summary.json", tmp_path / "kept.json"
+    kept.write_text("{}")
+    check_output_file("--json", new)
+    check_output_file("--json", kept)
+    assert not new.exists() and new.parent.is_dir() and kept.read_text() == "{}"
+    check_output_folder("--out", tmp_path / "report")
+    assert list((tmp_path / "report").iterdir()) == []
