@@ -318,6 +318,7 @@ def config_from_arguments(
     root: type = RunConfig,
     packaged: str | None = DEFAULT_CONFIG,
     base: Any = None,
+    flags: Mapping[str, str] | None = None,
 ) -> Any:
     """The config of ``--config``, then the command's shortcut overrides, then ``--set``.
 
@@ -327,9 +328,45 @@ def config_from_arguments(
         root: the config tree's root dataclass.
         packaged: the packaged config file read without ``--config``.
         base: the config the file's keys change (default: ``root()``).
+        flags: dotted key -> the flag that sets it; an error about a key that a given flag set
+            (and no ``--set`` changed after it) names the flag.
+
+    Raises:
+        ConfigError: as :func:`load_config`, naming the flag where one set the key.
     """
-    overrides = [*shortcuts, *(parse_override(text) for text in args.overrides)]
-    return load_config(args.config, overrides, base=base, root=root, packaged=packaged)
+    shortcuts = list(shortcuts)
+    explicit = [parse_override(text) for text in args.overrides]
+    set_by_flag = {key for key, _ in shortcuts} - {key for key, _ in explicit}
+    named = {key: flag for key, flag in (flags or {}).items() if key in set_by_flag}
+    try:
+        return load_config(
+            args.config, [*shortcuts, *explicit], base=base, root=root, packaged=packaged
+        )
+    except ConfigError as error:
+        raise ConfigError(name_flag(str(error), named)) from None
+
+
+def name_flag(message: str, flags: Mapping[str, str]) -> str:
+    """``message`` with its leading key named by the flag that set it; unchanged otherwise.
+
+    The key is the message's leading path (``coarse.type: …``) or that path and the field its
+    text starts with (``task: timeout_s must …``), e.g. ``--timeout (task.timeout_s): must …``.
+    """
+    path, sep, rest = message.partition(": ")
+    if not sep:
+        return message
+    field, _, tail = rest.partition(" ")
+    field = field.rstrip(":")
+    nested = field if path == "config" else f"{path}.{field}"
+    for key, text in ((path, rest), (nested, tail)):
+        if key in flags:
+            return f"{flags[key]} ({key}): {text}"
+    return message
+
+
+def flag_names(keys: Mapping[str, str]) -> dict[str, str]:
+    """``{dotted key: "--flag-name"}`` of a ``{flag attribute: dotted key}`` table."""
+    return {key: "--" + flag.replace("_", "-") for flag, key in keys.items()}
 
 
 def given_flags(args: argparse.Namespace, keys: Mapping[str, str]) -> list[Override]:

@@ -61,10 +61,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_of(args: argparse.Namespace):
     """The :class:`~perception.gat.evaluation.EvalConfig` of ``--config``, flags and ``--set``."""
-    from app.config_files import config_from_arguments, given_flags
+    from app.config_files import config_from_arguments, flag_names, given_flags
     from perception.gat.evaluation import EvalConfig
 
-    return config_from_arguments(args, given_flags(args, SHORTCUTS), root=EvalConfig, packaged=None)
+    return config_from_arguments(
+        args,
+        given_flags(args, SHORTCUTS),
+        root=EvalConfig,
+        packaged=None,
+        flags=flag_names(SHORTCUTS),
+    )
 
 
 def run(args: argparse.Namespace) -> int:

@@ -61,21 +61,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--record", action="store_true", help="write a rerun recording per trial")
 
 
+SHORTCUTS = {
+    "coarse": "coarse.type",
+    "fabric": "cell.fabric",
+    "scale": "panel.scale",
+    "template": "panel.template",
+    "timeout": "task.timeout_s",
+}
+"""Flag attribute -> the key of the config tree it sets."""
+
+
 def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
     """The config overrides the variant flags of ``rtff evaluate`` stand for."""
+    from app.config_files import given_flags
+
     pairs: list[tuple[str, object]] = [("estimator.type", args.estimator), ("recording.path", None)]
     if args.checkpoint is not None and args.estimator == "learned":
         pairs.append(("estimator.checkpoint", str(args.checkpoint)))
-    for flag, key in (
-        ("coarse", "coarse.type"),
-        ("fabric", "cell.fabric"),
-        ("scale", "panel.scale"),
-        ("template", "panel.template"),
-        ("timeout", "task.timeout_s"),
-    ):
-        value = getattr(args, flag)
-        if value is not None:
-            pairs.append((key, str(value) if isinstance(value, Path) else value))
+    pairs += given_flags(args, SHORTCUTS)
     if args.no_vs:
         pairs.append(("tree.visual_servo", False))
     return pairs
@@ -83,13 +86,14 @@ def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation described by ``args`` and write its report; returns the exit code."""
-    from app.config_files import config_from_arguments
+    from app.config_files import config_from_arguments, flag_names
     from app.evaluation.harness import run_variants
     from app.evaluation.report import write_report, write_trial
     from app.evaluation.variants import Variant, describe, paper_suite
     from app.task import check_targets, protocol_trials, read_targets, sample_targets
 
-    base = config_from_arguments(args, shortcut_overrides(args))
+    flags = {**flag_names(SHORTCUTS), "estimator.checkpoint": "--checkpoint"}
+    base = config_from_arguments(args, shortcut_overrides(args), flags=flags)
     check_output_folder("--out", args.out)
     variants = paper_suite(base) if args.suite == "paper" else [Variant(describe(base), base)]
     template = base.panel.load()

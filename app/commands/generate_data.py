@@ -106,7 +106,7 @@ def config_from_arguments(args: argparse.Namespace):
         with this module, so that the ``rtff`` command starts fast).
     """
     from app.config_files import config_from_arguments as resolve
-    from app.config_files import encode, given_flags
+    from app.config_files import encode, flag_names, given_flags
     from app.synthetic_data import GenerateDataConfig, MaterialRanges
 
     base = GenerateDataConfig.test_size() if args.test_size else GenerateDataConfig()
@@ -114,7 +114,14 @@ def config_from_arguments(args: argparse.Namespace):
     if args.materials:
         ranges = MaterialRanges.spanning(args.materials, args.material_widen)
         shortcuts.append(("materials", encode(ranges)))
-    return resolve(args, shortcuts, root=GenerateDataConfig, packaged=None, base=base)
+    return resolve(
+        args,
+        shortcuts,
+        root=GenerateDataConfig,
+        packaged=None,
+        base=base,
+        flags=flag_names(SHORTCUTS),
+    )
 
 
 def run(args: argparse.Namespace) -> int:

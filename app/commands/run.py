@@ -128,22 +128,33 @@ def estimator_overrides(
     return overrides
 
 
+SHORTCUTS = (
+    ("seed", "task.seed"),
+    ("template", "panel.template"),
+    ("fabric", "cell.fabric"),
+    ("scale", "panel.scale"),
+    ("orientation", "task.orientation_deg"),
+    ("coarse", "coarse.type"),
+    ("timeout", "task.timeout_s"),
+    ("record", "recording.path"),
+)
+"""Flag attribute -> the key of the config tree it sets (the flags that set one key)."""
+FLAGS = {
+    **{key: "--" + flag for flag, key in SHORTCUTS},
+    "task.targets": "--target/--targets",
+    "tree.visual_servo": "--no-vs",
+    "estimator.type": "--estimator",
+    "estimator.checkpoint": "--checkpoint",
+}
+"""Key of the config tree -> the flag that sets it, for error messages."""
+
+
 def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
     """The config overrides the shortcut flags of ``rtff run`` stand for."""
     from app.task import read_targets
 
     pairs: list[tuple[str, object]] = []
-    simple = (
-        ("seed", "task.seed"),
-        ("template", "panel.template"),
-        ("fabric", "cell.fabric"),
-        ("scale", "panel.scale"),
-        ("orientation", "task.orientation_deg"),
-        ("coarse", "coarse.type"),
-        ("timeout", "task.timeout_s"),
-        ("record", "recording.path"),
-    )
-    for flag, key in simple:
+    for flag, key in SHORTCUTS:
         value = getattr(args, flag, None)
         if value is not None:
             pairs.append((key, str(value) if isinstance(value, Path) else value))
@@ -164,7 +175,7 @@ def config_of(args: argparse.Namespace) -> RunConfig:
     """The resolved config of ``rtff run``'s flags."""
     from app.config_files import config_from_arguments
 
-    return config_from_arguments(args, shortcut_overrides(args))
+    return config_from_arguments(args, shortcut_overrides(args), flags=FLAGS)
 
 
 class ProgressLine:

@@ -85,7 +85,7 @@ def config_of(args: argparse.Namespace):
     Raises:
         ValueError: ``data`` or ``out`` is given neither by a flag nor by the config.
     """
-    from app.config_files import config_from_arguments, given_flags
+    from app.config_files import config_from_arguments, flag_names, given_flags
     from perception.gat.training import TrainConfig
 
     shortcuts = given_flags(args, SHORTCUTS)
@@ -93,7 +93,9 @@ def config_of(args: argparse.Namespace):
         shortcuts.append(("resume", True))
     if args.no_progress:
         shortcuts.append(("progress", False))
-    return config_from_arguments(args, shortcuts, root=TrainConfig, packaged=None)
+    return config_from_arguments(
+        args, shortcuts, root=TrainConfig, packaged=None, flags=flag_names(SHORTCUTS)
+    )
 
 
 def run(args: argparse.Namespace) -> int:

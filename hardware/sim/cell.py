@@ -53,7 +53,10 @@ class SimCellConfig(CellConfig):
     realtime: bool = False
 
     def __post_init__(self) -> None:
-        load_material(self.fabric)  # a ValueError listing the presets if unknown
+        try:
+            load_material(self.fabric)
+        except ValueError as error:  # it lists the presets
+            raise ValueError(f"fabric: {error}") from None
 
     def world_config(self, control_rate_hz: float, seed: int) -> SimWorldConfig:
         """The world this cell simulates, ticking at ``control_rate_hz`` with noise ``seed``."""

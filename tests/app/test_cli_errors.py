@@ -86,3 +86,23 @@ def test_a_writable_output_is_left_as_it_was(tmp_path):
     assert not new.exists() and new.parent.is_dir() and kept.read_text() == "{}"
     check_output_folder("--out", tmp_path / "report")
     assert list((tmp_path / "report").iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("argv", "line"),
+    [
+        (["run", "--coarse", "mact"], "--coarse (coarse.type): unknown kind 'mact'; known: expert"),
+        (["evaluate", "--coarse", "mact"], "--coarse (coarse.type): unknown kind 'mact'"),
+        (["run", "--fabric", "silk"], "--fabric (cell.fabric): unknown material 'silk'"),
+        (["run", "--set", "coarse.type=mact"], "coarse.type: unknown kind 'mact'"),
+        (["run", "--timeout", "5", "--set", "task.timeout_s=-1"], "task: timeout_s must be"),
+        (
+            ["generate-data", "--out", "d", "--manipulations", "foo"],
+            "--manipulations (manipulations): must be a non-empty subset of",
+        ),
+    ],
+)
+def test_a_config_error_names_the_flag_that_set_the_key(argv, line, capsys):
+    assert main([*argv, "--no-record"] if argv[0] == "run" else argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"rtff: error: {line}") and "\n" not in err

@@ -64,7 +64,7 @@ def test_switching_a_choice_starts_it_from_the_new_kind():
             "tree.thresholds.flatness: leave must be <= enter",
         ),
         ([("estimator.type", "magic")], "estimator.type: unknown kind 'magic'; known: learned"),
-        ([("cell.fabric", "silk")], "cell: unknown material"),
+        ([("cell.fabric", "silk")], "cell: fabric: unknown material"),
         ([("controller.safety.control_period", 0.1)], "follows from control_rate_hz"),
         ([("task", 3)], "task: 3 is not a valid"),
         ([("estimator_rate_hz", 40.0)], "estimator_rate_hz (40.0) must not exceed"),

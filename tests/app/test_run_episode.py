@@ -158,4 +158,4 @@ def test_unavailable_components_are_refused_with_exit_status_2(capsys, tmp_path)
     assert main([*learned, "--checkpoint", str(tmp_path / "missing.safetensors")]) == 2
     assert "missing.safetensors" in capsys.readouterr().err
     assert main(["run", "--coarse", "mact", "--no-record", "--timeout", "0.1"]) == 2
-    assert "coarse.type: unknown kind 'mact'; known: expert" in capsys.readouterr().err
+    assert "--coarse (coarse.type): unknown kind 'mact'; known: expert" in capsys.readouterr().err
