@@ -258,4 +258,4 @@ def test_command_line_options_reach_the_config():
 def test_command_reports_a_bad_option_without_a_traceback(tmp_path, capsys):
     argv = ["generate-data", "--out", str(tmp_path), "--test-size", "--manipulations", "fold"]
     assert main(argv) == 2
-    assert "manipulations must be a non-empty subset" in capsys.readouterr().err
+    assert "--manipulations (manipulations): must be a non-empty subset" in capsys.readouterr().err
