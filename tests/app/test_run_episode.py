@@ -88,6 +88,7 @@ def test_a_target_off_the_table_is_refused_before_anything_runs():
         run_task(oracle(targets=[TargetConfig(5.0, 5.0, 0.0)]))
 
 
+@pytest.mark.slow
 def test_three_targets_from_a_file_are_reached_in_turn(tmp_path, capsys):
     poses = [
         {"x": 0.0, "y": 0.0, "yaw_deg": 0.0},

@@ -194,3 +194,49 @@ def test_a_simulated_cell_paced_by_the_wall_clock_runs_the_real_time_path():
     assert task.timing is not None and task.timing.periods == 10
     episode = task.episodes[0]
     assert episode.ended_by == "timeout" and len(episode.trace) == 10
+
+
+class TargetCounter(py_trees.behaviour.Behaviour):
+    """Succeeds on its third tick for each target; records the target it saw every tick."""
+
+    def __init__(self) -> None:
+        super().__init__("TargetCounter")
+        self.seen, self.ticks = [], 0
+        self.board = keys.attach(self, reads=(keys.TARGET,))
+
+    def initialise(self) -> None:
+        self.ticks = 0
+
+    def update(self):
+        self.seen.append(keys.read(self.board, keys.TARGET))
+        self.ticks += 1
+        return py_trees.common.Status.SUCCESS if self.ticks == 3 else py_trees.common.Status.RUNNING
+
+
+class FakeSimCell:
+    realtime = False
+    observer = None
+    pad_radius_m = 0.025
+
+    def __init__(self) -> None:
+        self.advanced = 0
+
+    def now(self) -> float:
+        return self.advanced * 0.05
+
+    def advance(self) -> None:
+        self.advanced += 1
+
+
+def test_targets_are_written_in_turn_and_each_starts_a_period_after_the_last_done():
+    py_trees.blackboard.Blackboard.clear()
+    leaf, cell = TargetCounter(), FakeSimCell()
+    targets = [TARGET, TARGET + 1.0, TARGET + 2.0]
+    ended = []
+    result = run_targets(
+        cell, py_trees.trees.BehaviourTree(leaf), targets, 0.05, 1.0, on_end=ended.append
+    )
+    assert [run.ticks for run in result.targets] == [3, 3, 3] and result.timing is None
+    assert all(run.finished and not run.fault for run in result.targets) and ended == result.targets
+    assert [id(t) for t in leaf.seen] == [id(t) for t in targets for _ in range(3)]
+    assert cell.advanced == 2 + 1 + 2 + 1 + 2  # two steps inside each target, one between them
