@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
 
+from app.synthetic_data import GenerateDataConfig
 from control.impedance import ImpedanceController
-from hardware.sim.camera import CameraConfig
-from hardware.sim.initial_states import InitialStateConfig
 from hardware.sim.manipulations import (
     ManipulationError,
     PadDragConfig,
@@ -13,11 +12,10 @@ from hardware.sim.manipulations import (
     pad_resting_height,
     random_pad_poses,
 )
-from hardware.sim.physics import PhysicsConfig
-from hardware.sim.world import SimWorld, SimWorldConfig
+from hardware.sim.world import SimWorld
 from perception.template import default_template
 
-PHYSICS = PhysicsConfig(low_level_rate_hz=200.0)
+PHYSICS = GenerateDataConfig.test_size().world.physics
 """Coarse physics on a 60-vertex panel, as in the data generator's test size."""
 
 
@@ -27,20 +25,8 @@ def panel():
 
 
 def _world(panel) -> SimWorld:
-    config = SimWorldConfig(
-        physics=PHYSICS,
-        camera=CameraConfig(width=160, height=120),
-        initial_state=InitialStateConfig(
-            min_manipulations=1,
-            max_manipulations=1,
-            settle_s=0.05,
-            final_settle_s=0.2,
-            max_flatness=0.995,
-            min_flatness=0.0,
-            pinch_radius_m=0.1,
-            physics=PHYSICS,
-        ),
-    )
+    """The data generator's cheap test-size world (coarse physics, small frames)."""
+    config = GenerateDataConfig.test_size().world
     return SimWorld(config, panel, (ImpedanceController(), ImpedanceController()))
 
 
