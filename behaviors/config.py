@@ -69,20 +69,23 @@ class Hysteresis:
 class ConvergenceConfig:
     """When the servoing has converged (``HasConverged``).
 
-    Converged when ‖ē‖ and |θ| are within their enter tolerances for ``hold_ticks`` consecutive
-    ticks, or when they are within the stall tolerances and ‖ē‖ has decreased by less than
-    ``min_progress_m`` over the last ``stall_ticks`` ticks (no further progress). It stays
-    converged until ‖ē‖ or |θ| crosses its leave tolerance.
+    The rule counts *fresh estimates*, not ticks: the tree ticks at the control rate while the
+    estimator runs slower, and a tick that sees no new estimate adds no evidence. Converged when
+    ‖ē‖ and |θ| are within their enter tolerances for ``hold_estimates`` consecutive fresh
+    estimates, or when they are within the stall tolerances and ‖ē‖ has decreased by less than
+    ``min_progress_m`` over the last ``stall_estimates`` fresh estimates (no further progress).
+    It stays converged until ‖ē‖ or |θ| crosses its leave tolerance. Nothing is carried over a
+    gap: a tick on which ``HasConverged`` is not evaluated starts the count again.
 
     Attributes:
         error_m: enter/leave tolerance on ‖ē‖, m (default 5 mm / 8 mm).
         angle_rad: enter/leave tolerance on |θ|, rad (default 0.5° / 0.8°).
-        hold_ticks: consecutive ticks within tolerance to declare convergence, K.
+        hold_estimates: consecutive fresh estimates within tolerance to declare convergence, K.
         stall_error_m: ‖ē‖ below which a stall counts as converged, m; at most the leave
             tolerance of ``error_m``.
         stall_angle_rad: |θ| below which a stall counts as converged, rad; at most the leave
             tolerance of ``angle_rad``.
-        stall_ticks: length of the no-progress window, ticks.
+        stall_estimates: length of the no-progress window, fresh estimates.
         min_progress_m: decrease of ‖ē‖ over the window that still counts as progress, m.
     """
 
@@ -90,17 +93,21 @@ class ConvergenceConfig:
     angle_rad: Hysteresis = field(
         default_factory=lambda: Hysteresis(math.radians(0.5), math.radians(0.8), above=False)
     )
-    hold_ticks: int = 10
+    hold_estimates: int = 5
     stall_error_m: float = 0.008
     stall_angle_rad: float = math.radians(0.8)
-    stall_ticks: int = 100
+    stall_estimates: int = 50
     min_progress_m: float = 0.0005
 
     def __post_init__(self) -> None:
         for name in ("error_m", "angle_rad"):
             _require(not getattr(self, name).above, f"{name} must switch on small values")
-        _require(self.hold_ticks >= 1, f"hold_ticks must be >= 1, got {self.hold_ticks}")
-        _require(self.stall_ticks >= 2, f"stall_ticks must be >= 2, got {self.stall_ticks}")
+        _require(
+            self.hold_estimates >= 1, f"hold_estimates must be >= 1, got {self.hold_estimates}"
+        )
+        _require(
+            self.stall_estimates >= 2, f"stall_estimates must be >= 2, got {self.stall_estimates}"
+        )
         _positive("stall_error_m", self.stall_error_m)
         _positive("stall_angle_rad", self.stall_angle_rad)
         _positive("min_progress_m", self.min_progress_m)

@@ -2,8 +2,9 @@
 
 Leaves never spell a key themselves: they pass :class:`Key` objects to :func:`attach`, which
 registers exactly the read and write access the leaf declares, and read them with :func:`read`.
-Writers are the ``Sense2BB`` leaves (sensor data, once per tick), the action leaves (their
-command request and the active phase) and the ``Safety`` check (the latched fault).
+Writers are the ``Sense2BB`` leaves (the tick's time and index and the sensor data, once per
+tick), the action leaves (their command request and the active phase) and the ``Safety`` check
+(the latched fault).
 """
 
 from __future__ import annotations
@@ -31,6 +32,12 @@ class Key:
 
 
 TIME = Key("/time/now", "float", "time of the current tick, s (sim time in simulation)")
+TICK = Key(
+    "/time/tick",
+    "int",
+    "index of the current tick within the current target: 0 on the first tick after the task's "
+    "target was set, then one more each tick",
+)
 ARMS = Key("/arms/state", "DualArmState", "latest state m_t of both end-effectors")
 ESTOP = Key("/safety/estop", "bool", "whether the emergency stop is pressed")
 FRAME = Key("/camera/frame", "RgbdFrame | None", "latest RGB-D frame, None before the first")
@@ -56,7 +63,8 @@ FAULT = Key("/safety/fault", "str", "latched safety fault, '' while there is non
 GRASPS = Key("/handoff/grasp_points", "np.ndarray | None", "(2, 2) chosen grasp points xy, m")
 
 ALL_KEYS = (
-    TIME, ARMS, ESTOP, FRAME, ESTIMATE, ESTIMATE_AGE, TARGET, REQUEST, SENT, PHASE, FAULT, GRASPS,
+    TIME, TICK, ARMS, ESTOP, FRAME, ESTIMATE, ESTIMATE_AGE, TARGET,
+    REQUEST, SENT, PHASE, FAULT, GRASPS,
 )  # fmt: skip
 
 

@@ -9,12 +9,13 @@ import py_trees
 
 from behaviors import keys
 from behaviors.config import ConvergenceConfig
+from behaviors.stateful import StatefulBehaviour
 
 Status = py_trees.common.Status
 
 
 class ConvergenceMonitor:
-    """Decides convergence from a stream of (‖ē‖, |θ|) samples, one per tick.
+    """Decides convergence from a stream of (‖ē‖, |θ|) samples, one per fresh estimate.
 
     See :class:`~behaviors.config.ConvergenceConfig` for the rule.
 
@@ -27,7 +28,7 @@ class ConvergenceMonitor:
         self.converged = False
         self.reason = ""
         self._held = 0
-        self._window: deque[float] = deque(maxlen=config.stall_ticks)
+        self._window: deque[float] = deque(maxlen=config.stall_estimates)
 
     def reset(self) -> None:
         """Forget all samples."""
@@ -53,27 +54,28 @@ class ConvergenceMonitor:
         within = cfg.error_m.update(False, error_norm) and cfg.angle_rad.update(False, angle)
         self._held = self._held + 1 if within else 0
         self._window.append(error_norm)
-        if self._held >= cfg.hold_ticks:
-            self.converged, self.reason = True, f"within tolerance for {self._held} ticks"
+        if self._held >= cfg.hold_estimates:
+            self.converged, self.reason = True, f"within tolerance for {self._held} estimates"
         elif self._stalled(error_norm, angle):
-            self.converged, self.reason = True, f"no progress for {cfg.stall_ticks} ticks"
+            self.converged, self.reason = True, f"no progress over {cfg.stall_estimates} estimates"
         return self.converged
 
     def _stalled(self, error_norm: float, angle: float) -> bool:
         cfg = self.config
-        if len(self._window) < cfg.stall_ticks:
+        if len(self._window) < cfg.stall_estimates:
             return False
         if error_norm > cfg.stall_error_m or angle > cfg.stall_angle_rad:
             return False
         return self._window[0] - min(self._window) < cfg.min_progress_m
 
 
-class HasConverged(py_trees.behaviour.Behaviour):
+class HasConverged(StatefulBehaviour):
     """SUCCESS once the fabric has converged onto the target, until it leaves the tolerance.
 
-    Converged means ‖ē‖ ≤ 5 mm and |θ| ≤ 0.5° (default) for K consecutive ticks, or within the
-    stall tolerance without further progress; it switches off again only past the leave
-    tolerances (hysteresis).
+    Converged means ‖ē‖ ≤ 5 mm and |θ| ≤ 0.5° (default) on K consecutive fresh estimates, or
+    within the stall tolerance without further progress; it switches off again only past the
+    leave tolerances (hysteresis). A tick that sees the same estimate as the one before adds
+    nothing; a tick on which the guard was not evaluated starts the count again.
 
     Blackboard: reads ``/fabric/estimate``.
 
@@ -85,16 +87,24 @@ class HasConverged(py_trees.behaviour.Behaviour):
     def __init__(self, config: ConvergenceConfig, name: str = "HasConverged") -> None:
         super().__init__(name)
         self.monitor = ConvergenceMonitor(config)
+        self.last_estimate_time: float | None = None
         self.blackboard = keys.attach(self, reads=(keys.ESTIMATE,))
+
+    def reset(self) -> None:  # noqa: D102
+        self.monitor.reset()
+        self.last_estimate_time = None
 
     def update(self) -> Status:  # noqa: D102
         estimate = keys.read(self.blackboard, keys.ESTIMATE)
         if estimate is None:
-            self.monitor.reset()
+            self.reset()
             self.feedback_message = "no estimate yet"
             return Status.FAILURE
         error, angle = estimate.mean_error_norm, estimate.pose_error.theta
-        converged = self.monitor.update(error, angle)
+        if estimate.timestamp != self.last_estimate_time:
+            self.last_estimate_time = estimate.timestamp
+            self.monitor.update(error, angle)
+        converged = self.monitor.converged
         state = f"converged ({self.monitor.reason})" if converged else "not converged"
         self.feedback_message = f"‖ē‖={error:.4f} m, θ={math.degrees(angle):.2f}°: {state}"
         return Status.SUCCESS if converged else Status.FAILURE

@@ -5,15 +5,17 @@ from __future__ import annotations
 import py_trees
 
 from behaviors import keys
+from behaviors.stateful import StatefulBehaviour
 
 Status = py_trees.common.Status
 
 
-class HasTimeElapsed(py_trees.behaviour.Behaviour):
-    """SUCCESS once ``duration_s`` has passed since this guard was first ticked.
+class HasTimeElapsed(StatefulBehaviour):
+    """SUCCESS once ``duration_s`` has passed since this guard began to be ticked.
 
     It ends the coarse-only episode of the ablation "w/o VS". Time is the tick time on the
-    blackboard (sim time in simulation), not the wall clock.
+    blackboard (sim time in simulation), not the wall clock. The clock starts again after a tick
+    on which it was not evaluated and with each new target.
 
     Blackboard: reads ``/time/now``.
 
@@ -29,6 +31,9 @@ class HasTimeElapsed(py_trees.behaviour.Behaviour):
         self.duration_s = duration_s
         self.start: float | None = None
         self.blackboard = keys.attach(self, reads=(keys.TIME,))
+
+    def reset(self) -> None:  # noqa: D102
+        self.start = None
 
     def update(self) -> Status:  # noqa: D102
         now = keys.read(self.blackboard, keys.TIME)

@@ -8,15 +8,18 @@ import py_trees
 
 from behaviors import keys
 from behaviors.config import Hysteresis
+from behaviors.stateful import StatefulBehaviour
 
 Status = py_trees.common.Status
 
 
-class HysteresisGuard(py_trees.behaviour.Behaviour):
+class HysteresisGuard(StatefulBehaviour):
     """A condition that is SUCCESS while its hysteresis switch is on, FAILURE otherwise.
 
     Subclasses name the keys they read (``READS``), the quantity and its unit, and compute the
-    value from the blackboard; a value of None (no data yet) turns the switch off.
+    value from the blackboard; a value of None (no data yet) turns the switch off. The switch is
+    off again after any tick on which the guard was not evaluated, so entering a phase is always
+    judged against the *enter* threshold.
 
     Args:
         name: the node's name.
@@ -32,6 +35,9 @@ class HysteresisGuard(py_trees.behaviour.Behaviour):
         self.hysteresis = hysteresis
         self.active = False
         self.blackboard = keys.attach(self, reads=self.READS)
+
+    def reset(self) -> None:  # noqa: D102
+        self.active = False
 
     @abstractmethod
     def value(self) -> float | None:

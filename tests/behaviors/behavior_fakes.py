@@ -28,6 +28,13 @@ def writer() -> py_trees.blackboard.Client:
     return client
 
 
+def tick(node: py_trees.behaviour.Behaviour, board: py_trees.blackboard.Client) -> None:
+    """Tick ``node`` as the next tick of a tree: one more ``/time/tick`` than the last one."""
+    index = keys.read(board, keys.TICK)
+    keys.write(board, keys.TICK, 0 if index is None else index + 1)
+    node.tick_once()
+
+
 def dual_state(
     left_fz: float = 0.0,
     right_fz: float = 0.0,
@@ -60,8 +67,9 @@ def estimate(
 
 
 def frame(time: float) -> RgbdFrame:
+    """A frame captured at ``time``; frames of different times differ, like a live camera's."""
     rgb = np.zeros((INTRINSICS.height, INTRINSICS.width, 3), dtype=np.uint8)
-    depth = np.ones((INTRINSICS.height, INTRINSICS.width), dtype=np.float32)
+    depth = np.full((INTRINSICS.height, INTRINSICS.width), 1.0 + time, dtype=np.float32)
     return RgbdFrame(rgb, depth, INTRINSICS, np.eye(4), time)
 
 

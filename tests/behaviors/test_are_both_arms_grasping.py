@@ -1,4 +1,4 @@
-from behavior_fakes import dual_state, writer
+from behavior_fakes import dual_state, tick, writer
 from py_trees.common import Status
 
 from behaviors import keys
@@ -23,6 +23,6 @@ def test_both_forces_must_reach_the_grasp_force_and_either_may_drop_it():
     ]
     for left, right, expected in script:
         keys.write(bb, keys.ARMS, dual_state(left, right))
-        guard.tick_once()
+        tick(guard, bb)
         assert guard.status == expected, (left, right, guard.feedback_message)
         assert "F_z" in guard.feedback_message

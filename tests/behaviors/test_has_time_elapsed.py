@@ -1,5 +1,5 @@
 import pytest
-from behavior_fakes import writer
+from behavior_fakes import tick, writer
 from py_trees.common import Status
 
 from behaviors import keys
@@ -12,7 +12,7 @@ def test_succeeds_once_the_duration_has_passed_since_the_first_tick():
     statuses = []
     for now in (10.0, 10.5, 10.95, 11.0, 12.0):
         keys.write(bb, keys.TIME, now)
-        guard.tick_once()
+        tick(guard, bb)
         statuses.append(guard.status)
     F, S = Status.FAILURE, Status.SUCCESS
     assert statuses == [F, F, F, S, S]

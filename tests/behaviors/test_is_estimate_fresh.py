@@ -1,4 +1,4 @@
-from behavior_fakes import estimate, writer
+from behavior_fakes import estimate, tick, writer
 from py_trees.common import Status
 
 from behaviors import keys
@@ -24,7 +24,7 @@ def test_crosses_both_thresholds_with_hysteresis():
     ]
     for age, expected in script:
         keys.write(bb, keys.ESTIMATE_AGE, age)
-        guard.tick_once()
+        tick(guard, bb)
         assert guard.status == expected, (age, guard.feedback_message)
 
 
@@ -33,5 +33,5 @@ def test_no_estimate_is_never_fresh():
     keys.write(bb, keys.ESTIMATE, None)
     keys.write(bb, keys.ESTIMATE_AGE, 0.0)
     guard = IsEstimateFresh(GuardThresholds().estimate_age_s)
-    guard.tick_once()
+    tick(guard, bb)
     assert guard.status == F

@@ -1,7 +1,7 @@
 import math
 
 import pytest
-from behavior_fakes import estimate, writer
+from behavior_fakes import estimate, tick, writer
 from py_trees.common import Status
 
 from behaviors import keys
@@ -28,7 +28,7 @@ def test_crosses_both_thresholds_with_hysteresis():
     ]
     for flatness, expected in script:
         keys.write(bb, keys.ESTIMATE, estimate(flatness=flatness))
-        guard.tick_once()
+        tick(guard, bb)
         assert guard.status == expected, (flatness, guard.feedback_message)
         assert guard.feedback_message
 
@@ -37,14 +37,14 @@ def test_fails_without_an_estimate_and_forgets_its_state():
     bb = writer()
     guard = IsFabricFlat(Hysteresis(0.95, 0.93, above=True))
     keys.write(bb, keys.ESTIMATE, estimate(flatness=0.99))
-    guard.tick_once()
+    tick(guard, bb)
     assert guard.status == S
     keys.write(bb, keys.ESTIMATE, None)
-    guard.tick_once()
+    tick(guard, bb)
     assert guard.status == F
     assert "no" in guard.feedback_message
     keys.write(bb, keys.ESTIMATE, estimate(flatness=0.94))
-    guard.tick_once()
+    tick(guard, bb)
     assert guard.status == F
 
 

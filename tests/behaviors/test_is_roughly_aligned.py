@@ -1,4 +1,4 @@
-from behavior_fakes import estimate, writer
+from behavior_fakes import estimate, tick, writer
 from py_trees.common import Status
 
 from behaviors import keys
@@ -23,6 +23,6 @@ def test_crosses_both_thresholds_with_hysteresis():
     ]
     for error, expected in script:
         keys.write(bb, keys.ESTIMATE, estimate(error=error))
-        guard.tick_once()
+        tick(guard, bb)
         assert guard.status == expected, (error, guard.feedback_message)
         assert "‖ē‖" in guard.feedback_message

@@ -233,3 +233,34 @@ def test_once_done_the_release_runs_to_the_end_whatever_the_estimate_says(templa
     assert h.tick() == RELEASE and h.root.status == Status.RUNNING
     h.pads(0.0, 0.0, at_home=True)
     assert h.tick() == RELEASE and h.root.status == Status.SUCCESS
+
+
+def test_done_needs_k_consecutive_fresh_estimates_after_a_rewrinkle(template):
+    h = TreeHarness(template)  # K = 3
+    h.pads(3.0, 3.0)
+    h.fabric(0.99, 0.004, 0.001)
+    assert [h.tick() for _ in range(2)] == [SERVO, SERVO]  # two in tolerance, one short of K
+    h.fabric(0.80, 0.004, 0.001)  # re-wrinkled: HasConverged is not evaluated for five ticks
+    assert [h.tick() for _ in range(5)] == [COARSE] * 5
+    h.fabric(0.99, 0.004, 0.001)  # flat again: the count starts from zero
+    assert [h.tick() for _ in range(4)] == [SERVO, SERVO, RELEASE, RELEASE]
+
+
+def test_done_counts_fresh_estimates_not_ticks(template):
+    h = TreeHarness(template, estimator_rate_hz=10.0)  # K = 3 estimates, two ticks each
+    h.pads(3.0, 3.0)
+    h.fabric(0.99, 0.004, 0.001)
+    history = [h.tick() for _ in range(6)]
+    assert history == [SERVO] * 4 + [RELEASE] * 2  # the third estimate arrives on tick 5
+
+
+def test_servo_entry_is_judged_against_the_enter_force_after_a_gap(template):
+    h = TreeHarness(template)
+    drive_to(h, SERVO)  # grasping at 3 N: the grasp guard is on
+    h.fabric(0.80, 0.03)  # re-wrinkled: the servo guards below IsFabricFlat are not ticked
+    h.pads(2.2, 2.2)  # between the leave (2.0 N) and the enter (2.5 N) force
+    assert [h.tick() for _ in range(3)] == [COARSE] * 3
+    h.fabric(0.96, 0.03)
+    assert h.tick() == HANDOFF  # 2.2 N < 2.5 N: not grasping yet, whatever the guard once was
+    h.pads(2.5, 2.5)
+    assert h.tick() == SERVO

@@ -37,7 +37,7 @@ TICK_RATE_HZ = 1.0 / PERIOD
 
 def scripted_config(**overrides) -> TreeConfig:
     """Default thresholds, K = 3."""
-    values = dict(thresholds=GuardThresholds(convergence=ConvergenceConfig(hold_ticks=3)))
+    values = dict(thresholds=GuardThresholds(convergence=ConvergenceConfig(hold_estimates=3)))
     return TreeConfig(**{**values, **overrides})
 
 
