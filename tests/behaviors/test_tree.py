@@ -2,14 +2,20 @@ import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
-from tree_harness import TreeHarness, scripted_config
+from tree_harness import (
+    COARSE,
+    HANDOFF,
+    RELEASE,
+    SERVO,
+    STOP,
+    TreeHarness,
+    drive_to,
+    scripted_config,
+)
 
 from behaviors import keys
 from behaviors.actions.commanding_leaf import LIFT
 from behaviors.tree import create_root
-
-COARSE, HANDOFF, SERVO = "RunCoarsePolicy", "GraspForHandoff", "ServoToTarget"
-RELEASE, STOP = "ReleaseAndGoHome", "StopAndLift"
 
 
 def test_scripted_episode_coarse_handoff_servo_rewrinkle_and_back_to_done(template):
@@ -78,21 +84,6 @@ def test_a_stopped_tree_leaves_the_arms_holding(template):
     held = h.arms.sent[-1]
     np.testing.assert_array_equal(held.as_vector()[[0, 1, 2, 4, 5, 6]], np.zeros(6))
     assert held.left.fz == servo.left.fz > 0  # hold: keep pressing, stop moving
-
-
-def drive_to(h: TreeHarness, phase: str) -> None:
-    setups = {
-        COARSE: (0.5, 0.2, 0.0, 0.0),
-        HANDOFF: (0.96, 0.03, 0.0, 0.0),
-        SERVO: (0.96, 0.03, 3.0, 3.0),
-        RELEASE: (0.99, 0.001, 3.0, 3.0),
-    }
-    flatness, error, left, right = setups[phase]
-    h.fabric(flatness, error)
-    h.pads(left, right)
-    for _ in range(4):
-        active = h.tick()
-    assert active == phase
 
 
 def fault_estop(h):

@@ -29,6 +29,8 @@ from perception.estimator import FabricEstimate
 from perception.metrics import PlanarPoseError, place_mesh
 
 PERIOD = 0.05
+COARSE, HANDOFF, SERVO = "RunCoarsePolicy", "GraspForHandoff", "ServoToTarget"
+RELEASE, STOP = "ReleaseAndGoHome", "StopAndLift"
 HOME = ((-0.35, 0.0), (0.35, 0.0))
 
 
@@ -107,3 +109,19 @@ class TreeHarness:
 
     def read(self, key: keys.Key):
         return keys.read(self.reader, key)
+
+
+def drive_to(h: TreeHarness, phase: str) -> None:
+    """Script the fabric and pads of ``phase`` and tick until it is the active leaf."""
+    setups = {
+        COARSE: (0.5, 0.2, 0.0, 0.0),
+        HANDOFF: (0.96, 0.03, 0.0, 0.0),
+        SERVO: (0.96, 0.03, 3.0, 3.0),
+        RELEASE: (0.99, 0.001, 3.0, 3.0),
+    }
+    flatness, error, left, right = setups[phase]
+    h.fabric(flatness, error)
+    h.pads(left, right)
+    for _ in range(4):
+        active = h.tick()
+    assert active == phase

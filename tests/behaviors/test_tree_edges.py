@@ -1,0 +1,168 @@
+"""Every edge of the RTFF tree and every hysteresis band in it, tick by tick via create_root.
+
+Each script row is (ticks, Φ, ‖ē‖ m, F_z left N, F_z right N, expected active leaf); the row's
+values hold for its ticks and the active leaf of ``Tasks`` is asserted on every one of them.
+"""
+
+import numpy as np
+import pytest
+from py_trees.common import Status
+from tree_harness import (
+    COARSE,
+    HANDOFF,
+    RELEASE,
+    SERVO,
+    TreeHarness,
+    drive_to,
+    scripted_config,
+)
+
+from behaviors import keys
+from control.grasp_points import GraspPointConfig
+
+
+def run_script(h: TreeHarness, script) -> None:
+    ticks_so_far = 0
+    for ticks, flatness, error, left, right, expected in script:
+        h.fabric(flatness, error)
+        h.pads(left, right)
+        for _ in range(ticks):
+            active = h.tick()
+            ticks_so_far += 1
+            assert active == expected, (ticks_so_far, flatness, error, left, right)
+
+
+EDGES = {
+    # servo → handoff: a pad's force falls below the leave force (2.0 N), the panel still flat
+    "servo to handoff when a grasp is lost": [
+        (3, 0.96, 0.03, 3.0, 3.0, SERVO),
+        (2, 0.96, 0.03, 2.05, 3.0, SERVO),  # inside the band: still grasping
+        (2, 0.96, 0.03, 1.95, 3.0, HANDOFF),
+    ],
+    # servo → coarse: ‖ē‖ leaves its band (on at 50 mm, off above 60 mm)
+    "servo to coarse when the alignment is lost": [
+        (3, 0.96, 0.03, 3.0, 3.0, SERVO),
+        (2, 0.96, 0.059, 3.0, 3.0, SERVO),
+        (2, 0.96, 0.061, 3.0, 3.0, COARSE),
+        (2, 0.96, 0.055, 3.0, 3.0, COARSE),  # back inside the band: not below the enter 50 mm
+        (2, 0.96, 0.049, 3.0, 3.0, SERVO),
+    ],
+    # servo → coarse: Φ leaves its band (on at 0.95, off below 0.93)
+    "servo to coarse when the panel re-wrinkles": [
+        (3, 0.96, 0.03, 3.0, 3.0, SERVO),
+        (2, 0.931, 0.03, 3.0, 3.0, SERVO),
+        (2, 0.929, 0.03, 3.0, 3.0, COARSE),
+        (2, 0.945, 0.03, 3.0, 3.0, COARSE),
+        (2, 0.951, 0.03, 3.0, 3.0, SERVO),
+    ],
+    # coarse → handoff → servo: every guard must reach its enter threshold
+    "coarse to handoff to servo at the enter thresholds": [
+        (2, 0.949, 0.03, 0.0, 0.0, COARSE),
+        (2, 0.96, 0.051, 0.0, 0.0, COARSE),
+        (2, 0.95, 0.05, 0.0, 0.0, HANDOFF),
+        (2, 0.95, 0.05, 2.49, 3.0, HANDOFF),
+        (2, 0.95, 0.05, 2.5, 2.5, SERVO),
+    ],
+    # handoff → coarse: the flat panel wrinkles or drifts before the grasp
+    "handoff to coarse when the panel re-wrinkles": [
+        (2, 0.96, 0.03, 0.0, 0.0, HANDOFF),
+        (2, 0.94, 0.03, 0.0, 0.0, HANDOFF),  # inside the Φ band
+        (2, 0.92, 0.03, 0.0, 0.0, COARSE),
+    ],
+    "handoff to coarse when the alignment is lost": [
+        (2, 0.96, 0.03, 0.0, 0.0, HANDOFF),
+        (2, 0.96, 0.058, 0.0, 0.0, HANDOFF),
+        (2, 0.96, 0.062, 0.0, 0.0, COARSE),
+    ],
+    # handoff ↔ servo with hovering forces: no chatter inside the band
+    "grasp force hovering in its band does not chatter": [
+        (2, 0.96, 0.03, 2.6, 2.6, SERVO),
+        (6, 0.96, 0.03, 2.2, 2.3, SERVO),
+        (2, 0.96, 0.03, 1.9, 2.3, HANDOFF),
+        (6, 0.96, 0.03, 2.2, 2.3, HANDOFF),
+        (2, 0.96, 0.03, 2.6, 2.6, SERVO),
+    ],
+}
+
+
+@pytest.mark.parametrize("edge", sorted(EDGES))
+def test_edge(template, edge):
+    h = TreeHarness(template)
+    run_script(h, EDGES[edge])
+    assert h.read(keys.FAULT) == ""
+    assert h.root.status == Status.RUNNING
+
+
+def test_hovering_values_do_not_chatter(template):
+    h = TreeHarness(template)
+    drive_to(h, SERVO)
+    rng = np.random.default_rng(0)
+    history = []
+    for _ in range(40):  # Φ, ‖ē‖ and F_z wander inside their bands, every tick a new value
+        h.fabric(rng.uniform(0.931, 0.949), rng.uniform(0.051, 0.059))
+        h.pads(*rng.uniform(2.01, 2.49, size=2))
+        history.append(h.tick())
+    assert history == [SERVO] * 40
+    h.fabric(0.5, 0.2)
+    h.pads(0.0, 0.0)
+    assert h.tick() == COARSE
+    history = []
+    for _ in range(40):  # the same wandering seen from the coarse phase: nothing to enter
+        h.fabric(rng.uniform(0.931, 0.949), rng.uniform(0.051, 0.059))
+        h.pads(*rng.uniform(2.01, 2.49, size=2))
+        history.append(h.tick())
+    assert history == [COARSE] * 40
+
+
+def test_an_estimate_age_hovering_in_its_band_does_not_chatter(template):
+    # estimates every 0.4 s: the age runs 0.05 … 0.40 s, past the enter age (0.25 s) but inside
+    # the leave age (0.5 s)
+    h = TreeHarness(template, estimator_rate_hz=2.5)
+    h.fabric(0.96, 0.03)
+    h.pads(3.0, 3.0)
+    history = [h.tick() for _ in range(40)]
+    assert history == [SERVO] * 40
+    ages = []
+    for _ in range(8):
+        h.tick()
+        ages.append(h.read(keys.ESTIMATE_AGE))
+    assert max(ages) > 0.25
+
+
+def test_a_stale_estimate_is_not_acted_on_until_it_is_fresh_again(template):
+    h = TreeHarness(template, estimator_rate_hz=2.5)
+    h.fabric(0.5, 0.2)  # coarse first, so that the servo guards are off
+    assert h.tick() == COARSE
+    h.fabric(0.96, 0.03)
+    h.pads(3.0, 3.0)
+    # the next estimate arrives at 0.4 s; until then the wrinkled one is current
+    history = [h.tick() for _ in range(9)]
+    assert history == [COARSE] * 7 + [SERVO] * 2
+
+
+def test_handoff_gives_way_to_coarse_when_no_grasp_points_exist(template):
+    h = TreeHarness(template, scripted_config(grasp_points=GraspPointConfig(margin_m=1.0)))
+    h.fabric(0.96, 0.03)  # flat and aligned, but no vertex lies a metre inside the panel
+    assert [h.tick() for _ in range(3)] == [COARSE] * 3
+    grasp = next(node for node in h.root.iterate() if node.name == HANDOFF)
+    assert "no grasp points" in grasp.feedback_message
+    assert h.policy.resets == 1  # the coarse phase kept running, it was not re-entered
+
+
+def test_done_holds_through_the_release_and_ends_the_episode(template):
+    h = TreeHarness(template)
+    drive_to(h, RELEASE)
+    h.pads(3.0, 3.0)
+    assert h.tick() == RELEASE and h.root.status == Status.RUNNING
+    h.pads(0.0, 0.0, at_home=True)
+    assert h.tick() == RELEASE and h.root.status == Status.SUCCESS
+
+
+def test_without_visual_servo_the_budget_starts_again_with_each_target(template):
+    config = scripted_config(visual_servo=False, coarse_only_duration_s=0.5)
+    h = TreeHarness(template, config)
+    h.fabric(0.5, 0.2)
+    assert [h.tick() for _ in range(11)] == [COARSE] * 10 + [RELEASE]
+    h.root.stop(Status.INVALID)  # what the runtime does between targets
+    keys.write(h.runtime, keys.TARGET, h.target.copy())
+    assert [h.tick() for _ in range(11)] == [COARSE] * 10 + [RELEASE]
