@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.rtff-installed
 
-.PHONY: run test test-all bench lint format clean
+.PHONY: run test test-all coverage bench lint format clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -26,6 +26,11 @@ test: $(STAMP)
 
 test-all: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# The behaviour-tree tests with line and branch coverage of behaviors/, missing lines listed.
+coverage: $(STAMP)
+	$(BIN)/python -m pytest -m "not slow" -q tests/behaviors --cov=behaviors --cov-branch \
+		--cov-report=term-missing
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

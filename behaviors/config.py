@@ -168,8 +168,17 @@ class SafetyConfig:
     Attributes:
         max_force_n: largest contact force magnitude on either pad, N.
         max_arm_age_s: largest age of the arm states (now minus their timestamps), s.
-        max_estimate_age_s: largest age of the fabric estimate (lost perception), s.
+        max_estimate_age_s: largest age of the fabric estimate (lost perception) once the first
+            estimate has arrived, s.
+        estimate_grace_s: largest time from the first tick to the first estimate (a real camera
+            and estimator warming up), s; in simulation the first estimate arrives on the first
+            tick.
         max_frame_age_s: largest age of the camera frame, s.
+        max_frozen_frame_s: longest frame time over which the camera may deliver new frames
+            with an unchanged image (a hung driver repeating its buffer), s; like
+            ``max_frame_age_s``, 20 ticks and 10 estimates. Sensor noise makes every real frame
+            differ, and so does the simulated camera's; a noiseless camera watching a still
+            scene trips it too.
         lifted_force_n: F_z below which a pad counts as lifted off the fabric, N.
         lift_timeout_s: how long the stop waits for both pads to lift before it gives up, s.
     """
@@ -177,7 +186,9 @@ class SafetyConfig:
     max_force_n: float = 20.0
     max_arm_age_s: float = 0.25
     max_estimate_age_s: float = 1.0
+    estimate_grace_s: float = 5.0
     max_frame_age_s: float = 1.0
+    max_frozen_frame_s: float = 1.0
     lifted_force_n: float = 0.5
     lift_timeout_s: float = 2.0
 
@@ -186,7 +197,9 @@ class SafetyConfig:
             "max_force_n",
             "max_arm_age_s",
             "max_estimate_age_s",
+            "estimate_grace_s",
             "max_frame_age_s",
+            "max_frozen_frame_s",
             "lifted_force_n",
             "lift_timeout_s",
         ):

@@ -15,9 +15,10 @@ Status = py_trees.common.Status
 class StopAndLift(CommandingLeaf):
     """Stop all motion and lift both pads in place.
 
-    RUNNING until both pads feel less than ``lifted_force_n`` (or ``lift_timeout_s`` has
-    passed, e.g. when the arm state is lost), then SUCCESS, which ends the episode with a safety
-    stop. Safe on stop: lift.
+    RUNNING until both pads feel an F_z below ``lifted_force_n`` (a non-finite F_z never is), or
+    until ``lift_timeout_s`` has passed since it was (re-)initialised, e.g. when the arm state is
+    lost; then SUCCESS, which ends the episode with a safety stop. Requests the lift on every
+    tick. Safe on stop: lift.
 
     Blackboard: reads ``/time/now``, ``/arms/state``, ``/safety/fault``; writes
     ``/command/request``.
@@ -44,7 +45,9 @@ class StopAndLift(CommandingLeaf):
         self.request(LIFT)
         fault = keys.read(self.blackboard, keys.FAULT, "")
         arms = keys.read(self.blackboard, keys.ARMS)
-        lifted = arms is not None and max(arms.left.fz, arms.right.fz) < self.config.lifted_force_n
+        lifted = arms is not None and all(  # a NaN force is never below the threshold
+            fz < self.config.lifted_force_n for fz in (arms.left.fz, arms.right.fz)
+        )
         if lifted:
             self.feedback_message = f"stopped, pads lifted ({fault})"
             return Status.SUCCESS
