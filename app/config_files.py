@@ -245,6 +245,12 @@ def _dataclass_of(hint: Any) -> Any:
     return hint
 
 
+def _list_of_dataclasses(hint: Any) -> bool:
+    """Whether a field's type is ``list[X]`` of a dataclass ``X``."""
+    args = typing.get_args(hint)
+    return typing.get_origin(hint) is list and len(args) == 1 and dataclasses.is_dataclass(args[0])
+
+
 def _decode(root: type, data: dict[str, Any]) -> Any:
     try:
         return draccus.decode(root, data)
@@ -255,18 +261,31 @@ def _decode(root: type, data: dict[str, Any]) -> Any:
 def _locate(cls: Any, data: Any, path: str) -> str:
     """One line naming the innermost section of ``data`` that does not decode, and why."""
     if isinstance(cls, type) and issubclass(cls, draccus.ChoiceRegistry) and isinstance(data, dict):
-        cls = cls.get_known_choices().get(data.get("type"), cls)
+        try:
+            cls = _choice_class(cls, data.get("type"), path)
+        except ConfigError as error:
+            return str(error)
         data = {k: v for k, v in data.items() if k != "type"}
     if isinstance(cls, type) and dataclasses.is_dataclass(cls) and isinstance(data, dict):
         hints = typing.get_type_hints(cls)
+        names = sorted(f.name for f in dataclasses.fields(cls))
         for key, value in data.items():
             where = f"{path}.{key}" if path else key
+            if key not in names:
+                return f"{where}: unknown key; {path or 'the config'} has {', '.join(names)}"
             inner = _dataclass_of(hints[key])
             try:
                 draccus.decode(hints[key], value)
             except Exception:
                 if isinstance(value, dict) and dataclasses.is_dataclass(inner):
                     return _locate(inner, value, where)
+                if isinstance(value, list) and _list_of_dataclasses(hints[key]):
+                    (item,) = typing.get_args(hints[key])
+                    for index, element in enumerate(value):
+                        try:
+                            draccus.decode(item, element)
+                        except Exception:
+                            return _locate(item, element, f"{where}[{index}]")
                 return f"{where}: {value!r} is not a valid {_type_name(hints[key])}"
         try:
             draccus.decode(cls, data)

@@ -39,7 +39,9 @@ class SimTimeEstimates:
 
     The estimator runs on the first tick and then whenever ``1 / rate_hz`` has passed since its
     last due time, so the schedule depends on sim time only. A call that yields nothing keeps
-    the previous estimate.
+    the previous estimate. An estimator that raises is counted in :attr:`errors` (the last error
+    in :attr:`last_error`) and yields nothing, so the tree sees the estimate age and its guards
+    act, as with :class:`ThreadedEstimates`.
 
     Args:
         estimator: the fabric-state estimator.
@@ -52,6 +54,8 @@ class SimTimeEstimates:
         self.estimator = estimator
         self.period_s = 1.0 / rate_hz
         self.latest = _Latest()
+        self.errors = 0
+        self.last_error: BaseException | None = None
         self._next_due: float | None = None
 
     def reset(self) -> None:  # noqa: D102
@@ -67,7 +71,13 @@ class SimTimeEstimates:
         if now >= self._next_due - _TIME_EPSILON_S:
             while self._next_due <= now + _TIME_EPSILON_S:
                 self._next_due += self.period_s
-            self.latest.offer(self.estimator.estimate(frame, arms, now, target), target)
+            try:
+                estimate = self.estimator.estimate(frame, arms, now, target)
+            except Exception as error:  # a fault is the tree's to see, as an ageing estimate
+                estimate = None
+                self.errors += 1
+                self.last_error = error
+            self.latest.offer(estimate, target)
         return self.latest.against(target)
 
 

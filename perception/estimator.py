@@ -11,20 +11,29 @@ the same interface.
 the world's ground truth, so perception never imports the simulator) and can degrade it to
 stand in for a learned estimator: Gaussian per-vertex noise, dropped updates and a latency. Its
 randomness is seeded by ``(seed, sim time)``, so an estimate depends only on the time it is
-asked for, not on how often it was asked before.
+asked for, not on how often it was asked before. It never looks at the camera's frames.
+
+Every estimator choice takes ``faults`` (:mod:`perception.estimator_faults`): injected errors and
+garbage estimates, for testing that the runtime survives them (:class:`FaultyEstimator`).
 """
 
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
 from typing import Protocol, runtime_checkable
 
 import draccus
 import numpy as np
 
 from hardware.interfaces import DualArmState, RgbdFrame
+from perception.estimator_faults import (
+    EstimatorFaultConfig,
+    EstimatorGarbage,
+    EstimatorRaises,
+    InjectedEstimatorError,
+)
 from perception.metrics import (
     DEFAULT_FLATNESS_TOLERANCE_M,
     PlanarPoseError,
@@ -34,7 +43,7 @@ from perception.metrics import (
 )
 from perception.template import TemplateMesh
 
-_TIME_QUANTUM_S = 1e-6  # sim times closer than this seed the same noise
+_TIME_QUANTUM_S = 1e-6  # sim times closer than this seed the same noise and garbage
 _TIME_EPSILON_S = 1e-9
 
 
@@ -182,11 +191,27 @@ class EstimatorContext:
 
 @dataclass(frozen=True)
 class EstimatorConfig(draccus.ChoiceRegistry):
-    """Base of the estimator choices; ``type`` in the config names the registered kind."""
+    """Base of the estimator choices; ``type`` in the config names the registered kind.
+
+    Attributes:
+        faults: faults to inject into the estimator (:mod:`perception.estimator_faults`); none
+            by default. A choice's :meth:`build` passes its estimator through
+            :meth:`with_faults`.
+    """
+
+    faults: list[EstimatorFaultConfig] = field(default_factory=list)
 
     def build(self, context: EstimatorContext) -> FabricStateEstimator:
         """The estimator this config describes, for ``context``'s panel and cell."""
         raise NotImplementedError(f"{type(self).__name__} does not implement build()")
+
+    def with_faults(
+        self, estimator: FabricStateEstimator, context: EstimatorContext
+    ) -> FabricStateEstimator:
+        """``estimator`` behind :attr:`faults` (itself when there are none)."""
+        if not self.faults:
+            return estimator
+        return FaultyEstimator(estimator, self.faults, context.seed)
 
 
 @EstimatorConfig.register_subclass("oracle")
@@ -222,7 +247,7 @@ class OracleConfig(EstimatorConfig):
                 "estimator.type oracle needs the ground truth of a simulated cell; this cell has "
                 "none (use estimator.type learned)"
             )
-        return OracleEstimator(context.truth, self, context.seed)
+        return self.with_faults(OracleEstimator(context.truth, self, context.seed), context)
 
 
 class OracleEstimator:
@@ -272,6 +297,46 @@ class OracleEstimator:
             occlusion_fraction(observed, arms, cfg.pad_radius_m),
             cfg.flatness_tolerance_m,
         )
+
+
+class FaultyEstimator:
+    """An estimator behind injected faults; implements :class:`FabricStateEstimator`.
+
+    Outside every fault's window it is the wrapped estimator. A ``raise`` fault raises
+    :class:`~perception.estimator_faults.InjectedEstimatorError` instead of asking it; a
+    ``garbage`` fault replaces the mesh of what it returns (nothing when it returns nothing) and
+    measures everything derived from the mesh again.
+
+    Args:
+        estimator: the wrapped estimator.
+        faults: the faults.
+        seed: seed of the random garbage, drawn per ``(seed, fault, time)``.
+    """
+
+    def __init__(
+        self, estimator: FabricStateEstimator, faults: Sequence[EstimatorFaultConfig], seed: int
+    ) -> None:
+        self.estimator = estimator
+        self.faults = tuple(faults)
+        self.seed = int(seed)
+
+    def reset(self) -> None:  # noqa: D102
+        self.estimator.reset()
+
+    def estimate(  # noqa: D102
+        self, frame: RgbdFrame, arms: DualArmState, time: float, target: np.ndarray
+    ) -> FabricEstimate | None:
+        active = [(i, fault) for i, fault in enumerate(self.faults) if fault.active(time)]
+        if any(isinstance(fault, EstimatorRaises) for _, fault in active):
+            raise InjectedEstimatorError(f"injected estimator fault at t={time:.2f} s")
+        estimate = self.estimator.estimate(frame, arms, time, target)
+        for index, fault in active:
+            if estimate is not None and isinstance(fault, EstimatorGarbage):
+                rng = np.random.default_rng((self.seed, index, round(time / _TIME_QUANTUM_S)))
+                vertices = fault.mesh(len(estimate.vertices), rng)
+                estimate = replace(estimate, vertices=vertices, flatness=flatness(vertices))
+                estimate = estimate.against(target)
+        return estimate
 
 
 def occlusion_fraction(vertices: np.ndarray, arms: DualArmState, pad_radius_m: float) -> float:

@@ -42,4 +42,5 @@ class LearnedEstimatorConfig(LearnedEstimatorSettings, EstimatorConfig):
         segmenter = GeometricSegmenter(
             GeometricSegmenterConfig().with_round_pads(context.pad_radius_m)
         )
-        return load_learned_estimator(self.checkpoint, context.template, segmenter, self)
+        estimator = load_learned_estimator(self.checkpoint, context.template, segmenter, self)
+        return self.with_faults(estimator, context)

@@ -8,15 +8,20 @@ With ``realtime: true`` the same simulation is paced by the wall clock, as a rea
 runtime sleeps to each period's deadline, measures overruns and runs the estimator on its own
 thread. That exercises the real-time path (timing, the estimator thread, estimate ages) without
 a robot; results then depend on the machine's speed and are not reproducible bit for bit.
+
+``faults`` injects seeded sensor faults between the simulation and the tree (see
+:mod:`hardware.sim.faults`); without any, the cell hands out the world's own camera and arms.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from hardware.cell import CellConfig, EpisodeStart, GroundTruthObserver
 from hardware.interfaces import DualArm, PadController, PanelGeometry, RgbdCamera
 from hardware.sim.camera import CameraConfig
+from hardware.sim.faults import FaultyCamera, FaultyDualArm, SensorFaultConfig
 from hardware.sim.initial_states import InitialStateConfig
 from hardware.sim.materials import load_material
 from hardware.sim.physics import PhysicsConfig
@@ -38,6 +43,7 @@ class SimCellConfig(CellConfig):
         arm_links: dimensions of the wrist and forearm shapes.
         initial_state: the random wrinkled-state generator.
         realtime: pace the simulation by the wall clock (see the module).
+        faults: sensor faults to inject (:mod:`hardware.sim.faults`); none by default.
     """
 
     fabric: str = "default"
@@ -51,6 +57,7 @@ class SimCellConfig(CellConfig):
     arm_links: ArmLinkGeometry = field(default_factory=ArmLinkGeometry)
     initial_state: InitialStateConfig = field(default_factory=InitialStateConfig)
     realtime: bool = False
+    faults: list[SensorFaultConfig] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         try:
@@ -80,7 +87,7 @@ class SimCellConfig(CellConfig):
         seed: int,
     ) -> SimCell:
         world = SimWorld(self.world_config(control_rate_hz, seed), panel, pad_controllers)
-        return SimCell(world, self.realtime)
+        return SimCell(world, self.realtime, self.faults)
 
 
 class SimCell:
@@ -89,20 +96,35 @@ class SimCell:
     Args:
         world: the simulated world.
         realtime: whether the runtime paces it by the wall clock.
+        faults: sensor faults to inject between the world and whoever reads the devices.
     """
 
-    def __init__(self, world: SimWorld, realtime: bool = False) -> None:
+    def __init__(
+        self, world: SimWorld, realtime: bool = False, faults: Sequence[SensorFaultConfig] = ()
+    ) -> None:
         self.world = world
         self.realtime = realtime
         self.pad_radius_m = world.config.physics.pad_radius_m
+        self._faulty: tuple[FaultyDualArm, FaultyCamera] | None = None
+        if faults:
+            self._faulty = (
+                FaultyDualArm(world.arms, faults, lambda: world.time),
+                FaultyCamera(
+                    world.camera,
+                    faults,
+                    lambda: world.time,
+                    world.truth.fabric_mask,
+                    world.config.seed,
+                ),
+            )
 
     @property
     def arms(self) -> DualArm:  # noqa: D102
-        return self.world.arms
+        return self.world.arms if self._faulty is None else self._faulty[0]
 
     @property
     def camera(self) -> RgbdCamera:  # noqa: D102
-        return self.world.camera
+        return self.world.camera if self._faulty is None else self._faulty[1]
 
     @property
     def observer(self) -> GroundTruthObserver:  # noqa: D102
@@ -110,6 +132,9 @@ class SimCell:
 
     def start(self, episode: EpisodeStart) -> None:  # noqa: D102
         self.world.reset(seed=episode.seed, neckline_deg=episode.neckline_deg)
+        if self._faulty is not None:
+            for device in self._faulty:
+                device.reset()
         self.world.arms.connect()
         self.world.camera.connect()
 
