@@ -9,7 +9,8 @@ Every command builds a :class:`RunConfig` from a YAML file (``app/configs/defaul
 
 Values that follow from others are derived here, once, and never restated: the control period
 of the safety filter, the smoothers and the expert from ``control_rate_hz``; the expert's
-workspace from the safety filter's table, camera view and margin; the view that targets must fit
+and the handoff's grasp-point workspace from the safety filter's table, camera view and margin
+(where the pads may go); the view that targets must fit
 from the table and the camera view. A derived field is marked with ``derived_from`` in its
 metadata; a config that sets one to another value is refused.
 """
@@ -184,12 +185,12 @@ class RunConfig:
             )
         controller = self.controller.at_rate(self.control_rate_hz)
         workspace = controller.safety.workspace
+        bounds = (workspace.x_min, workspace.x_max, workspace.y_min, workspace.y_max)
+        grasp_points = replace(self.tree.grasp_points, workspace=bounds)
         derived = {
             "controller": controller,
-            "coarse": self.coarse.with_cell(
-                self.control_period_s,
-                (workspace.x_min, workspace.x_max, workspace.y_min, workspace.y_max),
-            ),
+            "coarse": self.coarse.with_cell(self.control_period_s, bounds),
+            "tree": replace(self.tree, grasp_points=grasp_points),
         }
         if isinstance(self.estimator, LearnedEstimatorConfig) and self.estimator.checkpoint is None:
             derived["estimator"] = replace(self.estimator, checkpoint=SHIPPED_CHECKPOINT)

@@ -45,6 +45,7 @@ SUMMARY_KEYS = (
     "max_force_n",
     "ended_by",
     "safety_fault",
+    "stalls",
     "terminal_flatness",
     "initial_error_m",
     "initial_flatness",
@@ -114,6 +115,7 @@ class EpisodeResult:
         max_force_n: largest measured pad force magnitude, N.
         ended_by: ``done`` (the tree finished), ``safety`` (a safety stop) or ``timeout``.
         safety_fault: the latched safety fault, '' if none.
+        stalls: each time a phase gave up for lack of progress (sim time, phase, why), in order.
         terminal_flatness: true Φ at the end.
         initial_error_m: true ‖ē‖ at the start, m.
         initial_flatness: true Φ at the start.
@@ -133,6 +135,7 @@ class EpisodeResult:
     max_force_n: float
     ended_by: str
     safety_fault: str
+    stalls: tuple[str, ...]
     terminal_flatness: float
     initial_error_m: float
     initial_flatness: float
@@ -145,6 +148,7 @@ class EpisodeResult:
         values = asdict(self)
         summary = {key: values[key] for key in SUMMARY_KEYS}
         summary["target"] = list(self.target)
+        summary["stalls"] = list(self.stalls)
         return summary
 
     def trace_columns(self) -> dict[str, list]:
@@ -183,6 +187,9 @@ class EpisodeResult:
             f"phase switches  {self.phase_switches}",
             f"max pad force   {self.max_force_n:.1f} N",
         ]
+        if self.ended_by == "timeout" and self.trace:
+            lines.insert(2, f"timed out in    the {self.trace[-1].phase} phase")
+        lines += [f"stalled         {stall}" for stall in self.stalls]
         return "\n".join(lines)
 
 
@@ -299,6 +306,7 @@ class EpisodeObserver:
             max_force_n=self._max_force,
             ended_by=("safety" if fault else "done") if finished else "timeout",
             safety_fault=fault,
+            stalls=tuple(self._read(keys.STALLS) or ())[self._stalls_before :],
             terminal_flatness=terminal_flatness,
             initial_error_m=self._initial_error,
             initial_flatness=self._initial_flatness,
@@ -316,6 +324,7 @@ class EpisodeObserver:
         self._trace: list[TracePoint] = []
         self._phase_ticks: dict[str, int] = {}
         self._switches, self._max_force, self._converged_at = 0, 0.0, None
+        self._stalls_before = len(self._read(keys.STALLS) or ())
 
     def _read(self, key: keys.Key) -> Any:
         return keys.read(self.reader, key)

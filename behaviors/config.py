@@ -207,6 +207,44 @@ class SafetyConfig:
 
 
 @dataclass(frozen=True)
+class HandoffConfig:
+    """When ``GraspForHandoff`` gives up a grasp, and when it gives up the handoff.
+
+    A grasp attempt fails when the pads make no progress towards holding the panel for
+    ``no_progress_s`` (no pad comes closer to its grasp point by the transfer's position
+    tolerance, and no stage of the transfer is reached: lifted, moved, pressing), or after
+    ``attempt_timeout_s`` in any case (pads that slip off their points and press again). The next
+    attempt grasps points ``distinct_m`` away from every point tried before; after
+    ``max_attempts`` failed attempts the handoff gives up and leaves the panel to the coarse
+    phase for ``pause_s`` before it tries again.
+
+    Attributes:
+        no_progress_s: longest time without progress in one attempt, s.
+        attempt_timeout_s: longest time of one attempt, s.
+        max_attempts: attempts, each on distinct grasp points, before the handoff gives up.
+        distinct_m: smallest distance of a new attempt's grasp points from earlier ones, m.
+        pause_s: how long the handoff leaves the panel to the coarse phase after giving up, s.
+    """
+
+    no_progress_s: float = 3.0
+    attempt_timeout_s: float = 20.0
+    max_attempts: int = 3
+    distinct_m: float = 0.05
+    pause_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("no_progress_s", "attempt_timeout_s", "pause_s"):
+            _positive(name, getattr(self, name))
+        _require(self.distinct_m >= 0, f"distinct_m must be >= 0, got {self.distinct_m}")
+        _require(self.max_attempts >= 1, f"max_attempts must be >= 1, got {self.max_attempts}")
+        _require(
+            self.no_progress_s <= self.attempt_timeout_s,
+            f"no_progress_s ({self.no_progress_s}) must not exceed attempt_timeout_s "
+            f"({self.attempt_timeout_s})",
+        )
+
+
+@dataclass(frozen=True)
 class HomeConfig:
     """Where ``ReleaseAndGoHome`` parks the pads.
 
@@ -235,23 +273,34 @@ class TreeConfig:
         thresholds: the guards' thresholds.
         safety: the safety limits.
         grasp_points: how ``GraspForHandoff`` chooses its two grasp points.
+        handoff: when ``GraspForHandoff`` gives up a grasp and the handoff.
         transfer: how pads lift, move and press (handoff and going home).
         home: where the pads go when the episode is done.
         visual_servo: False builds the ablation "w/o VS": the coarse policy runs for
             ``coarse_only_duration_s`` and then the pads release and go home.
+        servo_max_occlusion: while the estimate reports the pads hiding more than this
+            fraction of the panel, servoing holds the pads still instead of acting on it;
+            None: never.
         coarse_only_duration_s: duration of the coarse policy in the w/o VS variant, s.
     """
 
     thresholds: GuardThresholds = field(default_factory=GuardThresholds)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     grasp_points: GraspPointConfig = field(default_factory=GraspPointConfig)
+    handoff: HandoffConfig = field(default_factory=HandoffConfig)
     transfer: PadTransferConfig = field(default_factory=PadTransferConfig)
     home: HomeConfig = field(default_factory=HomeConfig)
     visual_servo: bool = True
+    servo_max_occlusion: float | None = 0.4
     coarse_only_duration_s: float = 90.0
 
     def __post_init__(self) -> None:
         _positive("coarse_only_duration_s", self.coarse_only_duration_s)
+        occlusion = self.servo_max_occlusion
+        _require(
+            occlusion is None or 0.0 <= occlusion < 1.0,
+            f"servo_max_occlusion must be in [0, 1) or null, got {occlusion}",
+        )
         _require(
             self.transfer.press_force_n >= self.thresholds.grasp_force_n.enter,
             f"transfer.press_force_n ({self.transfer.press_force_n}) must reach the grasp force "

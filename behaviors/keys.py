@@ -61,10 +61,15 @@ SENT = Key("/command/sent", "DualArmCommand", "safe command the controller sent 
 PHASE = Key("/episode/phase", "str", "phase of the leaf that commanded this tick")
 FAULT = Key("/safety/fault", "str", "latched safety fault, '' while there is none")
 GRASPS = Key("/handoff/grasp_points", "np.ndarray | None", "(2, 2) chosen grasp points xy, m")
+STALLS = Key(
+    "/episode/stalls",
+    "tuple[str, ...]",
+    "each time a phase gave up for lack of progress: sim time, phase and why; () while none has",
+)
 
 ALL_KEYS = (
     TIME, TICK, ARMS, ESTOP, FRAME, ESTIMATE, ESTIMATE_AGE, TARGET,
-    REQUEST, SENT, PHASE, FAULT, GRASPS,
+    REQUEST, SENT, PHASE, FAULT, GRASPS, STALLS,
 )  # fmt: skip
 
 

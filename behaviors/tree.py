@@ -77,7 +77,7 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
                 IsFabricFlat(th.flatness),
                 IsRoughlyAligned(th.alignment_m),
                 AreBothArmsGrasping(th.grasp_force_n),
-                ServoToTarget(),
+                ServoToTarget(cfg.servo_max_occlusion),
             ],
         )
         handoff = Sequence(
@@ -87,7 +87,7 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
                 IsEstimateFresh(th.estimate_age_s),
                 IsFabricFlat(th.flatness),
                 IsRoughlyAligned(th.alignment_m),
-                GraspForHandoff(cfg.grasp_points, cfg.transfer),
+                GraspForHandoff(cfg.grasp_points, cfg.transfer, cfg.handoff),
             ],
         )
         phases = [safety, done, servo, handoff, coarse]

@@ -16,7 +16,7 @@ new place: pads that touch it lift first, move in the air with a saturated propo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
@@ -41,7 +41,10 @@ class GraspPointConfig:
 
     margin_m: float = 0.05
     min_separation_m: float = 0.15
-    workspace: tuple[float, float, float, float] | None = None
+    workspace: tuple[float, float, float, float] | None = field(
+        default=None,
+        metadata={"derived_from": "controller.safety (table ∩ camera_view less workspace_margin)"},
+    )
 
     def __post_init__(self) -> None:
         for name in ("margin_m", "min_separation_m"):
@@ -83,6 +86,8 @@ def choose_grasp_points(
     faces: np.ndarray,
     pads_xy: np.ndarray,
     config: GraspPointConfig | None = None,
+    avoid: np.ndarray | None = None,
+    avoid_radius_m: float = 0.0,
 ) -> GraspPoints:
     """The two qualifying vertices farthest apart, inside the panel by a margin.
 
@@ -92,6 +97,9 @@ def choose_grasp_points(
         pads_xy: (2, 2) current xy of the left and right pads, m; decides which pad takes which
             end.
         config: the constraints.
+        avoid: (M, 2) points the grasp points must keep away from (earlier grasps that failed),
+            m; None: none.
+        avoid_radius_m: how far from each point of ``avoid`` a grasp point must lie, m.
 
     Returns:
         The grasp points.
@@ -109,11 +117,15 @@ def choose_grasp_points(
         x_min, x_max, y_min, y_max = cfg.workspace
         candidate &= (xy[:, 0] >= x_min) & (xy[:, 0] <= x_max)
         candidate &= (xy[:, 1] >= y_min) & (xy[:, 1] <= y_max)
+    where = "inside the panel and in the workspace"
+    if avoid is not None and len(avoid):
+        avoid = np.asarray(avoid, dtype=float).reshape(-1, 2)
+        gaps = np.linalg.norm(xy[:, None, :] - avoid[None, :, :], axis=2)
+        candidate &= gaps.min(axis=1) >= avoid_radius_m
+        where += f", {avoid_radius_m} m from the {len(avoid)} points to avoid"
     index = np.flatnonzero(candidate)
     if len(index) < 2:
-        raise GraspPointError(
-            f"only {len(index)} vertices lie {cfg.margin_m} m inside the panel and in the workspace"
-        )
+        raise GraspPointError(f"only {len(index)} vertices lie {cfg.margin_m} m {where}")
     points = xy[index]
     distances = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
     i, j = np.unravel_index(np.argmax(distances), distances.shape)

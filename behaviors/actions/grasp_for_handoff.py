@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import py_trees
 
 from behaviors import keys
 from behaviors.actions.commanding_leaf import CommandingLeaf
+from behaviors.config import HandoffConfig
 from control.grasp_points import (
     GraspPointConfig,
     GraspPointError,
+    PadTransfer,
     PadTransferConfig,
     choose_grasp_points,
     pad_transfer,
@@ -17,19 +21,27 @@ from control.grasp_points import (
 
 Status = py_trees.common.Status
 
+_STAGES = ("lift", "move", "press")  # the order in which a grasp attempt progresses
+
 
 class GraspForHandoff(CommandingLeaf):
-    """Hand the flat, roughly aligned panel over to visual servoing.
+    """Hand the flat, roughly aligned panel over to visual servoing, in bounded attempts.
 
     On entry it chooses two grasp points (:func:`~control.grasp_points.choose_grasp_points`)
     on the current estimate; then pads touching the fabric lift, both move in the air above
     their points and press there. RUNNING while it does so and while it holds the grasp (the
-    servo phase takes over once ``AreBothArmsGrasping`` holds); FAILURE when no grasp points
-    qualify, which leaves the coarse phase in charge. Safe on stop: hold (a pressing pad keeps
-    the panel where it is).
+    servo phase takes over once ``AreBothArmsGrasping`` holds). An attempt that stops making
+    progress (:class:`~behaviors.config.HandoffConfig`) is given up and the next one grasps
+    distinct points; after the last attempt the handoff gives up: FAILURE, and FAILURE again
+    for a pause, which leaves the coarse phase in charge. Each give-up is appended to
+    ``/episode/stalls`` with its reason (pads that did not reach their points, motion the
+    safety filter held back, pads pressing without a grasp, pads slipping off). FAILURE too
+    when no grasp points qualify. Safe on stop: hold (a pressing pad keeps the panel where it
+    is).
 
-    Blackboard: reads ``/arms/state``, ``/fabric/estimate``; writes ``/command/request``,
-    ``/handoff/grasp_points``.
+    Blackboard: reads ``/time/now``, ``/time/tick``, ``/arms/state``, ``/fabric/estimate``,
+    ``/command/sent``, ``/episode/stalls``; writes ``/command/request``,
+    ``/handoff/grasp_points``, ``/episode/stalls``.
 
     Setup keyword arguments:
         template: the :class:`~perception.template.TemplateMesh` (its faces give the outline).
@@ -37,6 +49,7 @@ class GraspForHandoff(CommandingLeaf):
     Args:
         grasp_points: constraints on the grasp points.
         transfer: how the pads lift, move and press.
+        handoff: when an attempt and the handoff give up.
         name: the node's name.
     """
 
@@ -44,36 +57,147 @@ class GraspForHandoff(CommandingLeaf):
         self,
         grasp_points: GraspPointConfig,
         transfer: PadTransferConfig,
+        handoff: HandoffConfig | None = None,
         name: str = "GraspForHandoff",
     ) -> None:
-        super().__init__(name, "handoff", reads=(keys.ESTIMATE,), writes=(keys.GRASPS,))
+        super().__init__(
+            name,
+            "handoff",
+            reads=(keys.TIME, keys.TICK, keys.ESTIMATE, keys.SENT, keys.STALLS),
+            writes=(keys.GRASPS, keys.STALLS),
+        )
         self.grasp_config = grasp_points
         self.transfer = transfer
+        self.handoff = handoff or HandoffConfig()
         self.faces: np.ndarray | None = None
         self.grasps: np.ndarray | None = None
+        self.tried: list[np.ndarray] = []
+        self.paused_until = -math.inf
+        self._attempt = _Attempt(0.0)
+        self._step: PadTransfer | None = None
 
     def setup(self, **kwargs) -> None:  # noqa: D102
         self.faces = kwargs["template"].faces
+        self.paused_until = -math.inf
+        keys.write(self.blackboard, keys.STALLS, ())
 
     def initialise(self) -> None:  # noqa: D102
         self.grasps = None
+        self.tried = []
 
     def update(self) -> Status:  # noqa: D102
-        arms = keys.read(self.blackboard, keys.ARMS)
+        bb = self.blackboard
+        now = keys.read(bb, keys.TIME)
+        if keys.read(bb, keys.TICK) == 0:  # a new target: earlier give-ups do not count
+            self.paused_until = -math.inf
+        if now < self.paused_until:
+            self.feedback_message = f"paused after failed grasps until t={self.paused_until:.1f} s"
+            return Status.FAILURE
+        arms = keys.read(bb, keys.ARMS)
+        if self.grasps is not None and self._attempt.expired(now, self.handoff):
+            reason = self._diagnosis(arms)
+            self.tried.append(self.grasps)
+            self.grasps = None
+            if len(self.tried) >= self.handoff.max_attempts:
+                return self._give_up(
+                    now, f"{len(self.tried)} grasp attempts failed, the last: {reason}"
+                )
         if self.grasps is None:
-            estimate = keys.read(self.blackboard, keys.ESTIMATE)
-            pads = np.stack([arms.left.position[:2], arms.right.position[:2]])
             try:
-                points = choose_grasp_points(estimate.vertices, self.faces, pads, self.grasp_config)
+                self._begin_attempt(now, arms)
             except GraspPointError as error:
+                if self.tried:
+                    return self._give_up(now, f"no distinct grasp points left: {error}")
                 self.feedback_message = f"no grasp points: {error}"
                 return Status.FAILURE
-            self.grasps = points.as_array()
-            keys.write(self.blackboard, keys.GRASPS, self.grasps)
         step = pad_transfer(arms, self.grasps, self.transfer, press=True)
+        self._attempt.observe(now, step, self.transfer.position_tolerance_m)
+        self._step = step
         self.request(step.command)
         self.feedback_message = (
-            f"{step.stage}: pads {step.distances[0] * 1e3:.0f}/{step.distances[1] * 1e3:.0f} mm "
+            f"attempt {len(self.tried) + 1}, {step.stage}: pads "
+            f"{step.distances[0] * 1e3:.0f}/{step.distances[1] * 1e3:.0f} mm "
             f"from the grasp points, F_z=({arms.left.fz:.1f}, {arms.right.fz:.1f}) N"
         )
         return Status.RUNNING
+
+    def _begin_attempt(self, now: float, arms) -> None:
+        estimate = keys.read(self.blackboard, keys.ESTIMATE)
+        pads = np.stack([arms.left.position[:2], arms.right.position[:2]])
+        avoid = np.concatenate(self.tried) if self.tried else None
+        points = choose_grasp_points(
+            estimate.vertices, self.faces, pads, self.grasp_config, avoid, self.handoff.distinct_m
+        )
+        self.grasps = points.as_array()
+        keys.write(self.blackboard, keys.GRASPS, self.grasps)
+        self._attempt = _Attempt(now)
+
+    def _give_up(self, now: float, reason: str) -> Status:
+        self.paused_until = now + self.handoff.pause_s
+        message = f"t={now:.1f} s handoff: {reason}"
+        stalls = keys.read(self.blackboard, keys.STALLS, ())
+        keys.write(self.blackboard, keys.STALLS, (*stalls, message))
+        self.feedback_message = f"gave up, coarse phase for {self.handoff.pause_s:.0f} s: {reason}"
+        return Status.FAILURE
+
+    def _diagnosis(self, arms) -> str:
+        step = self._step
+        where = (
+            f"pads {step.distances[0] * 1e3:.0f}/{step.distances[1] * 1e3:.0f} mm from their points"
+        )
+        forces = f"F_z=({arms.left.fz:.1f}, {arms.right.fz:.1f}) N"
+        if self._attempt.slips:
+            return f"the pads slipped off their points {self._attempt.slips} times ({where})"
+        if step.stage == "press":
+            return f"pressing on the points without a grasp, {forces}"
+        if step.stage == "lift":
+            return f"a pad did not lift off the fabric, {forces}"
+        requested = _planar_speed(self.last_request)
+        sent = _planar_speed(keys.read(self.blackboard, keys.SENT))
+        if requested > 0 and sent < 0.5 * requested:
+            share = f"{sent / requested:.0%} of the requested speed"
+            return f"the safety filter held the motion back ({share}; {where})"
+        return f"the pads stopped short ({where})"
+
+
+def _planar_speed(command) -> float:
+    if command is None:
+        return 0.0
+    return float(
+        np.hypot(command.left.vx, command.left.vy) + np.hypot(command.right.vx, command.right.vy)
+    )
+
+
+class _Attempt:
+    """Progress of one grasp attempt: the closest the pads came, the furthest stage, slips.
+
+    Args:
+        started: when the attempt began, s.
+    """
+
+    def __init__(self, started: float) -> None:
+        self.started = started
+        self.progress_at = started
+        self.closest = math.inf
+        self.furthest_stage = -1
+        self.slips = 0
+        self._stage = -1
+
+    def observe(self, now: float, step: PadTransfer, tolerance_m: float) -> None:
+        """Record this tick's transfer step; coming closer or reaching a new stage is progress."""
+        stage = _STAGES.index(step.stage)
+        if self._stage == _STAGES.index("press") and stage < self._stage:
+            self.slips += 1
+        self._stage = stage
+        distance = float(step.distances.max())
+        if distance < self.closest - tolerance_m or stage > self.furthest_stage:
+            self.progress_at = now
+            self.closest = min(self.closest, distance)
+            self.furthest_stage = max(self.furthest_stage, stage)
+
+    def expired(self, now: float, config: HandoffConfig) -> bool:
+        """Whether the attempt has made no progress for too long, or has simply taken too long."""
+        return (
+            now - self.progress_at >= config.no_progress_s
+            or now - self.started >= config.attempt_timeout_s
+        )

@@ -173,3 +173,14 @@ class PassThroughController:
         self.requests.append(requested)
         self.grasp_spans.append(grasp_span)
         return _Step(requested)
+
+
+class HoldingController:
+    """A controller whose safety filter refuses every motion (zero twists, forces kept)."""
+
+    def reset(self) -> None:
+        pass
+
+    def step(self, requested, state, grasp_span=None):
+        held = DualArmCommand.from_vector(requested.as_vector() * [0, 0, 0, 1, 0, 0, 0, 1])
+        return _Step(held)

@@ -4,6 +4,8 @@ Each script row is (ticks, Φ, ‖ē‖ m, F_z left N, F_z right N, expected act
 values hold for its ticks and the active leaf of ``Tasks`` is asserted on every one of them.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from py_trees.common import Status
@@ -166,3 +168,25 @@ def test_without_visual_servo_the_budget_starts_again_with_each_target(template)
     h.root.stop(Status.INVALID)  # what the runtime does between targets
     keys.write(h.runtime, keys.TARGET, h.target.copy())
     assert [h.tick() for _ in range(11)] == [COARSE] * 10 + [RELEASE]
+
+
+def test_servoing_holds_while_the_pads_hide_too_much_of_the_panel(template):
+    h = TreeHarness(template)  # servo_max_occlusion 0.4 by default
+    drive_to(h, SERVO)
+    moving = h.arms.sent[-1]
+    assert np.abs(moving.as_vector()[[0, 1, 2, 4, 5, 6]]).max() > 0  # servoing moves the pads
+    h.estimator.next = replace(h.estimator.next, occlusion_fraction=0.41)
+    assert h.tick() == SERVO
+    held = h.arms.sent[-1]
+    np.testing.assert_array_equal(held.as_vector()[[0, 1, 2, 4, 5, 6]], np.zeros(6))
+    assert held.left.fz == moving.left.fz and held.right.fz == moving.right.fz  # still pressing
+    servo = next(node for node in h.root.iterate() if node.name == SERVO)
+    assert "hide 41%" in servo.feedback_message
+    h.estimator.next = replace(h.estimator.next, occlusion_fraction=0.39)
+    assert h.tick() == SERVO
+    np.testing.assert_array_equal(h.arms.sent[-1].as_vector(), moving.as_vector())
+    gate_off = TreeHarness(template, scripted_config(servo_max_occlusion=None))
+    drive_to(gate_off, SERVO)
+    gate_off.estimator.next = replace(gate_off.estimator.next, occlusion_fraction=0.9)
+    gate_off.tick()
+    np.testing.assert_array_equal(gate_off.arms.sent[-1].as_vector(), moving.as_vector())

@@ -57,6 +57,18 @@ def test_points_outside_the_workspace_are_excluded(template):
     assert cut.separation < full.separation
 
 
+def test_points_near_earlier_grasps_are_avoided(template):
+    first = choose_grasp_points(template.vertices, template.faces, PADS)
+    avoid = first.as_array()
+    second = choose_grasp_points(template.vertices, template.faces, PADS, None, avoid, 0.05)
+    gaps = np.linalg.norm(second.as_array()[:, None] - avoid[None], axis=2)
+    assert gaps.min() >= 0.05
+    close = choose_grasp_points(template.vertices, template.faces, PADS, None, avoid, 0.0)
+    np.testing.assert_array_equal(close.as_array(), avoid)  # a zero radius avoids nothing
+    with pytest.raises(GraspPointError, match="points to avoid"):
+        choose_grasp_points(template.vertices, template.faces, PADS, None, avoid, 2.0)
+
+
 def test_no_points_when_the_margin_or_the_separation_cannot_be_met(template):
     with pytest.raises(GraspPointError, match="inside"):
         choose_grasp_points(template.vertices, template.faces, PADS, GraspPointConfig(margin_m=0.3))
