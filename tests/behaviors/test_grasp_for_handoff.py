@@ -85,3 +85,39 @@ def test_the_handoff_config_refuses_inconsistent_limits():
         HandoffConfig(no_progress_s=5.0, attempt_timeout_s=2.0)
     with pytest.raises(ValueError, match="max_attempts"):
         HandoffConfig(max_attempts=0)
+
+
+def pads_at(h: TreeHarness, points: np.ndarray, fz: float, offset: float = 0.0) -> None:
+    arms = (h.arms.state.left, h.arms.state.right)
+    h.arms.state = type(h.arms.state)(
+        *(
+            type(arm)([xy[0] + offset, xy[1], 0.0], force=[0.0, 0.0, fz], timestamp=0.0)
+            for arm, xy in zip(arms, points, strict=True)
+        )
+    )
+
+
+def test_the_reason_names_pads_that_slip_off_their_points(template):
+    h = harness(template)
+    h.tick()
+    for tick in range(40):  # on the points, then 3 cm off them, pressing lightly, in turn
+        pads_at(h, h.read(keys.GRASPS), 1.5, offset=0.03 * (tick % 2))
+        h.tick()
+    stall = h.read(keys.STALLS)[0]
+    assert "the pads slipped off their points" in stall
+
+
+def test_the_reason_names_a_pad_that_does_not_lift(template):
+    h = harness(template)
+    h.pads(1.0, 1.0)  # touching the fabric away from the points: the transfer lifts first
+    for _ in range(22):
+        h.tick()
+    assert "a pad did not lift off the fabric, F_z=(1.0, 1.0) N" in h.read(keys.STALLS)[0]
+
+
+def test_without_distinct_points_left_the_handoff_gives_up_at_once(template):
+    far_apart = HandoffConfig(no_progress_s=0.5, attempt_timeout_s=1.0, distinct_m=2.0)
+    h = harness(template, handoff=far_apart)
+    history = [h.tick() for _ in range(12)]
+    assert history == [HANDOFF] * 10 + [COARSE] * 2  # one attempt, then nothing left to try
+    assert "no distinct grasp points left" in h.read(keys.STALLS)[0]
