@@ -216,7 +216,9 @@ class HandoffConfig:
     ``attempt_timeout_s`` in any case (pads that slip off their points and press again). The next
     attempt grasps points ``distinct_m`` away from every point tried before; after
     ``max_attempts`` failed attempts the handoff gives up and leaves the panel to the coarse
-    phase for ``pause_s`` before it tries again.
+    phase for ``pause_s`` before it tries again. It gives up too once it has run ``max_total_s``
+    in all without handing over to servoing, over any number of entries (a noisy estimate that
+    drops the handoff's guards again and again restarts the attempts each time).
 
     Attributes:
         no_progress_s: longest time without progress in one attempt, s.
@@ -224,6 +226,8 @@ class HandoffConfig:
         max_attempts: attempts, each on distinct grasp points, before the handoff gives up.
         distinct_m: smallest distance of a new attempt's grasp points from earlier ones, m.
         pause_s: how long the handoff leaves the panel to the coarse phase after giving up, s.
+        max_total_s: handoff time, summed over its entries since it last handed over to
+            servoing (or since the target was set), after which it gives up, s.
     """
 
     no_progress_s: float = 3.0
@@ -231,9 +235,10 @@ class HandoffConfig:
     max_attempts: int = 3
     distinct_m: float = 0.05
     pause_s: float = 10.0
+    max_total_s: float = 30.0
 
     def __post_init__(self) -> None:
-        for name in ("no_progress_s", "attempt_timeout_s", "pause_s"):
+        for name in ("no_progress_s", "attempt_timeout_s", "pause_s", "max_total_s"):
             _positive(name, getattr(self, name))
         _require(self.distinct_m >= 0, f"distinct_m must be >= 0, got {self.distinct_m}")
         _require(self.max_attempts >= 1, f"max_attempts must be >= 1, got {self.max_attempts}")

@@ -32,15 +32,17 @@ class GraspForHandoff(CommandingLeaf):
     their points and press there. RUNNING while it does so and while it holds the grasp (the
     servo phase takes over once ``AreBothArmsGrasping`` holds). An attempt that stops making
     progress (:class:`~behaviors.config.HandoffConfig`) is given up and the next one grasps
-    distinct points; after the last attempt the handoff gives up: FAILURE, and FAILURE again
-    for a pause, which leaves the coarse phase in charge. Each give-up is appended to
+    distinct points; after the last attempt, or once the handoff has run ``max_total_s`` in all
+    over any number of entries without handing over to servoing (its guards ending it again and
+    again), the handoff gives up: FAILURE, and FAILURE again for a pause, which leaves the
+    coarse phase in charge. Each give-up is appended to
     ``/episode/stalls`` with its reason (pads that did not reach their points, motion the
     safety filter held back, pads pressing without a grasp, pads slipping off). FAILURE too
     when no grasp points qualify. Safe on stop: hold (a pressing pad keeps the panel where it
     is).
 
     Blackboard: reads ``/time/now``, ``/time/tick``, ``/arms/state``, ``/fabric/estimate``,
-    ``/command/sent``, ``/episode/stalls``; writes ``/command/request``,
+    ``/command/sent``, ``/episode/phase``, ``/episode/stalls``; writes ``/command/request``,
     ``/handoff/grasp_points``, ``/episode/stalls``.
 
     Setup keyword arguments:
@@ -63,7 +65,7 @@ class GraspForHandoff(CommandingLeaf):
         super().__init__(
             name,
             "handoff",
-            reads=(keys.TIME, keys.TICK, keys.ESTIMATE, keys.SENT, keys.STALLS),
+            reads=(keys.TIME, keys.TICK, keys.ESTIMATE, keys.SENT, keys.PHASE, keys.STALLS),
             writes=(keys.GRASPS, keys.STALLS),
         )
         self.grasp_config = grasp_points
@@ -73,12 +75,15 @@ class GraspForHandoff(CommandingLeaf):
         self.grasps: np.ndarray | None = None
         self.tried: list[np.ndarray] = []
         self.paused_until = -math.inf
+        self.spent_s = 0.0
+        self.entries = 0
+        self._last: tuple[int, float] | None = None
         self._attempt = _Attempt(0.0)
         self._step: PadTransfer | None = None
 
     def setup(self, **kwargs) -> None:  # noqa: D102
         self.faces = kwargs["template"].faces
-        self.paused_until = -math.inf
+        self._forget()
         keys.write(self.blackboard, keys.STALLS, ())
 
     def initialise(self) -> None:  # noqa: D102
@@ -87,12 +92,19 @@ class GraspForHandoff(CommandingLeaf):
 
     def update(self) -> Status:  # noqa: D102
         bb = self.blackboard
-        now = keys.read(bb, keys.TIME)
-        if keys.read(bb, keys.TICK) == 0:  # a new target: earlier give-ups do not count
-            self.paused_until = -math.inf
+        now, tick = keys.read(bb, keys.TIME), keys.read(bb, keys.TICK)
+        if tick == 0 or keys.read(bb, keys.PHASE) in ("servo", "done"):
+            self._forget()  # a new target, or the last handoff handed over: a fresh budget
         if now < self.paused_until:
             self.feedback_message = f"paused after failed grasps until t={self.paused_until:.1f} s"
             return Status.FAILURE
+        self._account(now, tick)
+        if self.spent_s >= self.handoff.max_total_s:
+            return self._give_up(
+                now,
+                f"{self.spent_s:.0f} s in the handoff over {self.entries} entries without a "
+                f"grasp (its guards ended it {self.entries - 1} times)",
+            )
         arms = keys.read(bb, keys.ARMS)
         if self.grasps is not None and self._attempt.expired(now, self.handoff):
             reason = self._diagnosis(arms)
@@ -121,6 +133,18 @@ class GraspForHandoff(CommandingLeaf):
         )
         return Status.RUNNING
 
+    def _forget(self) -> None:
+        self.paused_until = -math.inf
+        self.spent_s, self.entries, self._last = 0.0, 0, None
+
+    def _account(self, now: float, tick: int) -> None:
+        """Add the time since this leaf's previous tick to the budget, or count a new entry."""
+        if self._last is not None and tick == self._last[0] + 1:
+            self.spent_s += now - self._last[1]
+        else:
+            self.entries += 1
+        self._last = (tick, now)
+
     def _begin_attempt(self, now: float, arms) -> None:
         estimate = keys.read(self.blackboard, keys.ESTIMATE)
         pads = np.stack([arms.left.position[:2], arms.right.position[:2]])
@@ -133,6 +157,8 @@ class GraspForHandoff(CommandingLeaf):
         self._attempt = _Attempt(now)
 
     def _give_up(self, now: float, reason: str) -> Status:
+        self._forget()
+        self.grasps, self.tried = None, []
         self.paused_until = now + self.handoff.pause_s
         message = f"t={now:.1f} s handoff: {reason}"
         stalls = keys.read(self.blackboard, keys.STALLS, ())

@@ -121,3 +121,31 @@ def test_without_distinct_points_left_the_handoff_gives_up_at_once(template):
     history = [h.tick() for _ in range(12)]
     assert history == [HANDOFF] * 10 + [COARSE] * 2  # one attempt, then nothing left to try
     assert "no distinct grasp points left" in h.read(keys.STALLS)[0]
+
+
+def test_a_handoff_ended_again_and_again_by_its_guards_gives_up_on_its_total_time(template):
+    budget = HandoffConfig(no_progress_s=2.0, attempt_timeout_s=5.0, max_total_s=1.0, pause_s=1.0)
+    h = harness(template, handoff=budget)
+    history = []
+    for _ in range(6):  # a noisy Φ̂: 0.4 s flat enough for the handoff, 0.2 s not
+        for flatness, ticks in ((0.96, 8), (0.92, 4)):
+            h.fabric(flatness, 0.03)
+            history += [h.tick() for _ in range(ticks)]
+    # 0.35 s of handoff time per entry (7 periods between 8 ticks): 1 s in all on the third
+    assert history[:24] == ([HANDOFF] * 8 + [COARSE] * 4) * 2
+    assert history[24:31] == [HANDOFF] * 7
+    assert history[31:51] == [COARSE] * 20  # the pause: 1 s of coarse whatever Φ̂ says
+    assert history[51:56] == [HANDOFF] * 5
+    (stall,) = h.read(keys.STALLS)
+    assert "in the handoff over 3 entries without a grasp (its guards ended it 2 times)" in stall
+
+
+def test_a_handover_to_servoing_renews_the_total_budget(template):
+    budget = HandoffConfig(no_progress_s=2.0, attempt_timeout_s=5.0, max_total_s=1.0, pause_s=1.0)
+    h = harness(template, handoff=budget)
+    for _ in range(3):  # 0.7 s of handoff, then a grasp hands over to servoing
+        assert [h.tick() for _ in range(15)] == [HANDOFF] * 15
+        h.pads(3.0, 3.0)
+        assert h.tick() == SERVO
+        h.pads(0.0, 0.0)
+    assert h.read(keys.STALLS) == ()
