@@ -285,7 +285,9 @@ class TreeConfig:
             ``coarse_only_duration_s`` and then the pads release and go home.
         servo_max_occlusion: while the estimate reports the pads hiding more than this
             fraction of the panel, servoing holds the pads still instead of acting on it;
-            None: never.
+            None (default): never. The method's guideline is 0.4 (the estimate degrades
+            steeply past 40 % occlusion); the README's "Behaviour tree semantics" has the
+            measured comparison that left it off by default.
         coarse_only_duration_s: duration of the coarse policy in the w/o VS variant, s.
     """
 
@@ -296,7 +298,7 @@ class TreeConfig:
     transfer: PadTransferConfig = field(default_factory=PadTransferConfig)
     home: HomeConfig = field(default_factory=HomeConfig)
     visual_servo: bool = True
-    servo_max_occlusion: float | None = 0.4
+    servo_max_occlusion: float | None = None
     coarse_only_duration_s: float = 90.0
 
     def __post_init__(self) -> None:

@@ -171,7 +171,7 @@ def test_without_visual_servo_the_budget_starts_again_with_each_target(template)
 
 
 def test_servoing_holds_while_the_pads_hide_too_much_of_the_panel(template):
-    h = TreeHarness(template)  # servo_max_occlusion 0.4 by default
+    h = TreeHarness(template, scripted_config(servo_max_occlusion=0.4))
     drive_to(h, SERVO)
     moving = h.arms.sent[-1]
     assert np.abs(moving.as_vector()[[0, 1, 2, 4, 5, 6]]).max() > 0  # servoing moves the pads
