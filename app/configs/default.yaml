@@ -34,6 +34,9 @@ tree:
     flatness: {enter: 0.95, leave: 0.93, above: true}        # Φ of the handoff (ε_Φ)
     alignment_m: {enter: 0.05, leave: 0.06, above: false}    # ‖ē‖ of the handoff (ε_ē)
     grasp_force_n: {enter: 2.5, leave: 2.0, above: true}     # F_z of servoing (F_z^g)
+    convergence: {hold_estimates: 5}    # Done: K consecutive fresh estimates within 5 mm, 0.5°
+  handoff: {max_attempts: 3, max_total_s: 30.0}  # bounded grasp attempts, then 10 s of coarse
+  servo_max_occlusion: null  # e.g. 0.4: servoing holds while the pads hide more of the panel
 
 recording:
   path: runs/episode_seed{seed}.rrd   # rerun recording; {seed} is the task's seed; null: none
