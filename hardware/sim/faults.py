@@ -20,7 +20,7 @@ The kinds, and what a real driver would deliver in their place:
   pixels where the camera sees the fabric, set to 0 (no return, as the sensor model does) or NaN
   (as some drivers report it); their places are drawn anew for every frame from (seed, fault,
   sim time).
-* ``arm_nan``: a corrupt reading: NaN in one arm's ``force`` or ``position``.
+* ``arm_nan``: a corrupt reading: NaN in one arm's ``force``, ``position`` or ``orientation``.
 * ``force_spike``: ``force_n`` added to one arm's measured ``F_z`` (a collision, a sensor glitch).
 * ``arm_silent``: one arm stops reporting: its last state is returned again, timestamp unchanged.
 
@@ -137,18 +137,20 @@ class ArmFaultConfig(SensorFaultConfig):
 @SensorFaultConfig.register_subclass("arm_nan")
 @dataclass(frozen=True)
 class ArmNaN(ArmFaultConfig):
-    """NaN in one arm's reported force or position.
+    """NaN in one arm's reported force or pose.
 
     Attributes:
-        signal: which reading is corrupt: ``force`` or ``position``.
+        signal: which reading is corrupt: ``force``, ``position`` or ``orientation``.
     """
 
     signal: str = "force"
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.signal not in ("force", "position"):
-            raise ValueError(f"signal must be 'force' or 'position', got {self.signal!r}")
+        if self.signal not in ("force", "position", "orientation"):
+            raise ValueError(
+                f"signal must be 'force', 'position' or 'orientation', got {self.signal!r}"
+            )
 
     def corrupt(self, state: ArmState) -> ArmState:
         """A copy of ``state`` with its ``signal`` all NaN.

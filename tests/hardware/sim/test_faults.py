@@ -132,7 +132,7 @@ def test_a_window_is_active_from_its_start_up_to_its_end():
         (lambda: DepthHoles(radius_px=-1.0), "radius_px must be finite and > 0"),
         (lambda: DepthHoles(fill="inf"), "fill must be 'zero' or 'nan'"),
         (lambda: ArmNaN(side="middle"), "side must be one of left, right"),
-        (lambda: ArmNaN(signal="torque"), "signal must be 'force' or 'position'"),
+        (lambda: ArmNaN(signal="torque"), "signal must be 'force', 'position' or 'orientation'"),
         (lambda: ForceSpike(force_n=0.0), "force_n must be finite and > 0"),
         (lambda: ArmSilent(side="up", start_s=1.0), "side must be one of left, right"),
     ],
@@ -221,6 +221,8 @@ def test_nan_in_an_arm_reading_reaches_the_reader_on_that_side_only():
     assert inner.reads == 2
     nan_force = arms([ArmNaN(side="left")])[2].read()
     assert np.all(np.isnan(nan_force.left.force)) and np.all(np.isfinite(nan_force.left.position))
+    nan_yaw = arms([ArmNaN(side="left", signal="orientation")])[2].read()
+    assert np.isnan(nan_yaw.left.yaw) and np.all(np.isfinite(nan_yaw.left.force))
 
 
 def test_a_force_spike_adds_to_the_measured_vertical_force_while_it_lasts():
