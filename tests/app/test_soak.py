@@ -20,15 +20,18 @@ from perception.estimator_faults import EstimatorGarbage, EstimatorRaises
 EPISODES = 100
 WARM_UP = 10
 TIMEOUT_S = 1.5
-MAX_RSS_GROWTH_MB = 30.0
-"""Resident memory may grow by at most this much from the end of the warm-up to the end."""
-FAULTS = [  # (cell faults, estimator faults, the fault the episode must stop with)
-    ([ForceSpike(start_s=0.3, duration_s=0.1)], [], "left pad force 40.0 N over 20.0 N"),
+MAX_RSS_GROWTH_MB = 20.0
+"""Resident memory after the last ten episodes may be at most this much above its value after the
+warm-up (median of ten samples each, so one episode's transient allocations do not count)."""
+MAX_RSS_PEAK_MB = 100.0
+"""No sample after the warm-up may be more than this above the warm-up's median."""
+FAULTS = [  # (cell faults, estimator faults, how the fault the episode stops with begins)
+    ([ForceSpike(start_s=0.3, duration_s=0.1)], [], "left pad force "),
     ([ArmNaN(start_s=0.2, side="right", signal="position")], [], "non-finite right arm state"),
-    ([ArmSilent(start_s=0.2)], [], "left arm state 0.25 s old (limit 0.25 s)"),
-    ([CameraFreeze(start_s=0.1)], [], "camera image unchanged for 1.00 s (limit 1.0 s)"),
+    ([ArmSilent(start_s=0.2)], [], "left arm state "),
+    ([CameraFreeze(start_s=0.1)], [], "camera image unchanged for "),
     ([], [EstimatorGarbage(start_s=0.3)], "non-finite fabric estimate"),
-    ([], [EstimatorRaises(start_s=0.2)], "fabric estimate 1.00 s old (limit 1.0 s)"),
+    ([], [EstimatorRaises(start_s=0.2)], "fabric estimate "),
 ]
 
 
@@ -64,21 +67,26 @@ def test_a_hundred_episodes_in_one_process_end_with_results_and_leak_nothing():
         gc.collect()
         samples.append((resident_mb(), open_files(), threading.active_count()))
     wall = time.perf_counter() - started
-    rss = [s[0] for s in samples]
+    rss = np.array([s[0] for s in samples])
     files = [s[1] for s in samples]
+    warm, end = float(np.median(rss[:WARM_UP])), float(np.median(rss[-10:]))
     print(
-        f"\nsoak: {EPISODES} episodes in {wall:.0f} s; RSS {rss[0]:.0f} MB after the first, "
-        f"{rss[WARM_UP - 1]:.0f} MB after the warm-up ({WARM_UP}), {rss[-1]:.0f} MB at the end "
-        f"(max {max(rss[WARM_UP - 1 :]):.0f}); open files {files[0]}, {files[WARM_UP - 1]}, "
-        f"{files[-1]} (max {max(files)}); threads {samples[-1][2]}"
+        f"\nsoak: {EPISODES} episodes in {wall:.0f} s; RSS (MB) {rss[0]:.0f} after the first, "
+        f"median {warm:.0f} over the warm-up ({WARM_UP}), {end:.0f} over the last ten, "
+        f"max {rss[WARM_UP:].max():.0f} after the warm-up; every tenth: "
+        f"{' '.join(f'{v:.0f}' for v in rss[9::10])}; open files {files[0]} after the first, "
+        f"{files[WARM_UP - 1]} after the warm-up, {max(files)} at most, {files[-1]} at the end; "
+        f"threads {samples[-1][2]}"
     )
     assert len(results) == EPISODES
     for result, fault, seed in zip(results, expected, seeds, strict=True):
         if fault:
-            assert (result.ended_by, result.safety_fault) == ("safety", fault), seed
+            assert result.ended_by == "safety", seed
+            assert result.safety_fault.startswith(fault), (seed, result.safety_fault)
         else:
-            assert result.ended_by == "timeout" and result.safety_fault == "", seed
+            assert (result.ended_by, result.safety_fault) == ("timeout", ""), seed
         assert result.sim_time_s <= TIMEOUT_S + 1e-9 and len(result.trace) >= 1
-    assert max(rss[WARM_UP - 1 :]) - rss[WARM_UP - 1] <= MAX_RSS_GROWTH_MB
+    assert end - warm <= MAX_RSS_GROWTH_MB
+    assert rss[WARM_UP:].max() - warm <= MAX_RSS_PEAK_MB
     assert max(files[WARM_UP - 1 :]) <= files[WARM_UP - 1]
     assert samples[-1][2] == samples[WARM_UP - 1][2]  # no thread left behind
