@@ -62,7 +62,8 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
         name="Safety", child=StopAndLift(cfg.safety), condition=IsSafetyStopRequired(cfg.safety)
     )
     release = ReleaseAndGoHome(cfg.home, cfg.transfer)
-    coarse = Sequence("CoarsePhase", memory=False, children=[RunCoarsePolicy()])
+    coarse_policy = RunCoarsePolicy(th.estimate_age_s.leave)
+    coarse = Sequence("CoarsePhase", memory=False, children=[coarse_policy])
     if cfg.visual_servo:
         done = Sequence(
             "Done",

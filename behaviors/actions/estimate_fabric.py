@@ -16,7 +16,8 @@ class EstimateFabric(py_trees.behaviour.Behaviour):
 
     The source (provided by the runtime) runs the estimator at its own rate, against the task's
     target, and hands back the latest estimate; a call that yields nothing new keeps the previous
-    one, which then ages. Always SUCCESS.
+    one, which then ages. A camera read that raises keeps the last frame, which ages until the
+    Safety branch's frame-age limit stops the robot. Always SUCCESS.
 
     Blackboard: reads ``/time/now``, ``/arms/state``, ``/task/target``; writes
     ``/camera/frame``, ``/fabric/estimate``, ``/fabric/estimate_age``.
@@ -34,6 +35,7 @@ class EstimateFabric(py_trees.behaviour.Behaviour):
         self.camera: RgbdCamera | None = None
         self.estimates: EstimateSource | None = None
         self.estimate = None
+        self.frame = None
         self.first_tick: float | None = None
         self.blackboard = keys.attach(
             self,
@@ -49,16 +51,24 @@ class EstimateFabric(py_trees.behaviour.Behaviour):
 
     def update(self) -> Status:  # noqa: D102
         now = keys.read(self.blackboard, keys.TIME)
-        frame = self.camera.read()
+        failure = ""
+        try:
+            self.frame = self.camera.read()
+        except Exception as error:  # the Safety branch judges the ageing frame
+            failure = f"; camera read failed ({type(error).__name__}: {error})"
+        frame = self.frame
         keys.write(self.blackboard, keys.FRAME, frame)
         if self.first_tick is None:
             self.first_tick = now
-        latest = self.estimates.update(
-            frame,
-            keys.read(self.blackboard, keys.ARMS),
-            now,
-            keys.read(self.blackboard, keys.TARGET),
-        )
+        if frame is None:  # no frame has ever arrived: nothing to estimate from
+            latest = self.estimate
+        else:
+            latest = self.estimates.update(
+                frame,
+                keys.read(self.blackboard, keys.ARMS),
+                now,
+                keys.read(self.blackboard, keys.TARGET),
+            )
         fresh = latest is not None and latest is not self.estimate
         self.estimate = latest
         keys.write(self.blackboard, keys.ESTIMATE, latest)
@@ -66,10 +76,10 @@ class EstimateFabric(py_trees.behaviour.Behaviour):
         age = now - since
         keys.write(self.blackboard, keys.ESTIMATE_AGE, age)
         if latest is None:
-            self.feedback_message = f"no estimate yet ({age:.2f} s)"
+            self.feedback_message = f"no estimate yet ({age:.2f} s){failure}"
         else:
             self.feedback_message = (
                 f"{'estimated' if fresh else 'kept'}: Φ={latest.flatness:.3f}, "
-                f"‖ē‖={latest.mean_error_norm:.4f} m, age {age:.2f} s"
+                f"‖ē‖={latest.mean_error_norm:.4f} m, age {age:.2f} s{failure}"
             )
         return Status.SUCCESS

@@ -17,7 +17,10 @@ class ReadArms(py_trees.behaviour.Behaviour):
 
     The tick index counts the ticks since the task's target was set (a new target restarts it
     at 0), so nodes that remember across ticks can tell a continuous run of ticks from a gap
-    (:class:`~behaviors.stateful.StatefulBehaviour`). Always SUCCESS.
+    (:class:`~behaviors.stateful.StatefulBehaviour`). A read that raises (a dropped link)
+    keeps the last state, which then ages until the Safety branch's age limit stops the robot
+    (None, and so an immediate stop, when there has been none); an e-stop that cannot be read
+    counts as pressed. Always SUCCESS.
 
     Blackboard: reads ``/task/target``; writes ``/time/now``, ``/time/tick``, ``/arms/state``,
     ``/safety/estop``.
@@ -35,6 +38,7 @@ class ReadArms(py_trees.behaviour.Behaviour):
         self.estop: Callable[[], bool] = lambda: False
         self.tick_index = -1
         self.target = None
+        self.state = None
         self.blackboard = keys.attach(
             self, reads=(keys.TARGET,), writes=(keys.TIME, keys.TICK, keys.ARMS, keys.ESTOP)
         )
@@ -43,12 +47,20 @@ class ReadArms(py_trees.behaviour.Behaviour):
         self.arms = kwargs["arms"]
         self.clock = kwargs["clock"]
         self.estop = kwargs.get("estop") or self.estop
-        self.tick_index, self.target = -1, None
+        self.tick_index, self.target, self.state = -1, None, None
 
     def update(self) -> Status:  # noqa: D102
         now = float(self.clock())
-        state = self.arms.read()
-        pressed = bool(self.estop())
+        failure = ""
+        try:
+            self.state = self.arms.read()
+        except Exception as error:  # the Safety branch judges the ageing state
+            failure = f", arm read failed ({type(error).__name__}: {error})"
+        try:
+            pressed = bool(self.estop())
+        except Exception as error:
+            pressed, failure = True, f"{failure}, e-stop unreadable ({type(error).__name__})"
+        state = self.state
         target = keys.read(self.blackboard, keys.TARGET)
         self.tick_index = 0 if target is not self.target else self.tick_index + 1
         self.target = target
@@ -56,8 +68,12 @@ class ReadArms(py_trees.behaviour.Behaviour):
         keys.write(self.blackboard, keys.TICK, self.tick_index)
         keys.write(self.blackboard, keys.ARMS, state)
         keys.write(self.blackboard, keys.ESTOP, pressed)
+        forces = (
+            "no arm state"
+            if state is None
+            else f"F_z=({state.left.fz:.1f}, {state.right.fz:.1f}) N"
+        )
         self.feedback_message = (
-            f"t={now:.2f} s, F_z=({state.left.fz:.1f}, {state.right.fz:.1f}) N"
-            + (", E-STOP" if pressed else "")
+            f"t={now:.2f} s, {forces}" + (", E-STOP" if pressed else "") + failure
         )
         return Status.SUCCESS

@@ -22,19 +22,26 @@ class RunCoarsePolicy(CommandingLeaf):
     the grasped fabric between them (:func:`~control.grasp_span.grasp_span` on the estimate), so
     pulling a wrinkle out is not held to the servo phase's fixed-distance band. Always RUNNING:
     the coarse phase is the fallback and ends only when a guard of a higher-priority phase takes
-    over. Before the first estimate it holds still. The policy is reset each time the phase is
-    entered. Safe on stop: hold.
+    over. Before the first estimate, and while the estimate is older than
+    ``max_estimate_age_s`` (a camera or estimator outage), it holds still rather than act on a
+    stale mesh. The policy is reset each time the phase is entered. Safe on stop: hold.
 
     Blackboard: reads ``/time/now``, ``/arms/state``, ``/camera/frame``, ``/fabric/estimate``,
-    ``/task/target``; writes ``/command/request``.
+    ``/fabric/estimate_age``, ``/task/target``; writes ``/command/request``.
 
     Setup keyword arguments:
         coarse_policy: the :class:`~control.policies.base.CoarsePolicy`.
         template: the :class:`~perception.template.TemplateMesh` (rest lengths of the grasp span).
+
+    Args:
+        max_estimate_age_s: estimate age above which the phase holds still, s.
+        name: the node's name.
     """
 
-    def __init__(self, name: str = "RunCoarsePolicy") -> None:
-        super().__init__(name, "coarse", reads=(keys.TIME, keys.FRAME, keys.ESTIMATE, keys.TARGET))
+    def __init__(self, max_estimate_age_s: float = 0.5, name: str = "RunCoarsePolicy") -> None:
+        reads = (keys.TIME, keys.FRAME, keys.ESTIMATE, keys.ESTIMATE_AGE, keys.TARGET)
+        super().__init__(name, "coarse", reads=reads)
+        self.max_estimate_age_s = max_estimate_age_s
         self.policy: CoarsePolicy | None = None
         self.template: TemplateMesh | None = None
 
@@ -51,6 +58,11 @@ class RunCoarsePolicy(CommandingLeaf):
         if estimate is None:
             self.request(self.safe_command())
             self.feedback_message = "holding: no fabric estimate yet"
+            return Status.RUNNING
+        age = keys.read(bb, keys.ESTIMATE_AGE)
+        if age > self.max_estimate_age_s:
+            self.request(self.safe_command())
+            self.feedback_message = f"holding: the fabric estimate is {age:.2f} s old"
             return Status.RUNNING
         observation = CoarseObservation(
             target=keys.read(bb, keys.TARGET),

@@ -9,7 +9,13 @@ from behaviors import keys
 from behaviors.config import SafetyConfig
 from hardware.interfaces import RgbdFrame
 
+_LIMIT_TOLERANCE = 1e-9  # sim time accumulates rounding: an age of 1.0000000000000009 s is 1 s
 _FINGERPRINT_STRIDE = 8  # every 8th pixel in each direction: 4800 of a 640 x 480 frame
+
+
+def _within(value: float, limit: float) -> bool:
+    """Whether ``value`` is at most ``limit`` (up to rounding); NaN never is."""
+    return value <= limit + _LIMIT_TOLERANCE
 
 
 def _fingerprint(frame: RgbdFrame) -> bytes:
@@ -71,27 +77,27 @@ class IsSafetyStopRequired:
             if not np.all(np.isfinite(arm.as_vector())):
                 return f"non-finite {side} arm state"
             age = now - arm.timestamp
-            if not age <= cfg.max_arm_age_s:
+            if not _within(age, cfg.max_arm_age_s):
                 return f"{side} arm state {age:.2f} s old (limit {cfg.max_arm_age_s} s)"
             force = float(np.linalg.norm(arm.force))
-            if force > cfg.max_force_n:
+            if not _within(force, cfg.max_force_n):
                 return f"{side} pad force {force:.1f} N over {cfg.max_force_n} N"
         frame = keys.read(bb, keys.FRAME)
         if frame is None:
             return "no camera frame"
         age = now - frame.timestamp
-        if not age <= cfg.max_frame_age_s:
+        if not _within(age, cfg.max_frame_age_s):
             return f"camera frame {age:.2f} s old (limit {cfg.max_frame_age_s} s)"
         frozen = self._unchanged_for(frame)
-        if not frozen <= cfg.max_frozen_frame_s:
+        if not _within(frozen, cfg.max_frozen_frame_s):
             return f"camera image unchanged for {frozen:.2f} s (limit {cfg.max_frozen_frame_s} s)"
         estimate = keys.read(bb, keys.ESTIMATE)
         if estimate is not None and not estimate.is_finite():
             return "non-finite fabric estimate"
         age = keys.read(bb, keys.ESTIMATE_AGE, 0.0)
-        if estimate is None and not age <= cfg.estimate_grace_s:
+        if estimate is None and not _within(age, cfg.estimate_grace_s):
             return f"no fabric estimate {age:.2f} s after start (limit {cfg.estimate_grace_s} s)"
-        if estimate is not None and not age <= cfg.max_estimate_age_s:
+        if estimate is not None and not _within(age, cfg.max_estimate_age_s):
             return f"fabric estimate {age:.2f} s old (limit {cfg.max_estimate_age_s} s)"
         return ""
 

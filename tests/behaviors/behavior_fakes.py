@@ -90,9 +90,12 @@ class FakeArms:
         self.clock = clock
         self.state = dual_state()
         self.frozen_at: float | None = None  # stamp the states with this time (a stale link)
+        self.failing = False  # read() raises (a dropped link)
         self.sent: list[DualArmCommand] = []
 
     def read(self) -> DualArmState:
+        if self.failing:
+            raise ConnectionError("arm link down")
         t = self.clock() if self.frozen_at is None else self.frozen_at
         return DualArmState(
             replace(self.state.left, timestamp=t), replace(self.state.right, timestamp=t)
@@ -103,10 +106,15 @@ class FakeArms:
 
 
 class FakeCamera:
+    """Frames stamped with the clock; ``read()`` raises while ``failing``."""
+
     def __init__(self, clock: Clock) -> None:
         self.clock = clock
+        self.failing = False
 
     def read(self) -> RgbdFrame:
+        if self.failing:
+            raise TimeoutError("no frame within 100 ms")
         return frame(self.clock())
 
 

@@ -314,3 +314,12 @@ def test_the_new_limits_are_validated():
         for bad in (0.0, -1.0, INF, NAN):
             with pytest.raises(ValueError, match=name):
                 SafetyConfig(**{name: bad})
+
+
+def test_an_age_at_its_limit_up_to_rounding_passes():
+    # 0.5 s + 1.0 s of 20 Hz ticks summed in floating point: 1.0000000000000009 s of age
+    now = sum([0.05] * 30)
+    assert now - 0.5 > 1.0
+    assert fault_of(Scene(now=now, frame=camera_frame(0.5), arms=dual_state(5.0, 5.0, now))) == ""
+    late = Scene(now=now + 1e-6, frame=camera_frame(0.5), arms=dual_state(5.0, 5.0, now))
+    assert "camera frame" in fault_of(late)

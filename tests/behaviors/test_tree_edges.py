@@ -14,6 +14,7 @@ from tree_harness import (
     HANDOFF,
     RELEASE,
     SERVO,
+    STOP,
     TreeHarness,
     drive_to,
     scripted_config,
@@ -190,3 +191,43 @@ def test_servoing_holds_while_the_pads_hide_too_much_of_the_panel(template):
     gate_off.estimator.next = replace(gate_off.estimator.next, occlusion_fraction=0.9)
     gate_off.tick()
     np.testing.assert_array_equal(gate_off.arms.sent[-1].as_vector(), moving.as_vector())
+
+
+def test_the_coarse_phase_holds_still_while_the_estimate_is_stale(template):
+    h = TreeHarness(template)
+    h.fabric(0.5, 0.2)
+    assert h.tick() == COARSE
+    moving = h.arms.sent[-1]
+    h.estimator.next = None  # the estimator yields nothing any more: the estimate ages
+    for _ in range(10):  # up to 0.5 s old: the coarse policy still acts on it
+        assert h.tick() == COARSE
+        np.testing.assert_array_equal(h.arms.sent[-1].as_vector(), moving.as_vector())
+    assert h.tick() == COARSE
+    held = h.arms.sent[-1]
+    np.testing.assert_array_equal(held.as_vector()[[0, 1, 2, 4, 5, 6]], np.zeros(6))
+    assert held.left.fz == moving.left.fz  # pressing as before, not moving
+    coarse = next(node for node in h.root.iterate() if node.name == COARSE)
+    assert "holding: the fabric estimate is 0.55 s old" in coarse.feedback_message
+
+
+def test_an_arm_link_that_fails_keeps_the_last_state_until_it_is_too_old(template):
+    h = TreeHarness(template)
+    drive_to(h, SERVO)
+    h.arms.failing = True
+    history = [h.tick() for _ in range(7)]
+    # the last state ages from its capture; the safety limit is 0.25 s
+    assert history == [SERVO] * 5 + [STOP] * 2
+    assert "arm state 0.30 s old" in h.read(keys.FAULT)
+    read = next(node for node in h.root.iterate() if node.name == "ReadArms")
+    assert "arm read failed (ConnectionError: arm link down)" in read.feedback_message
+
+
+def test_a_camera_that_fails_keeps_the_last_frame_until_it_is_too_old(template):
+    h = TreeHarness(template)
+    drive_to(h, COARSE)
+    h.camera.failing = True
+    history = [h.tick() for _ in range(22)]
+    assert STOP not in history[:20] and history[-1] == STOP
+    assert "camera frame" in h.read(keys.FAULT) or "fabric estimate" in h.read(keys.FAULT)
+    sense = next(node for node in h.root.iterate() if node.name == "EstimateFabric")
+    assert "camera read failed (TimeoutError" in sense.feedback_message

@@ -71,9 +71,10 @@ class TreeHarness:
         keys.register(self.runtime, writes=(keys.TARGET,))
         keys.write(self.runtime, keys.TARGET, self.target)  # what the runtime does
         self.tree = py_trees.trees.BehaviourTree(self.root)
+        self.camera = FakeCamera(self.clock)
         self.tree.setup(
             arms=self.arms,
-            camera=FakeCamera(self.clock),
+            camera=self.camera,
             clock=self.clock,
             estimates=self.estimates,
             controller=self.controller,
