@@ -136,13 +136,13 @@ CASES = {
     "camera_drop": (
         [CameraDrop(start_s=START)],
         [],
-        "camera frame 1.00 s old (limit 1.0 s)",
+        "camera frame 1.05 s old (limit 1.0 s)",
         LIMITS.max_frame_age_s + PERIOD,
     ),
     "camera_freeze": (
         [CameraFreeze(start_s=START)],
         [],
-        "camera image unchanged for 1.00 s (limit 1.0 s)",
+        "camera image unchanged for 1.05 s (limit 1.0 s)",
         LIMITS.max_frozen_frame_s + PERIOD,
     ),
     "arm_nan (position)": (
@@ -154,7 +154,7 @@ CASES = {
     "arm_silent": (
         [ArmSilent(start_s=START, side="left")],
         [],
-        "left arm state 0.25 s old (limit 0.25 s)",
+        "left arm state 0.30 s old (limit 0.25 s)",
         LIMITS.max_arm_age_s + PERIOD,
     ),
     "estimator garbage (nan)": (
@@ -180,7 +180,7 @@ def test_an_estimator_that_raises_is_survived_as_a_lost_estimate():
     detected = run.detected_after(START)
     bound = LIMITS.max_estimate_age_s + ESTIMATE_PERIOD + PERIOD
     assert detected is not None and -1e-9 <= detected <= bound + 1e-9
-    assert_stopped_safely(run, "fabric estimate 1.00 s old (limit 1.0 s)")
+    assert_stopped_safely(run, "fabric estimate 1.05 s old (limit 1.0 s)")
     assert isinstance(run.estimator_errors[0], InjectedEstimatorError)
 
 
