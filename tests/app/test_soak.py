@@ -21,10 +21,12 @@ EPISODES = 100
 WARM_UP = 10
 TIMEOUT_S = 1.5
 MAX_RSS_GROWTH_MB = 20.0
-"""Resident memory after the last ten episodes may be at most this much above its value after the
-warm-up (median of ten samples each, so one episode's transient allocations do not count)."""
+"""The floor of resident memory (the least of ten samples) over the last ten episodes may be at
+most this much above its floor over the warm-up. A leak raises the floor; the allocator's
+transients do not (in a process that had loaded the learned estimator before, RSS swung between
+1104 and 1151 MB from one episode to the next, back to 1104 every few episodes)."""
 MAX_RSS_PEAK_MB = 100.0
-"""No sample after the warm-up may be more than this above the warm-up's median."""
+"""No sample after the warm-up may be more than this above the warm-up's floor."""
 FAULTS = [  # (cell faults, estimator faults, how the fault the episode stops with begins)
     ([ForceSpike(start_s=0.3, duration_s=0.1)], [], "left pad force "),
     ([ArmNaN(start_s=0.2, side="right", signal="position")], [], "non-finite right arm state"),
@@ -69,10 +71,10 @@ def test_a_hundred_episodes_in_one_process_end_with_results_and_leak_nothing():
     wall = time.perf_counter() - started
     rss = np.array([s[0] for s in samples])
     files = [s[1] for s in samples]
-    warm, end = float(np.median(rss[:WARM_UP])), float(np.median(rss[-10:]))
+    warm, end = float(rss[:WARM_UP].min()), float(rss[-10:].min())
     print(
         f"\nsoak: {EPISODES} episodes in {wall:.0f} s; RSS (MB) {rss[0]:.0f} after the first, "
-        f"median {warm:.0f} over the warm-up ({WARM_UP}), {end:.0f} over the last ten, "
+        f"at least {warm:.0f} over the warm-up ({WARM_UP}), {end:.0f} over the last ten, "
         f"max {rss[WARM_UP:].max():.0f} after the warm-up; every tenth: "
         f"{' '.join(f'{v:.0f}' for v in rss[9::10])}; open files {files[0]} after the first, "
         f"{files[WARM_UP - 1]} after the warm-up, {max(files)} at most, {files[-1]} at the end; "
