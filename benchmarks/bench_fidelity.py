@@ -8,6 +8,15 @@ Runs the scenarios of :mod:`hardware.sim.scenarios` on the default material and 
   (``F* = 0.39 N``, ``F_k = 0.26 N`` here): follow ratio of the fabric under the pad, of the
   panel's centroid, drag force, strain;
 * two-pad compression and lift: ridge height while pressed and 2 s after the lift, strain;
+* the ridge experiments behind ``YARN_BENDING_FACTOR`` (8 seeds each on ``default``,
+  ``polyester_medium`` and ``cotton_heavy``): how often the ridge stands after the lift (at
+  least 0.7 of its pressed height) and how often pulling apart across it flattens the strip
+  between the pads (to at most 0.35 of its height, flatness at least 0.9 and 0.15 above
+  before), rtff only;
+* in-plane shear: the strips within 5 cm of the panel's left and right edges are pinned and the
+  right one moved along y, shearing the panel by 0.7–5.6 %; a textile shears that far without
+  stretching a yarn, so the edges' stretch shows how shear-stiff the membrane is (rtff only:
+  pins are a privileged hook of its simulator);
 
 for rtff's simulator in its default configuration and for MuJoCo on the same mesh when the
 ``mujoco`` package is installed (``benchmarks/mujoco_table.py``; see its caveats). Strain is
@@ -23,13 +32,19 @@ import importlib.util
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from control.impedance import ImpedanceController
 from hardware.sim import scenarios
 from hardware.sim.materials import MATERIAL_PRESETS
 from hardware.sim.physics import FabricTablePhysics, PhysicsConfig
+from perception.metrics import flatness
 from perception.template import default_template
 
 DRAG_FORCES_N = (4.0, 1.0, 0.5, 0.3, 0.2)
+RIDGE_MATERIALS = ("default", "polyester_medium", "cotton_heavy")
+RIDGE_SEEDS = range(8)
+SHEAR_SHIFTS_M = (0.0025, 0.005, 0.01, 0.02)
 CONFIGS = {"rtff": PhysicsConfig()}
 
 
@@ -64,6 +79,60 @@ def report(name: str, make_table: Callable[[], scenarios.FabricTable]) -> None:
     print(f"  ({time.process_time() - start:.1f} s CPU time)")
 
 
+def ridge_rates(config: PhysicsConfig) -> None:
+    """Print how often a ridge stands after the lift and pulling apart flattens it."""
+    template = default_template()
+    start = time.process_time()
+    for name in RIDGE_MATERIALS:
+        stood = flattened = 0
+        for seed in RIDGE_SEEDS:
+            physics = FabricTablePhysics(
+                template,
+                MATERIAL_PRESETS[name],
+                config,
+                pad_controllers=(ImpedanceController(), ImpedanceController()),
+                seed=seed,
+            )
+            buckle = scenarios.compression(physics, template)
+            stood += buckle.survival >= 0.7
+            pull = scenarios.pull_apart(physics, template, buckle.lifted, buckle.lifted_pads)
+            flattened += (
+                pull.band_before_m >= 0.02
+                and pull.band_after_m <= 0.35 * pull.band_before_m
+                and flatness(pull.end) >= max(0.9, flatness(buckle.lifted) + 0.15)
+            )
+        n = len(RIDGE_SEEDS)
+        print(f"  ridge on {name}: stands {stood}/{n}, pulling apart flattens it {flattened}/{n}")
+    print(f"  ({time.process_time() - start:.1f} s CPU time)")
+
+
+def shear(config: PhysicsConfig) -> None:
+    """Print the edges' strain when pinned strips shear the panel in its plane."""
+    template = default_template()
+    rest = template.vertices
+    physics = FabricTablePhysics(template, MATERIAL_PRESETS["default"], config)
+    left = np.flatnonzero(rest[:, 0] < rest[:, 0].min() + 0.05)
+    right = np.flatnonzero(rest[:, 0] > rest[:, 0].max() - 0.05)
+    pinned = np.concatenate([left, right])
+    width = rest[right, 0].mean() - rest[left, 0].mean()
+    for shift in SHEAR_SHIFTS_M:
+        physics.reset(rest)
+        steps = 50
+        for k in range(1, steps + 1):  # over 1 s, then held for 0.5 s
+            targets = physics.vertices[pinned]
+            targets[len(left) :, 1] = rest[right, 1] + shift * k / steps
+            physics.pin(pinned, targets)
+            physics.step(1.0 / steps)
+        physics.pin(pinned)
+        physics.step(0.5)
+        strain = scenarios.edge_strains(physics.vertices, template)
+        print(
+            f"  shear {100 * shift / width:.1f} %: stretch max {_pct(strain.max())}, "
+            f"shortening max {_pct(-strain.min())}, "
+            f"highest vertex {physics.vertices[:, 2].max() * 1000:.1f} mm"
+        )
+
+
 def main() -> None:
     template = default_template()
     material = MATERIAL_PRESETS["default"]
@@ -77,8 +146,14 @@ def main() -> None:
         )
 
     for name, config in CONFIGS.items():
-        label = f"{name}: {config.substeps_per_tick} substep(s) x {config.iterations} iterations"
+        label = (
+            f"{name}: {config.substeps_per_tick} substep(s) x {config.iterations} iterations, "
+            f"strain limit {_pct(config.strain_limit)} ({config.limit_sweeps} sweeps at most), "
+            f"compression stiffness x {config.compression_ratio}"
+        )
         report(label, rtff_table(config))
+        ridge_rates(config)
+        shear(config)
     if importlib.util.find_spec("mujoco") is None:
         print("\n### MuJoCo: not installed (pip install -e '.[mujoco]' to cross-check)")
         return

@@ -111,7 +111,8 @@ def main() -> None:
     print(
         f"bench_sim: {default_template().n_vertices} vertices, "
         f"{config.low_level_rate_hz:.0f} Hz ticks, "
-        f"{config.substeps_per_tick} substep(s) x {config.iterations} iterations, one core"
+        f"{config.substeps_per_tick} substep(s) x {config.iterations} iterations, "
+        f"{config.limit_sweeps} strain-limit sweeps at most, one core"
     )
     _report("both pads pressing 4 N and dragging (target >= 20x)", _pressing_and_dragging(config))
     _report("cloth only, falling onto the table", _cloth_only(config))

@@ -64,7 +64,8 @@ Caveats (what does not match rtff, and why):
 * the compression ridge (32 mm while pressed) fell flat after the lift (0.0 mm; rtff keeps it),
   and vertices sank 1.5 mm into the table under the pads: the pads dragged across the sheet
   rather than carrying it, and without self-collision the fold can pass through itself;
-* about 0.05x real time on one core (rtff: > 20x), so the cross-check is a benchmark, not a test.
+* about 0.05x real time on one core (rtff: see `bench_sim`), so the cross-check is a benchmark,
+  not a test.
 """
 
 from __future__ import annotations

@@ -1,17 +1,22 @@
 """XPBD cloth of a template mesh on a table: the solver behind :mod:`hardware.sim.physics`.
 
 The panel is the template's triangle mesh with lumped vertex masses (areal density times a third of
-each adjacent triangle). Each substep of length ``h`` (small-step XPBD, Macklin et al. 2019):
+each adjacent triangle). Each substep of length ``h`` (small-step XPBD, Macklin et al. 2019:
+several short substeps of few iterations converge better than one long step of many):
 
 1. predict ``x = x + h v`` after gravity and velocity damping; pinned vertices jump to their
-   kinematic targets; a vertex that stuck to a pressing pad in the previous substep moves with
-   the pad and is kinematic during the solve (step 3 checks that the pad can hold it);
+   kinematic targets; the vertices pressed under a pad in the previous substep (its *patch*)
+   are kinematic during the solve: carried by the pad if it gripped them, else moving on with
+   their own velocity (step 3 decides again whether the pad can hold them);
 2. ``iterations`` Gauss–Seidel sweeps (fixed order, so results are bit-identical for equal
    inputs; constraints ordered by a greedy colouring for speed) over
 
    * **stretch and shear**: a distance constraint per template edge. Triangulated edges carry
      both; the compliance ``α_e = L² / (E t A_e)`` makes a strip of area ``A_e`` (a third of the
-     triangles next to the edge) obey ``σ = E ε``;
+     triangles next to the edge) obey ``σ = E ε``. A shortened edge is ``compression_ratio``
+     times as stiff: fabric buckles at a scale far below the mesh's edges, and an edge that
+     crosses a fold tighter than the mesh can bend must shorten; at full stiffness that
+     shortening stores energy that throws a ridge flat the moment the pads let go;
    * **bending**: the isometric (quadratic) bending model of Bergou et al. 2006 on every interior
      edge stencil: the linear vector constraint ``C = sqrt(3 / (A_0 + A_1)) Σ_k K_k x_k`` (cotangent
      weights ``K``, zero on the flat template) with energy ``D/2 |C|²`` and compliance ``1/D``,
@@ -38,16 +43,29 @@ each adjacent triangle). Each substep of length ``h`` (small-step XPBD, Macklin 
    ``N`` is the table's normal force, ``m / h²`` times the table's correction during the
    substep (its weight at rest, more when the fabric lands or is pushed down), plus, under a
    pressing pad, the vertex's share of the pad's contact force (by mass, i.e. by area).
-   A vertex under a pressing pad is sandwiched: it sticks to the pad if the pad's static
-   friction can supply the force that moving with the pad needs (its inertia and internal forces
-   plus the table's kinetic friction), else it sticks to the table if the table can hold it
-   against the pad's kinetic friction, else it slides under both kinetic forces (the table's
-   opposing the motion the other forces drive). For a vertex that was stuck, and so kinematic in
-   the solve, the internal force is read from the multipliers of its edges, ``-λ ∇C / h²``;
-   making it kinematic lets the pad's pull reach the rest of the panel at full strength instead
-   of half of it being undone by the pad every substep. The pad friction forces are summed into
-   the pad's reaction (force and yaw torque on the pad).
-4. ``v = (x - x_prev) / h``.
+   The vertices under a pressing pad are sandwiched between the pad's rigid face and the table,
+   so they move as one patch (per vertex, neighbours would be torn apart as one sticks and the
+   next slips): the patch sticks to the pad if the pad's static friction can supply the force
+   and yaw torque (a disc under uniform pressure holds ``2/3 R μ F``) that moving with the pad
+   needs (the patch's inertia and internal forces plus the table's kinetic friction), else it
+   sticks to the table if the table can hold it against the pad's kinetic friction, else it
+   slides under both kinetic forces (the table's opposing the motion the other forces drive).
+   The patch's vertices were kinematic in the solve, so their internal forces are read from
+   the multipliers of their edges, ``-λ ∇C / h²``; making them kinematic lets the pad's pull
+   reach the rest of the panel at full strength instead of half of it being undone by the pad
+   every substep. The pad friction forces are summed into the pad's reaction (force and yaw
+   torque on the pad).
+4. **strain limiting** (Provot 1995): up to ``limit_sweeps`` Gauss–Seidel sweeps of the hard
+   constraint ``L <= (1 + s) L_0`` over every edge (stopping at a sweep that found none too
+   long), then ``z >= f_i`` once more. XPBD's stretch stiffness is bounded by about ``m / h²``
+   per vertex, far below a fabric's ``E t``, so without it a 4 N drag stretched the fabric next
+   to the pad by several per cent where real fabric stretches by a fraction of one; woven and
+   knitted fabrics stiffen sharply beyond a small strain, which the limit models. It comes
+   after friction because an inextensible fabric slides rather than stretch, whatever static
+   friction would hold, and after the pad contacts because an edge from under a pad to the
+   fabric rising beside it must cut the pad's rim (the mesh cannot wrap around it) rather than
+   stretch. The patch vertices pressed before this substep stay put;
+5. ``v = (x - x_prev) / h``.
 
 Everything runs in ``numba.njit(cache=True)`` kernels on plain arrays; :class:`ClothModel` holds
 the static arrays and :func:`cloth_substep` advances one substep.
@@ -66,6 +84,7 @@ from hardware.sim.materials import FabricMaterial
 GRAVITY_M_S2 = 9.81
 TABLE_CONTACT_TOLERANCE_M = 1e-6  # a vertex this close to z = 0 touches the table
 _TINY = 1e-12
+_LIMIT_SLACK = (1.0 + 1e-4) ** 2  # squared tolerance of the strain limit
 
 # Columns of the pad arrays handed to the kernels.
 PAD_X, PAD_Y, PAD_Z, PAD_YAW = 0, 1, 2, 3  # pose at the end of the substep (z: bottom face)
@@ -182,8 +201,17 @@ class ClothModel:
         """Mass of the panel, kg."""
         return float(self.mass.sum())
 
-    def energy(self, positions: np.ndarray, velocities: np.ndarray) -> float:
-        """Total mechanical energy: kinetic + gravity + stretch + bending, J."""
+    def energy(
+        self, positions: np.ndarray, velocities: np.ndarray, compression_ratio: float = 1.0
+    ) -> float:
+        """Total mechanical energy: kinetic + gravity + stretch + bending, J.
+
+        Args:
+            positions: (N, 3) vertex positions, m.
+            velocities: (N, 3) vertex velocities, m/s.
+            compression_ratio: stiffness of a shortened edge as a fraction of its stretch
+                stiffness.
+        """
         return float(
             _energy(
                 positions,
@@ -192,6 +220,7 @@ class ClothModel:
                 self.edges,
                 self.rest_lengths,
                 self.edge_compliance,
+                compression_ratio,
                 self.bend_stencils,
                 self.bend_weights,
                 self.bend_compliance,
@@ -238,7 +267,7 @@ _JIT = {"cache": True, "fastmath": True, "error_model": "numpy"}
 
 
 @numba.njit(**_JIT)
-def _solve_edges(x, w, edges, rest_lengths, edge_compliance, h2, lam):
+def _solve_edges(x, w, edges, rest_lengths, edge_compliance, compression_ratio, h2, lam):
     for e in range(edges.shape[0]):
         i = edges[e, 0]
         j = edges[e, 1]
@@ -252,6 +281,8 @@ def _solve_edges(x, w, edges, rest_lengths, edge_compliance, h2, lam):
         if length < _TINY:
             continue
         alpha = edge_compliance[e] / h2
+        if length < rest_lengths[e]:
+            alpha /= compression_ratio
         dlam = -(length - rest_lengths[e] + alpha * lam[e]) / (wsum + alpha)
         lam[e] += dlam
         s = dlam / length
@@ -261,6 +292,40 @@ def _solve_edges(x, w, edges, rest_lengths, edge_compliance, h2, lam):
         x[j, 0] += w[j] * s * dx
         x[j, 1] += w[j] * s * dy
         x[j, 2] += w[j] * s * dz
+
+
+@numba.njit(**_JIT)
+def _limit_stretch(x, w, edges, longest, sweeps):
+    """Strain limiting: up to ``sweeps`` Gauss–Seidel sweeps of ``L <= longest``.
+
+    Stops early after a sweep that found every edge within its limit, give or take 1e-4 of it
+    (an edge projected exactly to its limit comes out a rounding error longer or shorter).
+    """
+    for _ in range(sweeps):
+        projected = 0
+        for e in range(edges.shape[0]):
+            i = edges[e, 0]
+            j = edges[e, 1]
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 <= longest[e] * longest[e] * _LIMIT_SLACK:
+                continue
+            wsum = w[i] + w[j]
+            if wsum == 0.0:
+                continue
+            length = np.sqrt(d2)
+            s = (length - longest[e]) / (wsum * length)
+            x[i, 0] += w[i] * s * dx
+            x[i, 1] += w[i] * s * dy
+            x[i, 2] += w[i] * s * dz
+            x[j, 0] -= w[j] * s * dx
+            x[j, 1] -= w[j] * s * dy
+            x[j, 2] -= w[j] * s * dz
+            projected += 1
+        if projected == 0:
+            return
 
 
 @numba.njit(**_JIT)
@@ -448,12 +513,16 @@ def cloth_substep(
     pin_targets,
     pinned,
     stuck,
+    grip,
     pads,
     pad_radius,
     pad_height,
     pad_reaction,
     h,
     iterations,
+    strain_limit,
+    limit_sweeps,
+    compression_ratio,
     gravity,
     damping,
     thickness,
@@ -482,7 +551,9 @@ def cloth_substep(
         pair_distance: (P_max,) contact distance of each candidate, m.
         pin_targets: (N, 3) kinematic positions of pinned vertices at the end of the substep.
         pinned: (N,) bool, vertices moved kinematically.
-        stuck: (N,) int, the pad each vertex stuck to at the end of the previous substep, or -1
+        stuck: (N,) int, the pad each vertex was pressed under at the end of the previous
+            substep, or -1 (updated).
+        grip: (P,) bool, whether each pad carried its pressed patch in the previous substep
             (updated).
         pads: (P, PAD_COLUMNS) pad poses, substep motions and loads.
         pad_radius: pad disc radius, m.
@@ -491,6 +562,10 @@ def cloth_substep(
             this substep's reaction is *added*.
         h: substep length, s.
         iterations: Gauss–Seidel sweeps.
+        strain_limit: largest stretch ``L / L_0 - 1`` the strain-limiting sweeps leave, e.g. 0.005.
+        limit_sweeps: strain-limiting sweeps after the solve (0: none).
+        compression_ratio: an edge's stiffness while shorter than its rest length, as a
+            fraction of its stretch stiffness.
         gravity: gravitational acceleration, m/s².
         damping: velocity damping rate, 1/s.
         thickness: fabric thickness, m.
@@ -522,12 +597,15 @@ def cloth_substep(
         if p >= pads.shape[0]:
             stuck[i] = p = -1
         if p >= 0:
-            # kinematic with its pad during the solve, pressed where it lies
+            # pressed under pad p: kinematic during the solve, carried by the pad if it grips
             any_stuck = True
             w[i] = 0.0
             free_step[i, 0] = h * v[i, 0]
             free_step[i, 1] = h * v[i, 1]
-            mx, my = _carried(pads, p, x_prev[i, 0], x_prev[i, 1])
+            if grip[p]:
+                mx, my = _carried(pads, p, x_prev[i, 0], x_prev[i, 1])
+            else:
+                mx, my = free_step[i, 0], free_step[i, 1]
             x[i, 0] += mx
             x[i, 1] += my
             continue
@@ -538,7 +616,7 @@ def cloth_substep(
     lam = np.zeros(edges.shape[0])
     push = np.zeros(x.shape[0])
     for iteration in range(iterations):
-        _solve_edges(x, w, edges, rest_lengths, edge_compliance, h2, lam)
+        _solve_edges(x, w, edges, rest_lengths, edge_compliance, compression_ratio, h2, lam)
         if iteration == 0:
             _solve_bending(x, w, bend_stencils, bend_weights, bend_compliance / h2)
         _solve_pairs(x, w, pairs, n_pairs, pair_distance)
@@ -554,6 +632,7 @@ def cloth_substep(
         mass,
         pinned,
         stuck,
+        grip,
         free_step,
         gravity,
         pads,
@@ -566,6 +645,11 @@ def cloth_substep(
         mu_pad_static,
         mu_pad_kinetic,
     )
+    if limit_sweeps > 0:
+        # w is still the solve's: vertices pressed under a pad since the last substep stay put
+        _limit_stretch(x, w, edges, rest_lengths * (1.0 + strain_limit), limit_sweeps)
+        for i in range(n):
+            x[i, 2] = max(x[i, 2], floor[i])
     inv_h = 1.0 / h
     for i in range(n):
         for k in range(3):
@@ -581,6 +665,7 @@ def _friction(
     mass,
     pinned,
     stuck,
+    grip,
     free_step,
     gravity,
     pads,
@@ -594,13 +679,12 @@ def _friction(
     mu_pk,
 ):
     n = x.shape[0]
-    n_pads = pads.shape[0]
     holder = np.full(n, -1, dtype=np.int64)
-    held_mass = np.zeros(n_pads)
     for i in range(n):
         if pinned[i] or x[i, 2] > floor[i] + TABLE_CONTACT_TOLERANCE_M:
+            stuck[i] = -1
             continue
-        for p in range(n_pads):
+        for p in range(pads.shape[0]):
             if (
                 pads[p, PAD_LOAD] <= 0.0
                 or pads[p, PAD_Z] - thickness > floor[i] + TABLE_CONTACT_TOLERANCE_M
@@ -608,11 +692,8 @@ def _friction(
                 continue
             if _in_footprint(x[i, 0], x[i, 1], pads[p, PAD_X], pads[p, PAD_Y], pad_radius):
                 holder[i] = p
-                held_mass[p] += mass[i]
                 break
-    for i in range(n):
-        if pinned[i] or x[i, 2] > floor[i] + TABLE_CONTACT_TOLERANCE_M:
-            stuck[i] = -1
+        if holder[i] >= 0:
             continue
         scale = mass[i] / h2  # force per metre of substep displacement
         if stuck[i] >= 0:
@@ -624,71 +705,165 @@ def _friction(
             dx = x[i, 0] - x_prev[i, 0]
             dy = x[i, 1] - x_prev[i, 1]
             weight = scale * push[i]  # the table's normal force: weight, impacts and loads
-        p = holder[i]
         stuck[i] = -1
-        if p < 0:
-            d = np.sqrt(dx * dx + dy * dy)
-            if scale * d <= mu_ts * weight:
-                x[i, 0] = x_prev[i, 0]
-                x[i, 1] = x_prev[i, 1]
-            else:
-                shrink = 1.0 - mu_tk * weight / (scale * d)
-                x[i, 0] = x_prev[i, 0] + shrink * dx
-                x[i, 1] = x_prev[i, 1] + shrink * dy
-            continue
-
-        load = pads[p, PAD_LOAD] * mass[i] / held_mass[p]
-        normal = load + weight
-        px, py = _carried(pads, p, x_prev[i, 0], x_prev[i, 1])
-        pad_step = np.sqrt(px * px + py * py)
-        ux = px / pad_step if pad_step > _TINY else 0.0
-        uy = py / pad_step if pad_step > _TINY else 0.0
-
-        # 1. stick to the pad: the pad supplies inertia + internal forces + table kinetic friction
-        fx = scale * (px - dx) + mu_tk * normal * ux
-        fy = scale * (py - dy) + mu_tk * normal * uy
-        if pad_step <= _TINY:
-            # a resting pad: the table holds first, the pad the rest
-            need = scale * np.sqrt(dx * dx + dy * dy)
-            table_part = min(need, mu_ts * normal)
-            fx = -scale * dx * (1.0 - table_part / need) if need > _TINY else 0.0
-            fy = -scale * dy * (1.0 - table_part / need) if need > _TINY else 0.0
-        if np.sqrt(fx * fx + fy * fy) <= mu_ps * load:
-            new_dx, new_dy = px, py
-            stuck[i] = p
+        d = np.sqrt(dx * dx + dy * dy)
+        if scale * d <= mu_ts * weight:
+            x[i, 0] = x_prev[i, 0]
+            x[i, 1] = x_prev[i, 1]
         else:
-            # 2. stick to the table while the pad slides over the vertex
-            gx = -scale * dx - mu_pk * load * ux
-            gy = -scale * dy - mu_pk * load * uy
-            if np.sqrt(gx * gx + gy * gy) <= mu_ts * normal:
-                new_dx, new_dy = 0.0, 0.0
-                fx = mu_pk * load * ux
-                fy = mu_pk * load * uy
-            else:
-                # 3. slide under both kinetic forces
-                rel_x = px - dx
-                rel_y = py - dy
-                rel = np.sqrt(rel_x * rel_x + rel_y * rel_y)
-                fx = mu_pk * load * rel_x / rel if rel > _TINY else 0.0
-                fy = mu_pk * load * rel_y / rel if rel > _TINY else 0.0
-                # the table's kinetic friction opposes the motion the other forces drive
-                drive_x = scale * dx + fx
-                drive_y = scale * dy + fy
-                drive = np.sqrt(drive_x * drive_x + drive_y * drive_y)
-                left = max(0.0, 1.0 - mu_tk * normal / drive) if drive > _TINY else 0.0
-                new_dx = left * drive_x / scale
-                new_dy = left * drive_y / scale
-        x[i, 0] = x_prev[i, 0] + new_dx
-        x[i, 1] = x_prev[i, 1] + new_dy
-        pad_reaction[p, 0] -= fx
-        pad_reaction[p, 1] -= fy
-        arm_x = x[i, 0] - pads[p, PAD_X]
-        arm_y = x[i, 1] - pads[p, PAD_Y]
-        pad_reaction[p, 2] -= arm_x * fy - arm_y * fx
+            shrink = 1.0 - mu_tk * weight / (scale * d)
+            x[i, 0] = x_prev[i, 0] + shrink * dx
+            x[i, 1] = x_prev[i, 1] + shrink * dy
+    for p in range(pads.shape[0]):
+        _pressed_patch(
+            p,
+            holder,
+            x,
+            x_prev,
+            push,
+            mass,
+            stuck,
+            grip,
+            free_step,
+            gravity,
+            pads,
+            pad_radius,
+            pad_reaction,
+            h2,
+            mu_ts,
+            mu_tk,
+            mu_ps,
+            mu_pk,
+        )
 
 
 @numba.njit(**_JIT)
-def _energy(x, v, mass, edges, rest, compliance, stencils, weights, bend_compliance, gravity):
+def _pressed_patch(
+    p,
+    holder,
+    x,
+    x_prev,
+    push,
+    mass,
+    stuck,
+    grip,
+    free_step,
+    gravity,
+    pads,
+    pad_radius,
+    pad_reaction,
+    h2,
+    mu_ts,
+    mu_tk,
+    mu_ps,
+    mu_pk,
+):
+    """Move the patch pressed between pad ``p`` and the table as one piece (see the module)."""
+    total = 0.0  # patch mass
+    weight = 0.0
+    own_x = 0.0  # momentum of the patch's own step: sum of m s
+    own_y = 0.0
+    carry_x = 0.0  # sum of m c over the pad's carried steps c
+    carry_y = 0.0
+    need_x = 0.0  # force the pad must supply to carry the patch
+    need_y = 0.0
+    need_torque = 0.0
+    members = 0
+    for i in range(x.shape[0]):
+        if holder[i] != p:
+            continue
+        members += 1
+        if stuck[i] >= 0:
+            sx, sy = free_step[i, 0], free_step[i, 1]
+            weight += mass[i] * gravity
+        else:
+            sx, sy = x[i, 0] - x_prev[i, 0], x[i, 1] - x_prev[i, 1]
+            weight += mass[i] / h2 * push[i]
+        cx, cy = _carried(pads, p, x_prev[i, 0], x_prev[i, 1])
+        total += mass[i]
+        own_x += mass[i] * sx
+        own_y += mass[i] * sy
+        carry_x += mass[i] * cx
+        carry_y += mass[i] * cy
+        fx = mass[i] / h2 * (cx - sx)
+        fy = mass[i] / h2 * (cy - sy)
+        need_x += fx
+        need_y += fy
+        arm_x = x_prev[i, 0] + cx - pads[p, PAD_X]
+        arm_y = x_prev[i, 1] + cy - pads[p, PAD_Y]
+        need_torque += arm_x * fy - arm_y * fx
+    if members == 0:
+        grip[p] = False
+        return
+    load = pads[p, PAD_LOAD]
+    normal = load + weight
+    scale = total / h2
+    mean_x, mean_y = own_x / total, own_y / total
+    step_x, step_y = carry_x / total, carry_y / total
+    pad_step = np.sqrt(step_x * step_x + step_y * step_y)
+    ux = step_x / pad_step if pad_step > _TINY else 0.0
+    uy = step_y / pad_step if pad_step > _TINY else 0.0
+
+    # 1. stick to the pad: it supplies inertia + internal forces + the table's kinetic friction
+    fx = need_x + mu_tk * normal * ux
+    fy = need_y + mu_tk * normal * uy
+    if pad_step <= _TINY:
+        # a resting pad: the table holds first, the pad the rest
+        need = np.sqrt(need_x * need_x + need_y * need_y)
+        table_part = min(need, mu_ts * normal)
+        fx = need_x * (1.0 - table_part / need) if need > _TINY else 0.0
+        fy = need_y * (1.0 - table_part / need) if need > _TINY else 0.0
+    grip_limit = mu_ps * load
+    if (
+        np.sqrt(fx * fx + fy * fy) <= grip_limit
+        and abs(need_torque) <= 2.0 / 3.0 * pad_radius * grip_limit
+    ):
+        grip[p] = True
+        torque = need_torque
+        for i in range(x.shape[0]):
+            if holder[i] == p:
+                cx, cy = _carried(pads, p, x_prev[i, 0], x_prev[i, 1])
+                x[i, 0] = x_prev[i, 0] + cx
+                x[i, 1] = x_prev[i, 1] + cy
+                stuck[i] = p
+    else:
+        grip[p] = False
+        # 2. stick to the table while the pad slides over the patch
+        gx = -scale * mean_x - mu_pk * load * ux
+        gy = -scale * mean_y - mu_pk * load * uy
+        if np.sqrt(gx * gx + gy * gy) <= mu_ts * normal:
+            new_x, new_y = 0.0, 0.0
+            fx = mu_pk * load * ux
+            fy = mu_pk * load * uy
+        else:
+            # 3. slide under both kinetic forces
+            rel_x = step_x - mean_x
+            rel_y = step_y - mean_y
+            rel = np.sqrt(rel_x * rel_x + rel_y * rel_y)
+            fx = mu_pk * load * rel_x / rel if rel > _TINY else 0.0
+            fy = mu_pk * load * rel_y / rel if rel > _TINY else 0.0
+            # the table's kinetic friction opposes the motion the other forces drive
+            drive_x = scale * mean_x + fx
+            drive_y = scale * mean_y + fy
+            drive = np.sqrt(drive_x * drive_x + drive_y * drive_y)
+            left = max(0.0, 1.0 - mu_tk * normal / drive) if drive > _TINY else 0.0
+            new_x = left * drive_x / scale
+            new_y = left * drive_y / scale
+        torque = 0.0
+        for i in range(x.shape[0]):
+            if holder[i] == p:
+                x[i, 0] = x_prev[i, 0] + new_x
+                x[i, 1] = x_prev[i, 1] + new_y
+                stuck[i] = p
+                torque += (x[i, 0] - pads[p, PAD_X]) * fy * mass[i] / total
+                torque -= (x[i, 1] - pads[p, PAD_Y]) * fx * mass[i] / total
+    pad_reaction[p, 0] -= fx
+    pad_reaction[p, 1] -= fy
+    pad_reaction[p, 2] -= torque
+
+
+@numba.njit(**_JIT)
+def _energy(x, v, mass, edges, rest, compliance, ratio, stencils, weights, bend_compl, gravity):
     total = 0.0
     for i in range(x.shape[0]):
         total += 0.5 * mass[i] * (v[i, 0] ** 2 + v[i, 1] ** 2 + v[i, 2] ** 2)
@@ -696,12 +871,12 @@ def _energy(x, v, mass, edges, rest, compliance, stencils, weights, bend_complia
     for e in range(edges.shape[0]):
         d = x[edges[e, 1]] - x[edges[e, 0]]
         c = np.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2) - rest[e]
-        total += 0.5 * c * c / compliance[e]
+        total += 0.5 * c * c / compliance[e] * (ratio if c < 0.0 else 1.0)
     for b in range(stencils.shape[0]):
         c = np.zeros(3)
         for k in range(4):
             c += weights[b, k] * x[stencils[b, k]]
-        total += 0.5 * (c[0] ** 2 + c[1] ** 2 + c[2] ** 2) / bend_compliance
+        total += 0.5 * (c[0] ** 2 + c[1] ** 2 + c[2] ** 2) / bend_compl
     return total
 
 
@@ -713,6 +888,9 @@ def run_ticks(
     substeps,
     tick,
     iterations,
+    strain_limit,
+    limit_sweeps,
+    compression_ratio,
     x,
     x_prev,
     v,
@@ -735,6 +913,7 @@ def run_ticks(
     rebuild_substeps,
     pinned,
     stuck,
+    grip,
     pin_from,
     pin_to,
     pad_state,
@@ -837,12 +1016,16 @@ def run_ticks(
                 pin_targets,
                 pinned,
                 stuck,
+                grip,
                 pads,
                 pad_radius,
                 pad_height,
                 reaction,
                 h,
                 iterations,
+                strain_limit,
+                limit_sweeps,
+                compression_ratio,
                 gravity,
                 damping,
                 thickness,

@@ -44,7 +44,8 @@ then press again and pull apart), 8 seeds each on ``default``, ``polyester_mediu
 stood in 24 of 24 and pulling apart flattened it between the pads in 17 of 24 (the rest kept a
 6–19 mm wrinkle); with 0.01 pulling apart flattened it in only about a third. (The coarse
 mesh, ~21 mm edges, also resists a tight fold more than the continuum does.) ``0.02`` puts the
-presets at 0.28e-6 to 2.6e-6 N m, T-shirt jersey to light shirting.
+presets at 0.28e-6 to 2.6e-6 N m, T-shirt jersey to light shirting. ``python -m benchmarks
+fidelity`` re-runs these ridge experiments; the README has their rates on today's solver.
 """
 
 

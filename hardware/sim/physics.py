@@ -66,6 +66,10 @@ class PhysicsConfig:
         low_level_rate_hz: rate of the pads' low-level control loop, Hz.
         substeps_per_tick: cloth substeps per low-level tick.
         iterations: Gauss–Seidel sweeps per substep.
+        strain_limit: stretch ``L / L_0 - 1`` beyond which edges are projected back to it.
+        limit_sweeps: strain-limiting sweeps per substep (0 turns strain limiting off).
+        compression_ratio: an edge's stiffness while shorter than its rest length, as a fraction
+            of its stretch stiffness (see :mod:`hardware.sim.cloth`).
         pad_radius_m: radius of a pad's disc footprint, m.
         pad_height_m: height of a pad's body above its bottom face, m.
         pad_mass_kg: pad (end-effector) mass seen by the controller, kg.
@@ -90,8 +94,11 @@ class PhysicsConfig:
     """
 
     low_level_rate_hz: float = 500.0
-    substeps_per_tick: int = 1
+    substeps_per_tick: int = 4
     iterations: int = 2
+    strain_limit: float = 0.005
+    limit_sweeps: int = 4
+    compression_ratio: float = 0.005
     pad_radius_m: float = 0.025
     pad_height_m: float = 0.03
     pad_mass_kg: float = 1.0
@@ -127,6 +134,12 @@ class PhysicsConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.strain_limit < 1:
+            raise ValueError(f"strain_limit must lie in (0, 1), got {self.strain_limit}")
+        if not 0 < self.compression_ratio <= 1:
+            raise ValueError(f"compression_ratio must lie in (0, 1], got {self.compression_ratio}")
+        if not (isinstance(self.limit_sweeps, int) and self.limit_sweeps >= 0):
+            raise ValueError(f"limit_sweeps must be an integer >= 0, got {self.limit_sweeps!r}")
         for name in ("substeps_per_tick", "iterations", "collision_rebuild_substeps"):
             if not (isinstance(getattr(self, name), int) and getattr(self, name) >= 1):
                 raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)!r}")
@@ -248,6 +261,7 @@ class FabricTablePhysics:
         self._v = np.zeros((n, 3))
         self._pinned = np.zeros(n, dtype=np.bool_)
         self._stuck = np.full(n, -1, dtype=np.int64)
+        self._grip = np.zeros(2, dtype=np.bool_)
         self._pin_from = np.zeros((n, 3))
         self._pin_to = np.zeros((n, 3))
         self._pairs = np.zeros((_MAX_PAIRS, 2), dtype=np.int64)
@@ -292,7 +306,7 @@ class FabricTablePhysics:
 
     def energy(self) -> float:
         """Mechanical energy of the cloth (kinetic, gravity, stretch, bending), J."""
-        return self.model.energy(self._x, self._v)
+        return self.model.energy(self._x, self._v, self.config.compression_ratio)
 
     def reset(self, vertices: np.ndarray, pad_positions: np.ndarray | None = None) -> None:
         """Place the cloth at rest at ``vertices`` and the pads at ``pad_positions``.
@@ -316,6 +330,7 @@ class FabricTablePhysics:
         self._v[:] = 0.0
         self._pinned[:] = False
         self._stuck[:] = -1
+        self._grip[:] = False
         poses = self._pad_poses_from(pad_positions)
         self._pads[:] = 0.0
         self._pads[:, _S_POSE] = poses
@@ -539,6 +554,9 @@ class FabricTablePhysics:
             c.substeps_per_tick,
             c.tick_s,
             c.iterations,
+            c.strain_limit,
+            c.limit_sweeps,
+            c.compression_ratio,
             self._x,
             self._x_prev,
             self._v,
@@ -561,6 +579,7 @@ class FabricTablePhysics:
             c.collision_rebuild_substeps,
             self._pinned,
             self._stuck,
+            self._grip,
             self._pin_from,
             self._pin_to,
             self._pads,

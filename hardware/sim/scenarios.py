@@ -15,7 +15,9 @@ the fabric so they land at once):
   up over 0.5 s, as the smoothed profiles do); with a few newtons the panel follows, near the
   slip threshold the pad stick-slips, below it the pad slides over the fabric;
 * :func:`compression`: two pads press 4 N at x = ±0.12 m, slide towards each other and lift,
-  leaving a ridge that real fabric keeps (its bending is soft and the table holds its feet).
+  leaving a ridge that real fabric keeps (its bending is soft and the table holds its feet);
+* :func:`pull_apart`: two pads press either side of such a ridge and pull apart, which
+  flattens the strip between them.
 """
 
 from __future__ import annotations
@@ -133,8 +135,9 @@ def run(
     pad_positions: np.ndarray,
     phases: Sequence[Phase],
     sample_s: float = 0.01,
+    initial: np.ndarray | None = None,
 ) -> Trace:
-    """Run ``phases`` from the flat template with the pads at ``pad_positions``.
+    """Run ``phases`` from the flat template (or ``initial``) with the pads at ``pad_positions``.
 
     Args:
         table: the simulation.
@@ -143,13 +146,15 @@ def run(
         phases: what the pads do; the first one lands the pads (its samples count, but
             :attr:`Trace.start` is taken after it).
         sample_s: sampling period of the strain, s.
+        initial: (N, 3) vertices to start from; ``None`` starts from the flat template.
 
     Returns:
         The recorded :class:`Trace`.
     """
     if not phases:
         raise ValueError("a scenario needs at least one phase")
-    table.reset(template.vertices, pad_positions=np.asarray(pad_positions, dtype=float))
+    first = template.vertices if initial is None else np.asarray(initial, dtype=float)
+    table.reset(first, pad_positions=np.asarray(pad_positions, dtype=float))
     p99, stretch, shortening = 0.0, 0.0, 0.0
     drag_forces: list[float] = []
     snapshots: dict[str, np.ndarray] = {}
@@ -277,6 +282,7 @@ class CompressionResult:
         pads_closed_m: distance between the pads at the end of the slide, m.
         lowest_z_m: lowest vertex height seen at the end of each phase, m.
         lifted: (N, 3) the panel 2 s after the lift.
+        lifted_pads: (2, 3) where the pads were then.
         strain: edge strains.
     """
 
@@ -285,6 +291,7 @@ class CompressionResult:
     pads_closed_m: float
     lowest_z_m: float
     lifted: np.ndarray
+    lifted_pads: np.ndarray
     strain: StrainStats
 
     @property
@@ -325,5 +332,68 @@ def compression(
         pads_closed_m=float(np.linalg.norm(np.diff(trace.pad_snapshots["pressed"][:, :2], axis=0))),
         lowest_z_m=float(min(s[:, 2].min() for s in trace.snapshots.values())),
         lifted=trace.end,
+        lifted_pads=trace.pad_end,
+        strain=trace.strain,
+    )
+
+
+@dataclass(frozen=True)
+class PullApartResult:
+    """Two pads pressing either side of a ridge and pulling apart.
+
+    Attributes:
+        band_before_m: highest vertex of the strip between the pads (within 50 mm of their
+            line) before, m.
+        band_after_m: the same 0.5 s after the pads lifted, m.
+        end: (N, 3) the panel then.
+        strain: edge strains.
+    """
+
+    band_before_m: float
+    band_after_m: float
+    end: np.ndarray
+    strain: StrainStats
+
+
+def band_height(vertices: np.ndarray, pads_xy: np.ndarray, half_width_m: float = 0.05) -> float:
+    """Highest vertex between two pads, within ``half_width_m`` of the line through them, m."""
+    left, right = sorted(pads_xy[:, :2].tolist())
+    axis = np.subtract(right, left)
+    length = float(np.linalg.norm(axis))
+    along = (vertices[:, :2] - left) @ axis / length
+    across = np.abs(np.cross(axis, vertices[:, :2] - left)) / length
+    band = (along > 0.0) & (along < length) & (across < half_width_m)
+    return float(vertices[band, 2].max()) if band.any() else 0.0
+
+
+def pull_apart(
+    table: FabricTable,
+    template: PanelGeometry,
+    start: np.ndarray,
+    pads_xy: np.ndarray,
+    fz_n: float = 4.0,
+    duration_s: float = 1.1,
+) -> PullApartResult:
+    """Press at ``pads_xy`` on ``start`` (a ridge between them), pull apart along x, lift."""
+    pads = np.column_stack([pads_xy[:, :2], [LANDING_Z_M, LANDING_Z_M]])
+    press = ArmCommand(fz=fz_n)
+    order = np.argsort(pads[:, 0])
+    speeds = np.zeros(2)
+    speeds[order] = (-DRAG_SPEED_M_S, DRAG_SPEED_M_S)
+    phases = [
+        Phase(press, press, 0.3, "press"),
+        Phase(
+            ArmCommand(vx=speeds[0], fz=fz_n),
+            ArmCommand(vx=speeds[1], fz=fz_n),
+            duration_s,
+            "pull",
+        ),
+        Phase(HOVER, HOVER, 0.5, "lifted"),
+    ]
+    trace = run(table, template, pads, phases, initial=start)
+    return PullApartResult(
+        band_before_m=band_height(start, pads_xy),
+        band_after_m=band_height(trace.end, trace.pad_end),
+        end=trace.end,
         strain=trace.strain,
     )

@@ -37,7 +37,7 @@ def test_pad_drags_move_the_fabric_and_end_pressing_or_lifted(panel, release):
     world.arms.connect()
     drag = PadDragConfig(
         drag_s=(0.5, 0.5),
-        press_s=0.1,
+        press_s=0.8,  # a pad placed over a tall wrinkle starts up to 5 cm high and must land
         release_s=0.1,
         release_probability=release,
         speed_m_s=(0.08, 0.08),
