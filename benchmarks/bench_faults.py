@@ -10,8 +10,8 @@ largest frame and estimate ages seen from the fault on, and the wall time of the
 
 The oracle estimator reads the simulator's mesh and never the camera's frames, so camera faults
 reach its estimates only through the Safety branch's frame checks; the rows marked ``learned``
-run the shipped learned estimator, which estimates from the frames. Faults begin at 3.6 s of the
-oracle episode (both pads pressing, 3.4-4.4 s) and at 2.0 s of the learned one. An oracle
+run the shipped learned estimator, which estimates from the frames. Faults begin at 2.5 s of the
+oracle episode (both pads pressing, 1.8-3.3 s) and at 2.0 s of the learned one. An oracle
 episode whose fault clears runs to its end (at most 40 s); every other one is given 4 s from the
 fault's start (learned episodes are slow).
 """
@@ -44,7 +44,7 @@ from perception.estimator_faults import EstimatorFaultConfig, EstimatorGarbage, 
 from perception.learned_estimator_config import LearnedEstimatorConfig
 
 SEED = 6
-ORACLE_START_S = 3.6
+ORACLE_START_S = 2.5
 LEARNED_START_S = 2.0
 DETECT_S = 4.0  # time a lasting fault is given
 EPISODE_S = 40.0  # time an episode whose fault clears is given

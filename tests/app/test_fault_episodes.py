@@ -34,7 +34,7 @@ PERIOD = RunConfig().control_period_s
 ESTIMATE_PERIOD = 1.0 / RunConfig().estimator_rate_hz
 LIMITS = SafetyConfig()
 START = 0.5  # s: the pads hover
-PRESSING = 3.6  # s: both pads press in the seed-6 episode
+PRESSED_FOR_S = 0.3  # how long both pads have been commanded to press at the faults' start
 
 
 @dataclass
@@ -184,23 +184,35 @@ def test_an_estimator_that_raises_is_survived_as_a_lost_estimate():
     assert isinstance(run.estimator_errors[0], InjectedEstimatorError)
 
 
-def test_a_force_spike_while_pressing_stops_and_lifts_both_pads():
-    spike = ForceSpike(start_s=PRESSING, duration_s=0.1, side="left", force_n=40.0)
-    run = run_with([spike], timeout_s=PRESSING + 1.5)
-    pressing_before = run.sent[run.tick_at(PRESSING) - 1]
+@pytest.fixture(scope="module")
+def pressing_s() -> float:
+    """A time at which both pads of the fault-free seed-6 episode have pressed for a while, s."""
+    run = run_with(timeout_s=10.0)
+    ticks = round(PRESSED_FOR_S / PERIOD)
+    both = [sent.left.fz > 0 and sent.right.fz > 0 for sent in run.sent]
+    start = next(k for k in range(len(both) - ticks) if all(both[k : k + ticks + 1]))
+    return run.times[start + ticks]
+
+
+def test_a_force_spike_while_pressing_stops_and_lifts_both_pads(pressing_s):
+    spike = ForceSpike(start_s=pressing_s, duration_s=0.1, side="left", force_n=40.0)
+    run = run_with([spike], timeout_s=pressing_s + 1.5)
+    pressing_before = run.sent[run.tick_at(pressing_s) - 1]
     assert pressing_before.left.fz > 0 and pressing_before.right.fz > 0
-    assert run.detected_after(PRESSING) == pytest.approx(0.0, abs=1e-9)
-    assert run.faults[run.tick_at(PRESSING)].startswith("left pad force 4")
+    assert run.detected_after(pressing_s) == pytest.approx(0.0, abs=1e-9)
+    assert run.faults[run.tick_at(pressing_s)].startswith("left pad force 4")
     assert_stopped_safely(run, run.faults[-1])
-    assert run.result.sim_time_s < PRESSING + LIMITS.lift_timeout_s  # lift confirmed, not timed out
+    assert run.result.sim_time_s < pressing_s + LIMITS.lift_timeout_s  # lift confirmed
 
 
 @pytest.mark.slow
-def test_nan_in_a_pressing_arms_force_lifts_the_pads_and_gives_up_confirming_after_the_timeout():
-    run = run_with([ArmNaN(start_s=PRESSING, side="left")], timeout_s=PRESSING + 3.0)
-    assert run.detected_after(PRESSING) == pytest.approx(0.0, abs=1e-9)
+def test_nan_in_a_pressing_arms_force_lifts_the_pads_and_gives_up_confirming_after_the_timeout(
+    pressing_s,
+):
+    run = run_with([ArmNaN(start_s=pressing_s, side="left")], timeout_s=pressing_s + 3.0)
+    assert run.detected_after(pressing_s) == pytest.approx(0.0, abs=1e-9)
     assert_stopped_safely(run, "non-finite left arm state")
-    end = PRESSING + LIMITS.lift_timeout_s  # a NaN F_z never confirms the lift
+    end = pressing_s + LIMITS.lift_timeout_s  # a NaN F_z never confirms the lift
     assert run.result.sim_time_s == pytest.approx(end, abs=PERIOD + 1e-9)
 
 
