@@ -11,7 +11,7 @@ largest frame and estimate ages seen from the fault on, and the wall time of the
 The oracle estimator reads the simulator's mesh and never the camera's frames, so camera faults
 reach its estimates only through the Safety branch's frame checks; the rows marked ``learned``
 run the shipped learned estimator, which estimates from the frames. Faults begin at 2.5 s of the
-oracle episode (both pads pressing, 1.8-3.3 s) and at 2.0 s of the learned one. An oracle
+oracle episode (both pads commanded to press, 1.8-3.3 s) and at 2.0 s of the learned one. An oracle
 episode whose fault clears runs to its end (at most 40 s); every other one is given 4 s from the
 fault's start (learned episodes are slow).
 """
