@@ -14,9 +14,9 @@ Runs the scenarios of :mod:`hardware.sim.scenarios` on the default material and 
   between the pads (to at most 0.35 of its height, flatness at least 0.9 and 0.15 above
   before), rtff only;
 * in-plane shear: the strips within 5 cm of the panel's left and right edges are pinned and the
-  right one moved along y, shearing the panel by 0.7–5.6 %; a textile shears that far without
-  stretching a yarn, so the edges' stretch shows how shear-stiff the membrane is (rtff only:
-  pins are a privileged hook of its simulator);
+  right one moved along y, shearing the panel by 0.7–5.6 %; a simple shear γ stretches an edge
+  at 60° by about 0.43 γ, so edges stretched beyond that show the membrane resisting the shear,
+  which a textile does not this far (rtff only: pins are a privileged hook of its simulator);
 
 for rtff's simulator in its default configuration and for MuJoCo on the same mesh when the
 ``mujoco`` package is installed (``benchmarks/mujoco_table.py``; see its caveats). Strain is
