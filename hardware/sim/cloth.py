@@ -520,7 +520,7 @@ def cloth_substep(
     pad_reaction,
     h,
     iterations,
-    strain_limit,
+    longest_lengths,
     limit_sweeps,
     compression_ratio,
     gravity,
@@ -562,7 +562,8 @@ def cloth_substep(
             this substep's reaction is *added*.
         h: substep length, s.
         iterations: Gauss–Seidel sweeps.
-        strain_limit: largest stretch ``L / L_0 - 1`` the strain-limiting sweeps leave, e.g. 0.005.
+        longest_lengths: (E,) longest length the strain-limiting sweeps leave each edge,
+            ``(1 + s) L_0`` for the strain limit ``s``, m.
         limit_sweeps: strain-limiting sweeps after the solve (0: none).
         compression_ratio: an edge's stiffness while shorter than its rest length, as a
             fraction of its stretch stiffness.
@@ -647,7 +648,7 @@ def cloth_substep(
     )
     if limit_sweeps > 0:
         # w is still the solve's: vertices pressed under a pad since the last substep stay put
-        _limit_stretch(x, w, edges, rest_lengths * (1.0 + strain_limit), limit_sweeps)
+        _limit_stretch(x, w, edges, longest_lengths, limit_sweeps)
         for i in range(n):
             x[i, 2] = max(x[i, 2], floor[i])
     inv_h = 1.0 / h
@@ -888,7 +889,7 @@ def run_ticks(
     substeps,
     tick,
     iterations,
-    strain_limit,
+    longest_lengths,
     limit_sweeps,
     compression_ratio,
     x,
@@ -1023,7 +1024,7 @@ def run_ticks(
                 reaction,
                 h,
                 iterations,
-                strain_limit,
+                longest_lengths,
                 limit_sweeps,
                 compression_ratio,
                 gravity,

@@ -554,7 +554,7 @@ class FabricTablePhysics:
             c.substeps_per_tick,
             c.tick_s,
             c.iterations,
-            c.strain_limit,
+            m.rest_lengths * (1.0 + c.strain_limit),  # the strain limit per edge
             c.limit_sweeps,
             c.compression_ratio,
             self._x,
