@@ -51,10 +51,15 @@ several short substeps of few iterations converge better than one long step of m
    sticks to the table if the table can hold it against the pad's kinetic friction, else it
    slides under both kinetic forces (the table's opposing the motion the other forces drive).
    The patch's vertices were kinematic in the solve, so their internal forces are read from
-   the multipliers of their edges, ``-λ ∇C / h²``; making them kinematic lets the pad's pull
-   reach the rest of the panel at full strength instead of half of it being undone by the pad
-   every substep. The pad friction forces are summed into the pad's reaction (force and yaw
-   torque on the pad).
+   the multipliers of their edges, ``-λ ∇C / h²``, plus those of the strain limit in the
+   previous substep (step 4: the limit pulls the rest of the panel along, and without its
+   share the pad would drag the panel for free; with it the slip threshold holds at two
+   substeps per tick as well as at four); making them kinematic lets the pad's pull reach the
+   rest of the panel at full strength instead of half of it being undone by the pad every
+   substep. Fabric pulled taut between two patches adds its elastic force to what the pad
+   must hold (see step 4), so pulling two pads apart beyond the fabric's length makes them
+   slip instead of stretching it. The pad friction forces are summed into the pad's reaction
+   (force and yaw torque on the pad).
 4. **strain limiting** (Provot 1995): up to ``limit_sweeps`` Gauss–Seidel sweeps of the hard
    constraint ``L <= (1 + s) L_0`` over every edge (stopping at a sweep that found none too
    long), then ``z >= f_i`` once more. XPBD's stretch stiffness is bounded by about ``m / h²``
@@ -64,7 +69,12 @@ several short substeps of few iterations converge better than one long step of m
    after friction because an inextensible fabric slides rather than stretch, whatever static
    friction would hold, and after the pad contacts because an edge from under a pad to the
    fabric rising beside it must cut the pad's rim (the mesh cannot wrap around it) rather than
-   stretch. The patch vertices pressed before this substep stay put;
+   stretch. The patch vertices a pad carries since the previous substep stay put; a patch the
+   pad no longer grips slides with the rest. An edge still too long after the last sweep is
+   held between kinematic vertices (fabric taut between two pads; it cannot be projected):
+   its excess at the fabric's own stiffness ``E t`` is the force the next substep weighs
+   against the pads' grip, and only that (applied as a force to the light patch it would
+   throw it far);
 5. ``v = (x - x_prev) / h``.
 
 Everything runs in ``numba.njit(cache=True)`` kernels on plain arrays; :class:`ClothModel` holds
@@ -267,11 +277,13 @@ _JIT = {"cache": True, "fastmath": True, "error_model": "numpy"}
 
 
 @numba.njit(**_JIT)
-def _solve_edges(x, w, edges, rest_lengths, edge_compliance, compression_ratio, h2, lam):
+def _solve_edges(x, w, edges, rest_lengths, stretch_alpha, shorten_alpha, lam):
     for e in range(edges.shape[0]):
         i = edges[e, 0]
         j = edges[e, 1]
-        wsum = w[i] + w[j]
+        wi = w[i]
+        wj = w[j]
+        wsum = wi + wj
         if wsum == 0.0:
             continue
         dx = x[j, 0] - x[i, 0]
@@ -280,27 +292,35 @@ def _solve_edges(x, w, edges, rest_lengths, edge_compliance, compression_ratio, 
         length = np.sqrt(dx * dx + dy * dy + dz * dz)
         if length < _TINY:
             continue
-        alpha = edge_compliance[e] / h2
-        if length < rest_lengths[e]:
-            alpha /= compression_ratio
-        dlam = -(length - rest_lengths[e] + alpha * lam[e]) / (wsum + alpha)
-        lam[e] += dlam
-        s = dlam / length
-        x[i, 0] -= w[i] * s * dx
-        x[i, 1] -= w[i] * s * dy
-        x[i, 2] -= w[i] * s * dz
-        x[j, 0] += w[j] * s * dx
-        x[j, 1] += w[j] * s * dy
-        x[j, 2] += w[j] * s * dz
+        c = length - rest_lengths[e]
+        alpha = stretch_alpha[e] if c >= 0.0 else shorten_alpha[e]
+        s = -(c + alpha * lam[e]) / ((wsum + alpha) * length)  # the multiplier's step / length
+        lam[e] += s * length
+        sx = s * dx
+        sy = s * dy
+        sz = s * dz
+        x[i, 0] -= wi * sx
+        x[i, 1] -= wi * sy
+        x[i, 2] -= wi * sz
+        x[j, 0] += wj * sx
+        x[j, 1] += wj * sy
+        x[j, 2] += wj * sz
 
 
 @numba.njit(**_JIT)
-def _limit_stretch(x, w, edges, longest, sweeps):
+def _limit_stretch(x, w, edges, longest, sweeps, stretch_alpha, limit_lam):
     """Strain limiting: up to ``sweeps`` Gauss–Seidel sweeps of ``L <= longest``.
 
     Stops early after a sweep that found every edge within its limit, give or take 1e-4 of it
     (an edge projected exactly to its limit comes out a rounding error longer or shorter).
+    ``limit_lam[:, 0]`` receives each edge's multiplier (in the convention of the stretch
+    constraints' ``λ``), so the next substep can count the limit's force on the pressed patch.
+    An edge still too long after the last sweep is mostly one held between kinematic vertices
+    (fabric pulled taut between two pads): ``limit_lam[:, 1]`` receives the elastic force of
+    that excess at the fabric's own stiffness ``1 / α`` (as a multiplier), which the next
+    substep weighs against the pads' grip.
     """
+    limit_lam[:, :] = 0.0
     for _ in range(sweeps):
         projected = 0
         for e in range(edges.shape[0]):
@@ -317,6 +337,7 @@ def _limit_stretch(x, w, edges, longest, sweeps):
                 continue
             length = np.sqrt(d2)
             s = (length - longest[e]) / (wsum * length)
+            limit_lam[e, 0] -= s * length
             x[i, 0] += w[i] * s * dx
             x[i, 1] += w[i] * s * dy
             x[i, 2] += w[i] * s * dz
@@ -326,30 +347,30 @@ def _limit_stretch(x, w, edges, longest, sweeps):
             projected += 1
         if projected == 0:
             return
+    for e in range(edges.shape[0]):
+        i = edges[e, 0]
+        j = edges[e, 1]
+        dx = x[j, 0] - x[i, 0]
+        dy = x[j, 1] - x[i, 1]
+        dz = x[j, 2] - x[i, 2]
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 > longest[e] * longest[e] * _LIMIT_SLACK:
+            limit_lam[e, 1] = -(np.sqrt(d2) - longest[e]) / stretch_alpha[e]
 
 
 @numba.njit(**_JIT)
 def _solve_bending(x, w, stencils, weights, alpha):
     for b in range(stencils.shape[0]):
-        denom = alpha
-        cx = 0.0
-        cy = 0.0
-        cz = 0.0
-        for k in range(4):
-            vi = stencils[b, k]
-            wk = weights[b, k]
-            denom += w[vi] * wk * wk
-            cx += wk * x[vi, 0]
-            cy += wk * x[vi, 1]
-            cz += wk * x[vi, 2]
-        if denom == alpha:
-            continue
-        for k in range(4):
-            vi = stencils[b, k]
-            s = w[vi] * weights[b, k] / denom
-            x[vi, 0] -= s * cx
-            x[vi, 1] -= s * cy
-            x[vi, 2] -= s * cz
+        v0, v1, v2, v3 = stencils[b, 0], stencils[b, 1], stencils[b, 2], stencils[b, 3]
+        k0, k1, k2, k3 = weights[b, 0], weights[b, 1], weights[b, 2], weights[b, 3]
+        wk0, wk1, wk2, wk3 = w[v0] * k0, w[v1] * k1, w[v2] * k2, w[v3] * k3
+        scale = 1.0 / (alpha + wk0 * k0 + wk1 * k1 + wk2 * k2 + wk3 * k3)
+        for d in range(3):
+            c = (k0 * x[v0, d] + k1 * x[v1, d] + k2 * x[v2, d] + k3 * x[v3, d]) * scale
+            x[v0, d] -= wk0 * c
+            x[v1, d] -= wk1 * c
+            x[v2, d] -= wk2 * c
+            x[v3, d] -= wk3 * c
 
 
 @numba.njit(**_JIT)
@@ -447,11 +468,15 @@ def _carried(pads, p, x, y):
 
 
 @numba.njit(**_JIT)
-def _stuck_steps(x, stuck, edges, lam, mass, free_step):
+def _stuck_steps(x, stuck, edges, lam, limit_lam, mass, free_step, taut_step):
     """Add the stretch forces on each stuck vertex, as a step ``h² F / m``, to ``free_step``.
 
     A stuck vertex took no part in the solve, so the multipliers ``λ`` of its edges hold the
-    force it felt: ``F = -λ ∇C / h²`` (the ``h²`` cancels in the step).
+    force it felt: ``F = -λ ∇C / h²`` (the ``h²`` cancels in the step). ``limit_lam[:, 0]``
+    adds the strain limit's multipliers of the previous substep: the limit pulls the rest of the
+    panel along, so that force too passes through the patch. The pull of fabric held taut
+    (``limit_lam[:, 1]``) goes to ``taut_step`` instead: it only decides whether a pad can keep
+    its grip (as a force it would throw the light patch far).
     """
     for e in range(edges.shape[0]):
         i = edges[e, 0]
@@ -464,13 +489,18 @@ def _stuck_steps(x, stuck, edges, lam, mass, free_step):
         length = np.sqrt(dx * dx + dy * dy + dz * dz)
         if length < _TINY:
             continue
-        s = lam[e] / length
+        s = (lam[e] + limit_lam[e, 0]) / length
+        t = limit_lam[e, 1] / length
         if stuck[i] >= 0:
             free_step[i, 0] -= s * dx / mass[i]
             free_step[i, 1] -= s * dy / mass[i]
+            taut_step[i, 0] -= t * dx / mass[i]
+            taut_step[i, 1] -= t * dy / mass[i]
         if stuck[j] >= 0:
             free_step[j, 0] += s * dx / mass[j]
             free_step[j, 1] += s * dy / mass[j]
+            taut_step[j, 0] += t * dx / mass[j]
+            taut_step[j, 1] += t * dy / mass[j]
 
 
 @numba.njit(**_JIT)
@@ -503,7 +533,8 @@ def cloth_substep(
     inv_mass,
     edges,
     rest_lengths,
-    edge_compliance,
+    stretch_alpha,
+    shorten_alpha,
     bend_stencils,
     bend_weights,
     bend_compliance,
@@ -514,6 +545,7 @@ def cloth_substep(
     pinned,
     stuck,
     grip,
+    limit_lam,
     pads,
     pad_radius,
     pad_height,
@@ -522,7 +554,6 @@ def cloth_substep(
     iterations,
     longest_lengths,
     limit_sweeps,
-    compression_ratio,
     gravity,
     damping,
     thickness,
@@ -542,7 +573,8 @@ def cloth_substep(
         inv_mass: (N,) their inverses.
         edges: (E, 2) stretch constraints.
         rest_lengths: (E,) their rest lengths, m.
-        edge_compliance: (E,) their compliances, m/N.
+        stretch_alpha: (E,) their compliances over ``h²`` while stretched, 1/kg.
+        shorten_alpha: (E,) the same while shortened (``compression_ratio`` times as stiff).
         bend_stencils: (B, 4) bending stencils.
         bend_weights: (B, 4) their weights, 1/m.
         bend_compliance: bending compliance, 1/(N m).
@@ -555,6 +587,7 @@ def cloth_substep(
             substep, or -1 (updated).
         grip: (P,) bool, whether each pad carried its pressed patch in the previous substep
             (updated).
+        limit_lam: (E,) the strain limit's multipliers in the previous substep (updated).
         pads: (P, PAD_COLUMNS) pad poses, substep motions and loads.
         pad_radius: pad disc radius, m.
         pad_height: pad body height, m.
@@ -565,8 +598,6 @@ def cloth_substep(
         longest_lengths: (E,) longest length the strain-limiting sweeps leave each edge,
             ``(1 + s) L_0`` for the strain limit ``s``, m.
         limit_sweeps: strain-limiting sweeps after the solve (0: none).
-        compression_ratio: an edge's stiffness while shorter than its rest length, as a
-            fraction of its stretch stiffness.
         gravity: gravitational acceleration, m/s².
         damping: velocity damping rate, 1/s.
         thickness: fabric thickness, m.
@@ -579,6 +610,7 @@ def cloth_substep(
     keep = max(0.0, 1.0 - damping * h)
     w = inv_mass.copy()
     free_step = np.zeros((n, 2))  # a stuck vertex's own (inertial) xy step
+    taut_step = np.zeros((n, 2))  # the same for the pull of fabric held taut
     any_stuck = False
     for i in range(n):
         x_prev[i, 0] = x[i, 0]
@@ -617,13 +649,13 @@ def cloth_substep(
     lam = np.zeros(edges.shape[0])
     push = np.zeros(x.shape[0])
     for iteration in range(iterations):
-        _solve_edges(x, w, edges, rest_lengths, edge_compliance, compression_ratio, h2, lam)
+        _solve_edges(x, w, edges, rest_lengths, stretch_alpha, shorten_alpha, lam)
         if iteration == 0:
             _solve_bending(x, w, bend_stencils, bend_weights, bend_compliance / h2)
         _solve_pairs(x, w, pairs, n_pairs, pair_distance)
         _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness, push)
     if any_stuck:
-        _stuck_steps(x, stuck, edges, lam, mass, free_step)
+        _stuck_steps(x, stuck, edges, lam, limit_lam, mass, free_step, taut_step)
 
     _friction(
         x,
@@ -635,6 +667,7 @@ def cloth_substep(
         stuck,
         grip,
         free_step,
+        taut_step,
         gravity,
         pads,
         pad_radius,
@@ -647,8 +680,13 @@ def cloth_substep(
         mu_pad_kinetic,
     )
     if limit_sweeps > 0:
-        # w is still the solve's: vertices pressed under a pad since the last substep stay put
-        _limit_stretch(x, w, edges, longest_lengths, limit_sweeps)
+        # the solve's w, but a patch its pad no longer grips slides freely: only vertices carried
+        # by a pad since the last substep stay put
+        for i in range(n):
+            p = stuck[i]
+            if w[i] == 0.0 and not pinned[i] and (p < 0 or not grip[p]):
+                w[i] = inv_mass[i]
+        _limit_stretch(x, w, edges, longest_lengths, limit_sweeps, stretch_alpha, limit_lam)
         for i in range(n):
             x[i, 2] = max(x[i, 2], floor[i])
     inv_h = 1.0 / h
@@ -668,6 +706,7 @@ def _friction(
     stuck,
     grip,
     free_step,
+    taut_step,
     gravity,
     pads,
     pad_radius,
@@ -726,6 +765,7 @@ def _friction(
             stuck,
             grip,
             free_step,
+            taut_step,
             gravity,
             pads,
             pad_radius,
@@ -749,6 +789,7 @@ def _pressed_patch(
     stuck,
     grip,
     free_step,
+    taut_step,
     gravity,
     pads,
     pad_radius,
@@ -769,6 +810,8 @@ def _pressed_patch(
     need_x = 0.0  # force the pad must supply to carry the patch
     need_y = 0.0
     need_torque = 0.0
+    taut_x = 0.0  # pull of fabric held taut: it counts against the grip only
+    taut_y = 0.0
     members = 0
     for i in range(x.shape[0]):
         if holder[i] != p:
@@ -793,6 +836,8 @@ def _pressed_patch(
         arm_x = x_prev[i, 0] + cx - pads[p, PAD_X]
         arm_y = x_prev[i, 1] + cy - pads[p, PAD_Y]
         need_torque += arm_x * fy - arm_y * fx
+        taut_x -= mass[i] / h2 * taut_step[i, 0]
+        taut_y -= mass[i] / h2 * taut_step[i, 1]
     if members == 0:
         grip[p] = False
         return
@@ -815,8 +860,10 @@ def _pressed_patch(
         fx = need_x * (1.0 - table_part / need) if need > _TINY else 0.0
         fy = need_y * (1.0 - table_part / need) if need > _TINY else 0.0
     grip_limit = mu_ps * load
+    hold_x = fx + taut_x
+    hold_y = fy + taut_y
     if (
-        np.sqrt(fx * fx + fy * fy) <= grip_limit
+        np.sqrt(hold_x * hold_x + hold_y * hold_y) <= grip_limit
         and abs(need_torque) <= 2.0 / 3.0 * pad_radius * grip_limit
     ):
         grip[p] = True
@@ -891,7 +938,6 @@ def run_ticks(
     iterations,
     longest_lengths,
     limit_sweeps,
-    compression_ratio,
     x,
     x_prev,
     v,
@@ -900,7 +946,8 @@ def run_ticks(
     inv_mass,
     edges,
     rest_lengths,
-    edge_compliance,
+    stretch_alpha,
+    shorten_alpha,
     bend_stencils,
     bend_weights,
     bend_compliance,
@@ -915,6 +962,7 @@ def run_ticks(
     pinned,
     stuck,
     grip,
+    limit_lam,
     pin_from,
     pin_to,
     pad_state,
@@ -1007,7 +1055,8 @@ def run_ticks(
                 inv_mass,
                 edges,
                 rest_lengths,
-                edge_compliance,
+                stretch_alpha,
+                shorten_alpha,
                 bend_stencils,
                 bend_weights,
                 bend_compliance,
@@ -1018,6 +1067,7 @@ def run_ticks(
                 pinned,
                 stuck,
                 grip,
+                limit_lam,
                 pads,
                 pad_radius,
                 pad_height,
@@ -1026,7 +1076,6 @@ def run_ticks(
                 iterations,
                 longest_lengths,
                 limit_sweeps,
-                compression_ratio,
                 gravity,
                 damping,
                 thickness,

@@ -94,9 +94,9 @@ class PhysicsConfig:
     """
 
     low_level_rate_hz: float = 500.0
-    substeps_per_tick: int = 4
+    substeps_per_tick: int = 2
     iterations: int = 2
-    strain_limit: float = 0.005
+    strain_limit: float = 0.0045
     limit_sweeps: int = 4
     compression_ratio: float = 0.005
     pad_radius_m: float = 0.025
@@ -262,6 +262,7 @@ class FabricTablePhysics:
         self._pinned = np.zeros(n, dtype=np.bool_)
         self._stuck = np.full(n, -1, dtype=np.int64)
         self._grip = np.zeros(2, dtype=np.bool_)
+        self._limit_lam = np.zeros((len(self.model.edges), 2))
         self._pin_from = np.zeros((n, 3))
         self._pin_to = np.zeros((n, 3))
         self._pairs = np.zeros((_MAX_PAIRS, 2), dtype=np.int64)
@@ -331,6 +332,7 @@ class FabricTablePhysics:
         self._pinned[:] = False
         self._stuck[:] = -1
         self._grip[:] = False
+        self._limit_lam[:] = 0.0
         poses = self._pad_poses_from(pad_positions)
         self._pads[:] = 0.0
         self._pads[:, _S_POSE] = poses
@@ -550,13 +552,13 @@ class FabricTablePhysics:
         c = self.config
         m = self.model
         mat = self.material
+        stretch_alpha = m.edge_compliance / c.substep_s**2
         before = (
             c.substeps_per_tick,
             c.tick_s,
             c.iterations,
             m.rest_lengths * (1.0 + c.strain_limit),  # the strain limit per edge
             c.limit_sweeps,
-            c.compression_ratio,
             self._x,
             self._x_prev,
             self._v,
@@ -565,7 +567,8 @@ class FabricTablePhysics:
             self._inv_mass,
             m.edges,
             m.rest_lengths,
-            m.edge_compliance,
+            stretch_alpha,
+            stretch_alpha / c.compression_ratio,
             m.bend_stencils,
             m.bend_weights,
             m.bend_compliance,
@@ -580,6 +583,7 @@ class FabricTablePhysics:
             self._pinned,
             self._stuck,
             self._grip,
+            self._limit_lam,
             self._pin_from,
             self._pin_to,
             self._pads,
