@@ -56,10 +56,8 @@ several short substeps of few iterations converge better than one long step of m
    share the pad would drag the panel for free; with it the slip threshold holds at two
    substeps per tick as well as at four); making them kinematic lets the pad's pull reach the
    rest of the panel at full strength instead of half of it being undone by the pad every
-   substep. Fabric pulled taut between two patches adds its elastic force to what the pad
-   must hold (see step 4), so pulling two pads apart beyond the fabric's length makes them
-   slip instead of stretching it. The pad friction forces are summed into the pad's reaction
-   (force and yaw torque on the pad).
+   substep. The pad friction forces are summed into the pad's reaction (force and yaw torque
+   on the pad).
 4. **strain limiting** (Provot 1995): up to ``limit_sweeps`` Gauss–Seidel sweeps of the hard
    constraint ``L <= (1 + s) L_0`` over every edge (stopping at a sweep that found none too
    long), then ``z >= f_i`` once more. XPBD's stretch stiffness is bounded by about ``m / h²``
@@ -70,11 +68,12 @@ several short substeps of few iterations converge better than one long step of m
    friction would hold, and after the pad contacts because an edge from under a pad to the
    fabric rising beside it must cut the pad's rim (the mesh cannot wrap around it) rather than
    stretch. The patch vertices a pad carries since the previous substep stay put; a patch the
-   pad no longer grips slides with the rest. An edge still too long after the last sweep is
-   held between kinematic vertices (fabric taut between two pads; it cannot be projected):
-   its excess at the fabric's own stiffness ``E t`` is the force the next substep weighs
-   against the pads' grip, and only that (applied as a force to the light patch it would
-   throw it far);
+   pad no longer grips slides with the rest. If an edge is still more than 1 % beyond its
+   limit after the sweeps, fabric is held taut between carried patches (two pads pulled
+   apart on a flat panel): the sweeps run again with the patches free, so the taut fabric
+   pulls them back and they slip under their pads instead of the fabric stretching (a smaller
+   excess is the sweeps' unfinished work along a long chain, which the next substep goes on
+   with);
 5. ``v = (x - x_prev) / h``.
 
 Everything runs in ``numba.njit(cache=True)`` kernels on plain arrays; :class:`ClothModel` holds
@@ -95,6 +94,9 @@ GRAVITY_M_S2 = 9.81
 TABLE_CONTACT_TOLERANCE_M = 1e-6  # a vertex this close to z = 0 touches the table
 _TINY = 1e-12
 _LIMIT_SLACK = (1.0 + 1e-4) ** 2  # squared tolerance of the strain limit
+# after the sweeps, an edge this much (squared) beyond its limit is held taut between carried
+# patches; a smaller excess is the sweeps' unfinished work on a long chain (up to a pad's step)
+_TAUT = (1.0 + 0.01) ** 2
 
 # Columns of the pad arrays handed to the kernels.
 PAD_X, PAD_Y, PAD_Z, PAD_YAW = 0, 1, 2, 3  # pose at the end of the substep (z: bottom face)
@@ -308,21 +310,20 @@ def _solve_edges(x, w, edges, rest_lengths, stretch_alpha, shorten_alpha, lam):
 
 
 @numba.njit(**_JIT)
-def _limit_stretch(x, w, edges, longest, sweeps, stretch_alpha, limit_lam):
+def _limit_stretch(x, w, edges, longest, sweeps, limit_lam):
     """Strain limiting: up to ``sweeps`` Gauss–Seidel sweeps of ``L <= longest``.
 
     Stops early after a sweep that found every edge within its limit, give or take 1e-4 of it
     (an edge projected exactly to its limit comes out a rounding error longer or shorter).
-    ``limit_lam[:, 0]`` receives each edge's multiplier (in the convention of the stretch
-    constraints' ``λ``), so the next substep can count the limit's force on the pressed patch.
-    An edge still too long after the last sweep is mostly one held between kinematic vertices
-    (fabric pulled taut between two pads): ``limit_lam[:, 1]`` receives the elastic force of
-    that excess at the fabric's own stiffness ``1 / α`` (as a multiplier), which the next
-    substep weighs against the pads' grip.
+    Returns the largest ``(L / longest)²`` the last sweep found (at most the tolerance once it
+    converged). Each edge's multiplier (in the convention of the stretch
+    constraints' ``λ``) is added to ``limit_lam``, so the next substep can count the limit's
+    force on the pressed patch.
     """
-    limit_lam[:, :] = 0.0
+    worst = 0.0
     for _ in range(sweeps):
         projected = 0
+        worst = 0.0
         for e in range(edges.shape[0]):
             i = edges[e, 0]
             j = edges[e, 1]
@@ -330,14 +331,16 @@ def _limit_stretch(x, w, edges, longest, sweeps, stretch_alpha, limit_lam):
             dy = x[j, 1] - x[i, 1]
             dz = x[j, 2] - x[i, 2]
             d2 = dx * dx + dy * dy + dz * dz
-            if d2 <= longest[e] * longest[e] * _LIMIT_SLACK:
+            ratio = d2 / (longest[e] * longest[e])
+            if ratio <= _LIMIT_SLACK:
                 continue
             wsum = w[i] + w[j]
             if wsum == 0.0:
                 continue
+            worst = max(worst, ratio)
             length = np.sqrt(d2)
             s = (length - longest[e]) / (wsum * length)
-            limit_lam[e, 0] -= s * length
+            limit_lam[e] -= s * length
             x[i, 0] += w[i] * s * dx
             x[i, 1] += w[i] * s * dy
             x[i, 2] += w[i] * s * dz
@@ -346,16 +349,8 @@ def _limit_stretch(x, w, edges, longest, sweeps, stretch_alpha, limit_lam):
             x[j, 2] -= w[j] * s * dz
             projected += 1
         if projected == 0:
-            return
-    for e in range(edges.shape[0]):
-        i = edges[e, 0]
-        j = edges[e, 1]
-        dx = x[j, 0] - x[i, 0]
-        dy = x[j, 1] - x[i, 1]
-        dz = x[j, 2] - x[i, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        if d2 > longest[e] * longest[e] * _LIMIT_SLACK:
-            limit_lam[e, 1] = -(np.sqrt(d2) - longest[e]) / stretch_alpha[e]
+            break
+    return worst
 
 
 @numba.njit(**_JIT)
@@ -468,15 +463,13 @@ def _carried(pads, p, x, y):
 
 
 @numba.njit(**_JIT)
-def _stuck_steps(x, stuck, edges, lam, limit_lam, mass, free_step, taut_step):
+def _stuck_steps(x, stuck, edges, lam, limit_lam, mass, free_step):
     """Add the stretch forces on each stuck vertex, as a step ``h² F / m``, to ``free_step``.
 
     A stuck vertex took no part in the solve, so the multipliers ``λ`` of its edges hold the
-    force it felt: ``F = -λ ∇C / h²`` (the ``h²`` cancels in the step). ``limit_lam[:, 0]``
-    adds the strain limit's multipliers of the previous substep: the limit pulls the rest of the
-    panel along, so that force too passes through the patch. The pull of fabric held taut
-    (``limit_lam[:, 1]``) goes to ``taut_step`` instead: it only decides whether a pad can keep
-    its grip (as a force it would throw the light patch far).
+    force it felt: ``F = -λ ∇C / h²`` (the ``h²`` cancels in the step). ``limit_lam`` adds the
+    strain limit's multipliers of the previous substep: the limit pulls the rest of the panel
+    along, so that force too passes through the patch.
     """
     for e in range(edges.shape[0]):
         i = edges[e, 0]
@@ -489,18 +482,13 @@ def _stuck_steps(x, stuck, edges, lam, limit_lam, mass, free_step, taut_step):
         length = np.sqrt(dx * dx + dy * dy + dz * dz)
         if length < _TINY:
             continue
-        s = (lam[e] + limit_lam[e, 0]) / length
-        t = limit_lam[e, 1] / length
+        s = (lam[e] + limit_lam[e]) / length
         if stuck[i] >= 0:
             free_step[i, 0] -= s * dx / mass[i]
             free_step[i, 1] -= s * dy / mass[i]
-            taut_step[i, 0] -= t * dx / mass[i]
-            taut_step[i, 1] -= t * dy / mass[i]
         if stuck[j] >= 0:
             free_step[j, 0] += s * dx / mass[j]
             free_step[j, 1] += s * dy / mass[j]
-            taut_step[j, 0] += t * dx / mass[j]
-            taut_step[j, 1] += t * dy / mass[j]
 
 
 @numba.njit(**_JIT)
@@ -610,7 +598,6 @@ def cloth_substep(
     keep = max(0.0, 1.0 - damping * h)
     w = inv_mass.copy()
     free_step = np.zeros((n, 2))  # a stuck vertex's own (inertial) xy step
-    taut_step = np.zeros((n, 2))  # the same for the pull of fabric held taut
     any_stuck = False
     for i in range(n):
         x_prev[i, 0] = x[i, 0]
@@ -655,7 +642,7 @@ def cloth_substep(
         _solve_pairs(x, w, pairs, n_pairs, pair_distance)
         _solve_contacts(x, w, floor, pads, pad_radius, pad_height, thickness, push)
     if any_stuck:
-        _stuck_steps(x, stuck, edges, lam, limit_lam, mass, free_step, taut_step)
+        _stuck_steps(x, stuck, edges, lam, limit_lam, mass, free_step)
 
     _friction(
         x,
@@ -667,7 +654,6 @@ def cloth_substep(
         stuck,
         grip,
         free_step,
-        taut_step,
         gravity,
         pads,
         pad_radius,
@@ -686,7 +672,14 @@ def cloth_substep(
             p = stuck[i]
             if w[i] == 0.0 and not pinned[i] and (p < 0 or not grip[p]):
                 w[i] = inv_mass[i]
-        _limit_stretch(x, w, edges, longest_lengths, limit_sweeps, stretch_alpha, limit_lam)
+        limit_lam[:] = 0.0
+        if _limit_stretch(x, w, edges, longest_lengths, limit_sweeps, limit_lam) > _TAUT:
+            # fabric taut between patches the pads carry cannot be shortened: it pulls them
+            # back, so they slip under their pads rather than stretch it
+            for i in range(n):
+                if w[i] == 0.0 and not pinned[i]:
+                    w[i] = inv_mass[i]
+            _limit_stretch(x, w, edges, longest_lengths, limit_sweeps, limit_lam)
         for i in range(n):
             x[i, 2] = max(x[i, 2], floor[i])
     inv_h = 1.0 / h
@@ -706,7 +699,6 @@ def _friction(
     stuck,
     grip,
     free_step,
-    taut_step,
     gravity,
     pads,
     pad_radius,
@@ -765,7 +757,6 @@ def _friction(
             stuck,
             grip,
             free_step,
-            taut_step,
             gravity,
             pads,
             pad_radius,
@@ -789,7 +780,6 @@ def _pressed_patch(
     stuck,
     grip,
     free_step,
-    taut_step,
     gravity,
     pads,
     pad_radius,
@@ -810,8 +800,6 @@ def _pressed_patch(
     need_x = 0.0  # force the pad must supply to carry the patch
     need_y = 0.0
     need_torque = 0.0
-    taut_x = 0.0  # pull of fabric held taut: it counts against the grip only
-    taut_y = 0.0
     members = 0
     for i in range(x.shape[0]):
         if holder[i] != p:
@@ -836,8 +824,6 @@ def _pressed_patch(
         arm_x = x_prev[i, 0] + cx - pads[p, PAD_X]
         arm_y = x_prev[i, 1] + cy - pads[p, PAD_Y]
         need_torque += arm_x * fy - arm_y * fx
-        taut_x -= mass[i] / h2 * taut_step[i, 0]
-        taut_y -= mass[i] / h2 * taut_step[i, 1]
     if members == 0:
         grip[p] = False
         return
@@ -860,10 +846,8 @@ def _pressed_patch(
         fx = need_x * (1.0 - table_part / need) if need > _TINY else 0.0
         fy = need_y * (1.0 - table_part / need) if need > _TINY else 0.0
     grip_limit = mu_ps * load
-    hold_x = fx + taut_x
-    hold_y = fy + taut_y
     if (
-        np.sqrt(hold_x * hold_x + hold_y * hold_y) <= grip_limit
+        np.sqrt(fx * fx + fy * fy) <= grip_limit
         and abs(need_torque) <= 2.0 / 3.0 * pad_radius * grip_limit
     ):
         grip[p] = True

@@ -262,7 +262,7 @@ class FabricTablePhysics:
         self._pinned = np.zeros(n, dtype=np.bool_)
         self._stuck = np.full(n, -1, dtype=np.int64)
         self._grip = np.zeros(2, dtype=np.bool_)
-        self._limit_lam = np.zeros((len(self.model.edges), 2))
+        self._limit_lam = np.zeros(len(self.model.edges))
         self._pin_from = np.zeros((n, 3))
         self._pin_to = np.zeros((n, 3))
         self._pairs = np.zeros((_MAX_PAIRS, 2), dtype=np.int64)

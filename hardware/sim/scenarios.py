@@ -360,8 +360,9 @@ def band_height(vertices: np.ndarray, pads_xy: np.ndarray, half_width_m: float =
     left, right = sorted(pads_xy[:, :2].tolist())
     axis = np.subtract(right, left)
     length = float(np.linalg.norm(axis))
-    along = (vertices[:, :2] - left) @ axis / length
-    across = np.abs(np.cross(axis, vertices[:, :2] - left)) / length
+    offset = vertices[:, :2] - left
+    along = offset @ axis / length
+    across = np.abs(axis[0] * offset[:, 1] - axis[1] * offset[:, 0]) / length
     band = (along > 0.0) & (along < length) & (across < half_width_m)
     return float(vertices[band, 2].max()) if band.any() else 0.0
 

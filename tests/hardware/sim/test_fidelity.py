@@ -5,6 +5,7 @@ them; these bounds are what the simulator must keep to (``benchmarks/bench_fidel
 the numbers). Strain is ``L / L_0 - 1`` per template edge, sampled every 10 ms.
 """
 
+import numpy as np
 import pytest
 
 from control.impedance import ImpedanceController
@@ -74,3 +75,11 @@ def test_without_strain_limiting_a_compression_buckle_stretches_the_fabric(templ
         pad_controllers=(ImpedanceController(), ImpedanceController()),
     )
     assert scenarios.compression(table, template).strain.max > 0.02
+
+
+def test_pads_pulled_apart_on_a_flat_panel_slip_rather_than_stretch_it(table, template):
+    """Fabric taut between two gripping pads pulls them back: they slide over it."""
+    pads = np.array([[-0.06, 0.0], [0.06, 0.0]])
+    result = scenarios.pull_apart(table, template, template.vertices, pads)
+    assert result.strain.max <= 0.02
+    assert np.abs(result.end[:, :2] - template.vertices[:, :2]).max() <= 0.005
