@@ -8,6 +8,10 @@ Runs the scenarios of :mod:`hardware.sim.scenarios` on the default material and 
   (``F* = 0.39 N``, ``F_k = 0.26 N`` here): follow ratio of the fabric under the pad, of the
   panel's centroid, drag force, strain;
 * two-pad compression and lift: ridge height while pressed and 2 s after the lift, strain;
+* two pads pulled apart on the flat panel (6 cm either side of its centre, each commanded 5.5 cm
+  outwards):
+  the fabric between them is taut from the start, so the pads must slide over it; how far any
+  vertex moved, strain;
 * the ridge experiments behind ``YARN_BENDING_FACTOR`` (8 seeds each on ``default``,
   ``polyester_medium`` and ``cotton_heavy``): how often the ridge stands after the lift (at
   least 0.7 of its pressed height) and how often pulling apart across it flattens the strip
@@ -45,6 +49,7 @@ DRAG_FORCES_N = (4.0, 1.0, 0.5, 0.3, 0.2)
 RIDGE_MATERIALS = ("default", "polyester_medium", "cotton_heavy")
 RIDGE_SEEDS = range(8)
 SHEAR_SHIFTS_M = (0.0025, 0.005, 0.01, 0.02)
+FLAT_PULL_PADS = np.array([[-0.06, 0.0], [0.06, 0.0]])
 CONFIGS = {"rtff": PhysicsConfig()}
 
 
@@ -75,6 +80,12 @@ def report(name: str, make_table: Callable[[], scenarios.FabricTable]) -> None:
         f"  compression: ridge {buckle.ridge_height_m * 1000:.1f} mm pressed, "
         f"{buckle.lifted_height_m * 1000:.1f} mm 2 s after the lift "
         f"(survival {buckle.survival:.2f}); strain {_strain(buckle.strain)}"
+    )
+    taut = scenarios.pull_apart(table, template, template.vertices, FLAT_PULL_PADS)
+    moved = float(np.abs(taut.end[:, :2] - template.vertices[:, :2]).max())
+    print(
+        f"  pulled apart on the flat panel: no vertex moved more than {moved * 1000:.1f} mm; "
+        f"strain {_strain(taut.strain)}"
     )
     print(f"  ({time.process_time() - start:.1f} s CPU time)")
 

@@ -22,9 +22,11 @@ WARM_UP = 10
 TIMEOUT_S = 1.5
 MAX_RSS_GROWTH_MB = 20.0
 """The floor of resident memory (the least of ten samples) over the last ten episodes may be at
-most this much above its floor over the warm-up. A leak raises the floor; the allocator's
-transients do not (in a process that had loaded the learned estimator before, RSS swung between
-1104 and 1151 MB from one episode to the next, back to 1104 every few episodes)."""
+most this much above its floor over the ten episodes after the warm-up. A leak raises the floor;
+the allocator's transients do not (in a process that had loaded the learned estimator before, RSS
+swung between 1104 and 1151 MB from one episode to the next, back to 1104 every few episodes),
+nor do the warm-up's caches (alone, RSS rose from 311 MB during the warm-up to 345 MB after it
+and stayed there: 346 MB after the hundredth episode)."""
 MAX_RSS_PEAK_MB = 100.0
 """No sample after the warm-up may be more than this above the warm-up's floor."""
 FAULTS = [  # (cell faults, estimator faults, how the fault the episode stops with begins)
@@ -71,10 +73,12 @@ def test_a_hundred_episodes_in_one_process_end_with_results_and_leak_nothing():
     wall = time.perf_counter() - started
     rss = np.array([s[0] for s in samples])
     files = [s[1] for s in samples]
-    warm, end = float(rss[:WARM_UP].min()), float(rss[-10:].min())
+    warm, settled = float(rss[:WARM_UP].min()), float(rss[WARM_UP : WARM_UP + 10].min())
+    end = float(rss[-10:].min())
     print(
         f"\nsoak: {EPISODES} episodes in {wall:.0f} s; RSS (MB) {rss[0]:.0f} after the first, "
-        f"at least {warm:.0f} over the warm-up ({WARM_UP}), {end:.0f} over the last ten, "
+        f"at least {warm:.0f} over the warm-up ({WARM_UP}), {settled:.0f} over the ten after it, "
+        f"{end:.0f} over the last ten, "
         f"max {rss[WARM_UP:].max():.0f} after the warm-up; every tenth: "
         f"{' '.join(f'{v:.0f}' for v in rss[9::10])}; open files {files[0]} after the first, "
         f"{files[WARM_UP - 1]} after the warm-up, {max(files)} at most, {files[-1]} at the end; "
@@ -88,7 +92,7 @@ def test_a_hundred_episodes_in_one_process_end_with_results_and_leak_nothing():
         else:
             assert (result.ended_by, result.safety_fault) == ("timeout", ""), seed
         assert result.sim_time_s <= TIMEOUT_S + 1e-9 and len(result.trace) >= 1
-    assert end - warm <= MAX_RSS_GROWTH_MB
+    assert end - settled <= MAX_RSS_GROWTH_MB
     assert rss[WARM_UP:].max() - warm <= MAX_RSS_PEAK_MB
     assert max(files[WARM_UP - 1 :]) <= files[WARM_UP - 1]
     assert samples[-1][2] == samples[WARM_UP - 1][2]  # no thread left behind
