@@ -315,10 +315,9 @@ def _limit_stretch(x, w, edges, longest, sweeps, limit_lam):
 
     Stops early after a sweep that found every edge within its limit, give or take 1e-4 of it
     (an edge projected exactly to its limit comes out a rounding error longer or shorter).
-    Returns the largest ``(L / longest)²`` the last sweep found (at most the tolerance once it
-    converged). Each edge's multiplier (in the convention of the stretch
-    constraints' ``λ``) is added to ``limit_lam``, so the next substep can count the limit's
-    force on the pressed patch.
+    Returns the largest ``(L / longest)²`` among the edges the last sweep projected (0 once it
+    converged). Each edge's multiplier (in the convention of the stretch constraints' ``λ``) is
+    added to ``limit_lam``, so the next substep can count the limit's force on the pressed patch.
     """
     worst = 0.0
     for _ in range(sweeps):
@@ -331,13 +330,13 @@ def _limit_stretch(x, w, edges, longest, sweeps, limit_lam):
             dy = x[j, 1] - x[i, 1]
             dz = x[j, 2] - x[i, 2]
             d2 = dx * dx + dy * dy + dz * dz
-            ratio = d2 / (longest[e] * longest[e])
-            if ratio <= _LIMIT_SLACK:
+            bound = longest[e] * longest[e]
+            if d2 <= bound * _LIMIT_SLACK:
                 continue
             wsum = w[i] + w[j]
             if wsum == 0.0:
                 continue
-            worst = max(worst, ratio)
+            worst = max(worst, d2 / bound)
             length = np.sqrt(d2)
             s = (length - longest[e]) / (wsum * length)
             limit_lam[e] -= s * length
