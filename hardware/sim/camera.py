@@ -235,7 +235,10 @@ class SceneSource(Protocol):
         """A counter that changes whenever the scene may have changed (keys the render cache)."""
 
     def meshes(self) -> Sequence[SurfaceMesh]:
-        """The scene's meshes, nearest to the camera first where possible (cheaper to draw)."""
+        """The scene's moving meshes, nearest to the camera first where possible (cheaper)."""
+
+    def static_meshes(self) -> Sequence[SurfaceMesh]:
+        """Meshes that never move, behind the others (the table): the same objects every call."""
 
 
 @dataclass(frozen=True)
@@ -248,6 +251,9 @@ class StaticScene:
 
     def meshes(self) -> Sequence[SurfaceMesh]:  # noqa: D102
         return self.surfaces
+
+    def static_meshes(self) -> Sequence[SurfaceMesh]:  # noqa: D102
+        return ()
 
 
 class SimCamera(ConnectionContext):
@@ -305,7 +311,8 @@ class SimCamera(ConnectionContext):
         """
         revision = self._scene.revision
         if self._cache is None or self._cache[0] != revision:
-            self._cache = (revision, self._renderer.render(self._scene.meshes()))
+            scene = self._scene
+            self._cache = (revision, self._renderer.render(scene.meshes(), scene.static_meshes()))
         return self._cache[1]
 
     def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -410,22 +417,31 @@ def _noisy_depth(
     threshold = np.float32(edge_threshold)
     lo, hi = np.float32(min_range), np.float32(max_range)
     p_edge, p_missing = np.float32(edge_dropout), np.float32(missing)
+    jump = np.empty(width, dtype=np.float32)
+    # row by row in simple passes the compiler can vectorise, and with `&` rather than `and`:
+    # the random draws would make every branch a coin flip for the CPU
     for yi in range(height):
         row = depth[yi]
         above = depth[max(yi - 1, 0)]
         below = depth[min(yi + 1, height - 1)]
         g, m, e, o = gaussian[yi], missing_draw[yi], edge_draw[yi], out[yi]
+        # the largest depth step to a 4-neighbour; a missing one (0 m) is a jump of the full depth
         for xi in range(width):
-            d = row[xi]
-            # a missing neighbour (0 m) counts as a jump of the full depth
-            jump = max(abs(above[xi] - d), abs(below[xi] - d))
-            jump = max(jump, abs(row[max(xi - 1, 0)] - d))
-            jump = max(jump, abs(row[min(xi + 1, width - 1)] - d))
-            z = d + std32 * g[xi]
-            if quantum > 0.0:
-                z = np.floor(z * inv_quantum + np.float32(0.5)) * quantum32
-            keep = d > 0.0 and m[xi] >= p_missing and z >= lo and z <= hi
-            keep = keep and not (jump > threshold and e[xi] < p_edge)
+            jump[xi] = max(abs(above[xi] - row[xi]), abs(below[xi] - row[xi]))
+        if width > 1:
+            jump[0] = max(jump[0], abs(row[1] - row[0]))
+            jump[width - 1] = max(jump[width - 1], abs(row[width - 2] - row[width - 1]))
+        for xi in range(1, width - 1):
+            jump[xi] = max(jump[xi], max(abs(row[xi - 1] - row[xi]), abs(row[xi + 1] - row[xi])))
+        for xi in range(width):
+            o[xi] = row[xi] + std32 * g[xi]
+        if quantum > 0.0:
+            for xi in range(width):
+                o[xi] = np.floor(o[xi] * inv_quantum + np.float32(0.5)) * quantum32
+        for xi in range(width):
+            z = o[xi]
+            dropped = (jump[xi] > threshold) & (e[xi] < p_edge)
+            keep = (row[xi] > 0.0) & (m[xi] >= p_missing) & (z >= lo) & (z <= hi) & ~dropped
             o[xi] = z if keep else np.float32(0.0)
 
 

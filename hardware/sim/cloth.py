@@ -279,7 +279,7 @@ _JIT = {"cache": True, "fastmath": True, "error_model": "numpy"}
 
 
 @numba.njit(**_JIT)
-def _solve_edges(x, w, edges, rest_lengths, stretch_alpha, shorten_alpha, lam):
+def _solve_edges(x, w, edges, rest_lengths, edge_alpha, lam):
     for e in range(edges.shape[0]):
         i = edges[e, 0]
         j = edges[e, 1]
@@ -295,7 +295,8 @@ def _solve_edges(x, w, edges, rest_lengths, stretch_alpha, shorten_alpha, lam):
         if length < _TINY:
             continue
         c = length - rest_lengths[e]
-        alpha = stretch_alpha[e] if c >= 0.0 else shorten_alpha[e]
+        # an index, not a branch: stretched or shortened is a coin flip the CPU would mispredict
+        alpha = edge_alpha[e, np.int64(c < 0.0)]
         s = -(c + alpha * lam[e]) / ((wsum + alpha) * length)  # the multiplier's step / length
         lam[e] += s * length
         sx = s * dx
@@ -520,8 +521,7 @@ def cloth_substep(
     inv_mass,
     edges,
     rest_lengths,
-    stretch_alpha,
-    shorten_alpha,
+    edge_alpha,
     bend_stencils,
     bend_weights,
     bend_compliance,
@@ -560,8 +560,8 @@ def cloth_substep(
         inv_mass: (N,) their inverses.
         edges: (E, 2) stretch constraints.
         rest_lengths: (E,) their rest lengths, m.
-        stretch_alpha: (E,) their compliances over ``h²`` while stretched, 1/kg.
-        shorten_alpha: (E,) the same while shortened (``compression_ratio`` times as stiff).
+        edge_alpha: (E, 2) their compliances over ``h²`` while stretched (column 0) and while
+            shortened (column 1, ``compression_ratio`` times as stiff), 1/kg.
         bend_stencils: (B, 4) bending stencils.
         bend_weights: (B, 4) their weights, 1/m.
         bend_compliance: bending compliance, 1/(N m).
@@ -635,7 +635,7 @@ def cloth_substep(
     lam = np.zeros(edges.shape[0])
     push = np.zeros(x.shape[0])
     for iteration in range(iterations):
-        _solve_edges(x, w, edges, rest_lengths, stretch_alpha, shorten_alpha, lam)
+        _solve_edges(x, w, edges, rest_lengths, edge_alpha, lam)
         if iteration == 0:
             _solve_bending(x, w, bend_stencils, bend_weights, bend_compliance / h2)
         _solve_pairs(x, w, pairs, n_pairs, pair_distance)
@@ -929,8 +929,7 @@ def run_ticks(
     inv_mass,
     edges,
     rest_lengths,
-    stretch_alpha,
-    shorten_alpha,
+    edge_alpha,
     bend_stencils,
     bend_weights,
     bend_compliance,
@@ -1038,8 +1037,7 @@ def run_ticks(
                 inv_mass,
                 edges,
                 rest_lengths,
-                stretch_alpha,
-                shorten_alpha,
+                edge_alpha,
                 bend_stencils,
                 bend_weights,
                 bend_compliance,

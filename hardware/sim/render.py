@@ -8,7 +8,10 @@ a shaded RGB image and a ground-truth label image (:data:`LABEL_TABLE`, :data:`L
 The rasteriser scans every triangle row by row over the exact span its edge functions allow and
 shades a pixel whenever the triangle is nearer there than anything drawn before (largest ``1/z``;
 ties keep the earlier triangle, so the result is deterministic, and drawing near surfaces first
-saves work). Depth, intensity and texture coordinates are interpolated perspective-correctly.
+saves work). Meshes that never move (the table) can be passed as ``static``: they are drawn
+once into a cached layer that fills in wherever it is nearer than the moving meshes, which gives
+the same image as drawing them last, without redrawing most of the image every frame. Depth,
+intensity and texture coordinates are interpolated perspective-correctly.
 Shading is per vertex (two-sided Lambert with ambient under one directional light, Gouraud
 interpolation) times the surface colour, modulated on the fabric by a weave pattern of its
 template coordinates so that the texture moves with the cloth.
@@ -354,14 +357,45 @@ class Renderer:
         self.shading = shading or Shading()
         self.near = float(near)
         self._inv_depth = np.zeros((intrinsics.height, intrinsics.width))
+        self._static: tuple[tuple[SurfaceMesh, ...], np.ndarray, RenderResult] | None = None
         self._colours = self.shading.colour_table()
         self._textured = np.array([s == Surface.FABRIC for s in Surface])
         self._labels = np.array([SURFACE_LABELS[s] for s in Surface], dtype=np.uint8)
         light = np.asarray(self.shading.light_direction, dtype=float)
         self._light = light / np.linalg.norm(light)
 
-    def render(self, meshes: Sequence[SurfaceMesh]) -> RenderResult:
-        """Render the meshes; where two surfaces are exactly as near, the earlier mesh wins."""
+    def render(
+        self, meshes: Sequence[SurfaceMesh], static: Sequence[SurfaceMesh] = ()
+    ) -> RenderResult:
+        """Render the meshes; where two surfaces are exactly as near, the earlier mesh wins.
+
+        Args:
+            meshes: the meshes to draw, nearest to the camera first where possible (cheaper).
+            static: meshes drawn after ``meshes`` that never move (the same objects every call):
+                rendered once and kept, then laid in wherever they are nearer.
+        """
+        self._inv_depth.fill(0.0)
+        result = self._draw(meshes, self._inv_depth)
+        if static:
+            static = tuple(static)
+            if self._static is None or not _same_meshes(self._static[0], static):
+                inv_depth = np.zeros_like(self._inv_depth)
+                self._static = (static, inv_depth, self._draw(static, inv_depth))
+            _, inv_depth, layer = self._static
+            _lay_in(
+                inv_depth,
+                layer.depth,
+                layer.rgb,
+                layer.labels,
+                self._inv_depth,
+                result.depth,
+                result.rgb,
+                result.labels,
+            )
+        return result
+
+    def _draw(self, meshes: Sequence[SurfaceMesh], inv_depth: np.ndarray) -> RenderResult:
+        """Draw ``meshes`` into fresh images and ``inv_depth`` (zero where nothing was drawn)."""
         vertices, faces, normals, uv, face_surface = _pack(meshes)
         ambient = self.shading.ambient
         intensity = ambient + (1.0 - ambient) * np.minimum(np.abs(normals @ self._light), 1.0)
@@ -370,7 +404,6 @@ class Renderer:
         depth = np.zeros(shape, dtype=np.float32)
         rgb = np.zeros((*shape, 3), dtype=np.uint8)
         labels = np.full(shape, LABEL_NONE, dtype=np.uint8)
-        self._inv_depth.fill(0.0)
         _rasterize(
             vertices,
             faces,
@@ -387,12 +420,31 @@ class Renderer:
             self.near,
             1.0 / self.shading.weave_period,
             self.shading.weave_contrast,
-            self._inv_depth,
+            inv_depth,
             depth,
             rgb,
             labels,
         )
         return RenderResult(depth, rgb, labels)
+
+
+def _same_meshes(first: tuple[SurfaceMesh, ...], second: tuple[SurfaceMesh, ...]) -> bool:
+    return len(first) == len(second) and all(a is b for a, b in zip(first, second, strict=True))
+
+
+@njit(cache=True)
+def _lay_in(layer_inv, layer_depth, layer_rgb, layer_labels, inv_depth, depth, rgb, labels):
+    """Copy the layer's pixels that are strictly nearer than what was drawn (as if drawn after)."""
+    height, width = inv_depth.shape
+    for yi in range(height):
+        for xi in range(width):
+            if layer_inv[yi, xi] > inv_depth[yi, xi]:
+                inv_depth[yi, xi] = layer_inv[yi, xi]
+                depth[yi, xi] = layer_depth[yi, xi]
+                rgb[yi, xi, 0] = layer_rgb[yi, xi, 0]
+                rgb[yi, xi, 1] = layer_rgb[yi, xi, 1]
+                rgb[yi, xi, 2] = layer_rgb[yi, xi, 2]
+                labels[yi, xi] = layer_labels[yi, xi]
 
 
 def _pack(meshes: Sequence[SurfaceMesh]):

@@ -7,6 +7,7 @@ made of, which decides its colour, texture and ground-truth label in the rendere
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -151,37 +152,47 @@ def cylinder(
     if length <= 0:
         raise ValueError("cylinder start and end must differ")
     axis /= length
-    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(axis, helper)
+    ax, ay, az = axis.tolist()
+    # e1 = axis × helper for the helper x (or y where the axis is nearly along x), e2 = axis × e1
+    e1 = np.array([0.0, az, -ay]) if abs(ax) < 0.9 else np.array([-az, 0.0, ax])
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
+    bx, by, bz = e1.tolist()
+    e2 = np.array([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx])
+    cos, sin, faces = _cylinder_topology(segments)
+    ring = cos[:, None] * e1 + sin[:, None] * e2  # (S, 3) unit radial
+    s = segments
+    # the side's ring at start (0..S-1) and at end (S..2S-1) with radial normals, then each cap:
+    # its centre and ring with axial normals
+    vertices = np.empty((4 * s + 2, 3))
+    normals = np.empty((4 * s + 2, 3))
+    vertices[:s] = start + radius * ring
+    vertices[s : 2 * s] = end + radius * ring
+    normals[: 2 * s] = np.concatenate([ring, ring])
+    for first, centre, sign in ((2 * s, start, -1.0), (3 * s + 1, end, 1.0)):
+        vertices[first] = centre
+        vertices[first + 1 : first + 1 + s] = centre + radius * ring
+        normals[first : first + 1 + s] = sign * axis
+    return SurfaceMesh(vertices, faces, normals, surface)
+
+
+@functools.cache
+def _cylinder_topology(segments: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Cosines and sines of a ring of ``segments`` and the faces of :func:`cylinder` (read-only)."""
     angles = 2.0 * np.pi * np.arange(segments) / segments
-    ring = np.cos(angles)[:, None] * e1 + np.sin(angles)[:, None] * e2  # (S, 3) unit radial
     i = np.arange(segments)
     j = (i + 1) % segments
-    # side: ring at start (0..S-1) and at end (S..2S-1), radial normals
-    side_v = np.concatenate([start + radius * ring, end + radius * ring])
-    side_n = np.concatenate([ring, ring])
-    side_f = np.concatenate(
-        [np.stack([i, j, segments + j], 1), np.stack([i, segments + j, segments + i], 1)]
-    )
-    # caps: centre vertex then the ring, axial normals
-    meshes_v, meshes_n, meshes_f = [side_v], [side_n], [side_f]
+    faces = [np.stack([i, j, segments + j], 1), np.stack([i, segments + j, segments + i], 1)]
     offset = 2 * segments
-    for centre, sign in ((start, -1.0), (end, 1.0)):
-        meshes_v.append(np.concatenate([centre[None], centre + radius * ring]))
-        meshes_n.append(np.tile(sign * axis, (segments + 1, 1)))
+    for sign in (-1.0, 1.0):
         first, second = (i, j) if sign > 0 else (j, i)  # counter-clockwise seen from outside
-        meshes_f.append(
+        faces.append(
             np.stack([np.full(segments, offset), offset + 1 + first, offset + 1 + second], 1)
         )
         offset += segments + 1
-    return SurfaceMesh(
-        np.concatenate(meshes_v),
-        np.concatenate(meshes_f).astype(np.int64),
-        np.concatenate(meshes_n),
-        surface,
-    )
+    result = (np.cos(angles), np.sin(angles), np.concatenate(faces).astype(np.int64))
+    for array in result:
+        array.setflags(write=False)
+    return result
 
 
 @njit(cache=True)

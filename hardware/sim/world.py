@@ -191,7 +191,7 @@ class SimWorld:
         self._revision += 1
 
     def _meshes(self) -> list[SurfaceMesh]:
-        """The scene, nearest first: arms, pads, fabric, table."""
+        """The moving scene, nearest first: arms, pads, fabric (the table is static)."""
         c = self.config
         meshes: list[SurfaceMesh] = []
         radius, height = c.physics.pad_radius_m, c.physics.pad_height_m
@@ -202,7 +202,6 @@ class SimWorld:
             meshes.append(shapes.pad(bottom, float(pose[3]), radius, height))
         vertices = self._physics.vertices + self._surface_offset
         meshes.append(shapes.fabric(vertices, self._faces, self._uv))
-        meshes.append(self._table)
         return meshes
 
 
@@ -222,6 +221,9 @@ class _WorldScene:
 
     def meshes(self) -> list[SurfaceMesh]:
         return self._world._meshes()
+
+    def static_meshes(self) -> tuple[SurfaceMesh, ...]:
+        return (self._world._table,)
 
 
 class GroundTruth:

@@ -175,3 +175,33 @@ def test_cylinders_and_pads_are_closed_and_face_outwards():
         np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1.0)
         # a closed surface's face normals (area-weighted) sum to zero
         np.testing.assert_allclose(face_normals.sum(axis=0), 0.0, atol=1e-12)
+
+
+def _assert_same_render(first, second):
+    for name in ("depth", "rgb", "labels"):
+        np.testing.assert_array_equal(getattr(first, name), getattr(second, name))
+
+
+def test_static_meshes_render_as_if_drawn_after_the_moving_ones():
+    # a sheet above the table, and a block standing through it: the block pokes out of the table
+    # (static nearer there) and the sheet covers part of it (moving nearer there)
+    sheet = _grid_sheet(0.3, 12, 0.02, seed=5)
+    block = shapes.box(np.array([0.1, 0.05, 0.0]), (0.05, 0.04, 0.05))
+    renderer = Renderer(INTRINSICS, TOP_DOWN)
+    layered = renderer.render([sheet], static=[block, BIG_TABLE])
+    _assert_same_render(layered, Renderer(INTRINSICS, TOP_DOWN).render([sheet, block, BIG_TABLE]))
+    assert {LABEL_FABRIC, LABEL_ROBOT, LABEL_TABLE} <= set(np.unique(layered.labels).tolist())
+    moved = _grid_sheet(0.3, 12, 0.02, seed=6)  # the cached static layer serves the next frame
+    _assert_same_render(
+        renderer.render([moved], static=[block, BIG_TABLE]),
+        Renderer(INTRINSICS, TOP_DOWN).render([moved, block, BIG_TABLE]),
+    )
+
+
+def test_other_static_meshes_are_rendered_anew():
+    renderer = Renderer(INTRINSICS, TOP_DOWN)
+    renderer.render([], static=[BIG_TABLE])
+    small = shapes.table((0.2, 0.2))
+    _assert_same_render(
+        renderer.render([], static=[small]), Renderer(INTRINSICS, TOP_DOWN).render([small])
+    )
