@@ -23,14 +23,37 @@ with critical damping by default, ``D = 2 ζ sqrt(K m)`` for the virtual mass (o
 The returned wrench excludes gravity (an arm compensates its own weight) and is saturated to the
 configured force and torque limits, so a pad can never be pushed down harder than
 ``force_limit``.
+
+The arithmetic is the compiled kernel :func:`hardware.pad_law.pad_wrench`, which an arm runs at
+its low-level rate: :class:`ImpedanceController` turns the configuration into its gains and is a
+:class:`~hardware.interfaces.PadLawController`, so the simulator runs the same law inside its
+compiled loop instead of calling :meth:`ImpedanceController.wrench` every tick.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from hardware.pad_law import (
+    G_APPROACH_SPEED,
+    G_CONTACT_DAMPING,
+    G_DAMPING_XY,
+    G_DAMPING_YAW,
+    G_DAMPING_Z,
+    G_FORCE_GAIN,
+    G_FORCE_LIMIT,
+    G_HOVER_HEIGHT,
+    G_PLANAR_FORCE_LIMIT,
+    G_STIFFNESS_XY,
+    G_STIFFNESS_YAW,
+    G_STIFFNESS_Z,
+    G_TORQUE_LIMIT,
+    GAINS,
+    check_gains,
+    pad_wrench,
+)
 
 
 def critical_damping(stiffness: float, mass: float, ratio: float = 1.0) -> float:
@@ -152,7 +175,17 @@ class ImpedanceController:
     """
 
     def __init__(self, config: ImpedanceConfig | None = None) -> None:
-        self.config = config or ImpedanceConfig()
+        self.config = c = config or ImpedanceConfig()
+        gains = np.zeros(GAINS)
+        gains[G_STIFFNESS_XY], gains[G_DAMPING_XY] = c.stiffness_xy, c.damping_xy
+        gains[G_PLANAR_FORCE_LIMIT] = c.planar_force_limit
+        gains[G_STIFFNESS_YAW], gains[G_DAMPING_YAW] = c.stiffness_yaw, c.damping_yaw
+        gains[G_TORQUE_LIMIT], gains[G_FORCE_LIMIT] = c.torque_limit, c.force_limit
+        gains[G_FORCE_GAIN], gains[G_APPROACH_SPEED] = c.force_gain, c.approach_speed
+        gains[G_CONTACT_DAMPING] = c.contact_damping
+        gains[G_STIFFNESS_Z], gains[G_DAMPING_Z] = c.stiffness_z, c.damping_z
+        gains[G_HOVER_HEIGHT] = c.hover_height
+        self._gains = check_gains(gains)
 
     def wrench(
         self,
@@ -180,54 +213,30 @@ class ImpedanceController:
         Raises:
             ValueError: on a negative desired force or inputs of the wrong shape.
         """
-        c = self.config
-        x, y, z, yaw = _q(pose, "pose")
-        vx, vy, vz, wz = _q(twist, "twist")
-        sx, sy, _, syaw = _q(setpoint_pose, "setpoint_pose")
-        svx, svy, _, swz = _q(setpoint_twist, "setpoint_twist")
         if desired_fz < 0:
             raise ValueError(f"desired_fz must be >= 0 N, got {desired_fz}")
-
-        # Plain floats: this runs twice per 2 ms physics tick, where numpy's per-call overhead
-        # on 4-vectors dominated the simulator's cost.
-        fx = c.stiffness_xy * (sx - x) + c.damping_xy * (svx - vx)
-        fy = c.stiffness_xy * (sy - y) + c.damping_xy * (svy - vy)
-        norm = math.hypot(fx, fy)
-        if norm > c.planar_force_limit:
-            fx *= c.planar_force_limit / norm
-            fy *= c.planar_force_limit / norm
-
-        torque = c.stiffness_yaw * _wrap(syaw - yaw) + c.damping_yaw * (swz - wz)
-
-        if desired_fz > 0:
-            target = min(float(desired_fz), c.force_limit)
-            reference_speed = -c.approach_speed if measured_fz <= 0 else 0.0
-            fz = -(target + c.force_gain * (target - float(measured_fz))) - c.contact_damping * (
-                vz - reference_speed
-            )
-        else:
-            fz = c.stiffness_z * (c.hover_height - z) - c.damping_z * vz
-
-        return np.array(
-            [
-                fx,
-                fy,
-                min(max(fz, -c.force_limit), c.force_limit),
-                min(max(torque, -c.torque_limit), c.torque_limit),
-            ]
+        out = np.empty(4)
+        pad_wrench(
+            self._gains,
+            _q(pose, "pose"),
+            _q(twist, "twist"),
+            _q(setpoint_pose, "setpoint_pose"),
+            _q(setpoint_twist, "setpoint_twist"),
+            float(measured_fz),
+            float(desired_fz),
+            out,
         )
+        return out
+
+    def pad_law_gains(self) -> np.ndarray:
+        """The gains of :func:`hardware.pad_law.pad_wrench` that :meth:`wrench` applies (a copy)."""
+        return self._gains.copy()
 
 
-def _q(values: np.ndarray, name: str) -> list[float]:
-    if type(values) is np.ndarray and values.shape == (4,):
-        return values.tolist()
-    array = np.asarray(values, dtype=float).reshape(-1)
+def _q(values: np.ndarray, name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=np.float64).reshape(-1)
     if array.shape != (4,):
         raise ValueError(
             f"{name} must be (x, y, z, yaw)-shaped with 4 elements, got {np.shape(values)}"
         )
-    return array.tolist()
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+    return array

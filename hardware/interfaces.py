@@ -394,3 +394,15 @@ class PadController(Protocol):
             measured_fz: vertical contact force measured at the wrist, N (positive pressing).
             desired_fz: desired pressing force ``F_z^d``, N; 0 holds the pad at hover height.
         """
+
+
+@runtime_checkable
+class PadLawController(PadController, Protocol):
+    """A :class:`PadController` whose ``wrench`` is :func:`hardware.pad_law.pad_wrench` with gains.
+
+    The simulator runs such a law inside its compiled loop instead of calling ``wrench`` from
+    Python every low-level tick (same results, bit for bit).
+    """
+
+    def pad_law_gains(self) -> np.ndarray:
+        """The ``(GAINS,)`` gains of :mod:`hardware.pad_law` that ``wrench`` applies."""

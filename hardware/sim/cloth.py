@@ -88,6 +88,7 @@ import numba
 import numpy as np
 
 from hardware.interfaces import PanelGeometry
+from hardware.pad_law import pad_wrench
 from hardware.sim.materials import FabricMaterial
 
 GRAVITY_M_S2 = 9.81
@@ -950,6 +951,15 @@ def run_ticks(
     pad_state,
     wrenches,
     active,
+    law,
+    gains,
+    profiles,
+    profile_range,
+    profile_index,
+    setpoints,
+    desired,
+    noise,
+    hover_height,
     limit_flags,
     workspace_min,
     workspace_max,
@@ -976,7 +986,9 @@ def run_ticks(
     substeps with the pad poses interpolated across the tick, and finally updates each pad's
     contact force and reaction. ``pad_state`` rows are ``(x, y, z, yaw, ẋ, ẏ, ż, ω, F_contact,
     F_x, F_y, τ_z)``; ``limit_flags`` rows ``(workspace, force)`` are set when a limit is hit.
-    Pinned vertices move linearly from ``pin_from`` to ``pin_to`` over ``total_substeps``
+    With ``law`` each tick first computes the pads' ``wrenches`` with :func:`_law_wrenches`;
+    without, the given ``wrenches`` hold for every tick. Pinned vertices move linearly from
+    ``pin_from`` to ``pin_to`` over ``total_substeps``
     substeps, of which ``first_substep`` have already run. See :class:`FabricTablePhysics` for
     the remaining arguments, which mirror its configuration.
     """
@@ -986,7 +998,26 @@ def run_ticks(
     reaction = np.zeros((n_pads, 3))
     pin_targets = np.zeros_like(x)
     substep = first_substep
-    for _ in range(n_ticks):
+    for k in range(n_ticks):
+        if law:
+            _law_wrenches(
+                k,
+                tick,
+                gains,
+                profiles,
+                profile_range,
+                profile_index,
+                setpoints,
+                desired,
+                noise,
+                hover_height,
+                pad_state,
+                workspace_min,
+                workspace_max,
+                max_force,
+                limit_flags,
+                wrenches,
+            )
         start = pad_state[:, 0:4].copy()
         for p in range(n_pads):
             _integrate_pad(
@@ -1078,6 +1109,71 @@ def run_ticks(
                 contact_stiffness,
                 contact_damping,
             )
+
+
+@numba.njit(cache=True)  # no fast-math: the same arithmetic as the per-tick Python path
+def _law_wrenches(
+    k,
+    tick,
+    gains,
+    profiles,
+    profile_range,
+    profile_index,
+    setpoints,
+    desired,
+    noise,
+    hover_height,
+    pad_state,
+    low,
+    high,
+    max_force,
+    limit_flags,
+    wrenches,
+):
+    """Tick ``k``'s wrench of each pad's :func:`~hardware.pad_law.pad_wrench`, into ``wrenches``.
+
+    Each pad's setpoint ``(x, y, yaw)`` advances by its twist (the next row of its profile, rows
+    ``profile_range[p] = (start, count)`` of ``profiles``, holding the last), clamped to the
+    workspace; its desired force is clipped to ``max_force``; ``noise[k, p]`` is added to its
+    measured contact force. Mirrors ``FabricTablePhysics._wrenches``.
+    """
+    setpoint_pose = np.zeros(4)
+    setpoint_twist = np.zeros(4)
+    for p in range(wrenches.shape[0]):
+        row = profile_range[p, 0] + min(profile_index[p], profile_range[p, 1] - 1)
+        profile_index[p] += 1
+        vx, vy, wz = profiles[row, 0], profiles[row, 1], profiles[row, 2]
+        sx = setpoints[p, 0] + vx * tick
+        sy = setpoints[p, 1] + vy * tick
+        syaw = setpoints[p, 2] + wz * tick
+        if not low[0] <= sx <= high[0]:
+            sx, vx = min(max(sx, low[0]), high[0]), 0.0
+            limit_flags[p, 0] = True
+        if not low[1] <= sy <= high[1]:
+            sy, vy = min(max(sy, low[1]), high[1]), 0.0
+            limit_flags[p, 0] = True
+        setpoints[p, 0], setpoints[p, 1], setpoints[p, 2] = sx, sy, syaw
+        force = desired[p]
+        if force > max_force:
+            force = max_force
+            limit_flags[p, 1] = True
+        setpoint_pose[0], setpoint_pose[1], setpoint_pose[2], setpoint_pose[3] = (
+            sx,
+            sy,
+            hover_height,
+            syaw,
+        )
+        setpoint_twist[0], setpoint_twist[1], setpoint_twist[3] = vx, vy, wz
+        pad_wrench(
+            gains[p],
+            pad_state[p, 0:4],
+            pad_state[p, 4:8],
+            setpoint_pose,
+            setpoint_twist,
+            pad_state[p, 8] + noise[k, p],
+            force,
+            wrenches[p],
+        )
 
 
 @numba.njit(**_JIT)

@@ -24,10 +24,12 @@ initial-state generator drive. Its interface (kept stable for :mod:`hardware.sim
 
 Pads: each pad is a disc of radius ``pad_radius_m`` whose bottom face is its pose ``z``; a rigid
 body of mass ``pad_mass_kg`` (yaw inertia ``pad_yaw_inertia_kg_m2``) in ``(x, y, z, yaw)``, pushed
-by its :class:`~hardware.interfaces.PadController` at the low-level rate (gravity is compensated by
-the arm), by the fabric's friction reaction and, vertically, by a compliant contact (the pad's
-rubber face, ``contact_stiffness_n_m``, ``contact_damping_ns_m``) with the table, or with the
-fabric's top at ``z = thickness`` where fabric lies under it. The contact force is what the wrist
+by its :class:`~hardware.interfaces.PadController` at the low-level rate (a
+:class:`~hardware.interfaces.PadLawController`'s law runs inside the compiled loop, any other's
+``wrench`` is called from Python every tick; gravity is compensated by the arm), by the fabric's
+friction reaction and, vertically, by a compliant contact (the pad's rubber face,
+``contact_stiffness_n_m``, ``contact_damping_ns_m``) with the table, or with the fabric's top at
+``z = thickness`` where fabric lies under it. The contact force is what the wrist
 sensor measures and what presses the fabric under the pad onto the table; see
 :mod:`hardware.sim.cloth` for how that fabric sticks to or slips under the pad and
 :meth:`FabricMaterial.drag_force_threshold` for the resulting slip threshold. A pad in the air
@@ -45,7 +47,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hardware.interfaces import ARM_SIDES, ArmCommand, ArmState, PadController, PanelGeometry
+from hardware.interfaces import (
+    ARM_SIDES,
+    ArmCommand,
+    ArmState,
+    PadController,
+    PadLawController,
+    PanelGeometry,
+)
+from hardware.pad_law import GAINS, check_gains
 from hardware.sim.cloth import GRAVITY_M_S2, TABLE_CONTACT_TOLERANCE_M, ClothModel, run_ticks
 from hardware.sim.materials import FabricMaterial
 
@@ -240,6 +250,12 @@ class FabricTablePhysics:
         ):
             raise ValueError("pad_controllers must be a (left, right) pair of PadControllers")
         self.pad_controllers = pad_controllers
+        # laws the kernel can run itself, instead of a Python call per pad and tick
+        self._law_gains = None
+        if pad_controllers is not None and all(
+            isinstance(c, PadLawController) for c in pad_controllers
+        ):
+            self._law_gains = np.stack([check_gains(c.pad_law_gains()) for c in pad_controllers])
         self.model = ClothModel.build(template, material, self.config.collision_radius_m)
         c = self.config
         self._mu_ps = (
@@ -272,11 +288,21 @@ class FabricTablePhysics:
         self._pads = np.zeros((2, _STATE_COLUMNS))
         self._setpoints = np.zeros((2, 3))
         self._commands = [ArmCommand(), ArmCommand()]
-        self._profile_index = [0, 0]
+        self._profile_index = np.zeros(2, dtype=np.int64)
         self._limit_flags = np.zeros((2, 2), dtype=np.bool_)
         self._time = 0.0
         self._carry_s = 0.0
         self._kernel_args: tuple[tuple, tuple] | None = None
+        self._no_law = (
+            False,
+            np.zeros((2, GAINS)),
+            np.zeros((1, 3)),
+            np.zeros((2, 2), dtype=np.int64),
+            np.zeros(2, dtype=np.int64),
+            np.zeros((2, 3)),
+            np.zeros(2),
+            np.zeros((1, 2)),
+        )
         self.reset(template.vertices)
 
     # ------------------------------------------------------------------ state
@@ -338,7 +364,7 @@ class FabricTablePhysics:
         self._pads[:, _S_POSE] = poses
         self._setpoints[:] = poses[:, [0, 1, 3]]
         self._commands = [ArmCommand(), ArmCommand()]
-        self._profile_index = [0, 0]
+        self._profile_index[:] = 0
         self._limit_flags[:] = False
         self._counters[:] = (0, self.config.collision_rebuild_substeps)
         self._time = 0.0
@@ -489,6 +515,10 @@ class FabricTablePhysics:
         self._pin_from[self._pinned] = self._x[self._pinned]
         if not self.has_pads:
             self._run(n_ticks, 0, n_ticks, np.zeros((2, 4)), active=False)
+        elif self._law_gains is not None:
+            self._run(
+                n_ticks, 0, n_ticks, np.zeros((2, 4)), active=True, law=self._law_args(n_ticks)
+            )
         else:
             for k in range(n_ticks):
                 self._run(1, k, n_ticks, self._wrenches(), active=True)
@@ -535,14 +565,58 @@ class FabricTablePhysics:
             )
         return wrenches
 
+    def _law_args(self, n_ticks: int) -> tuple:
+        """The arguments with which :func:`run_ticks` runs the pads' laws itself."""
+        c = self.config
+        rows, ranges = [], np.zeros((2, 2), dtype=np.int64)
+        for p, command in enumerate(self._commands):
+            if command.profile is not None and len(command.profile):
+                twists = np.asarray(command.profile, dtype=np.float64)[:, :3]
+            else:
+                twists = np.array([[command.vx, command.vy, command.wz]], dtype=np.float64)
+            ranges[p] = (sum(len(r) for r in rows), len(twists))
+            rows.append(twists)
+        if c.force_noise_std_n > 0:
+            noise = self._rng.normal(0.0, c.force_noise_std_n, (n_ticks, 2))
+        else:
+            noise = np.zeros((n_ticks, 2))
+        desired = np.array([float(command.fz) for command in self._commands])
+        profiles = np.ascontiguousarray(np.concatenate(rows))
+        return (
+            True,
+            self._law_gains,
+            profiles,
+            ranges,
+            self._profile_index,
+            self._setpoints,
+            desired,
+            noise,
+        )
+
     def _run(
-        self, n_ticks: int, first_tick: int, total_ticks: int, wrenches: np.ndarray, active: bool
+        self,
+        n_ticks: int,
+        first_tick: int,
+        total_ticks: int,
+        wrenches: np.ndarray,
+        active: bool,
+        law: tuple | None = None,
     ):
         if self._kernel_args is None:
             self._kernel_args = self._static_kernel_args()
         before, after = self._kernel_args
         per = self.config.substeps_per_tick
-        run_ticks(n_ticks, first_tick * per, total_ticks * per, *before, wrenches, active, *after)
+        run_ticks(
+            n_ticks,
+            first_tick * per,
+            total_ticks * per,
+            *before,
+            wrenches,
+            active,
+            *(law or self._no_law),
+            self.config.hover_height_m,
+            *after,
+        )
 
     def _static_kernel_args(self) -> tuple[tuple, tuple]:
         """The arguments of :func:`run_ticks` around ``(wrenches, active)``, built once.

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from control.impedance import ImpedanceController
-from hardware.interfaces import ArmCommand
+from hardware.interfaces import ArmCommand, PadLawController
 from hardware.sim.initial_states import (
     NECKLINE_ORIENTATIONS_DEG,
     InitialStateConfig,
@@ -236,6 +236,40 @@ def test_random_wrinkled_states_are_bit_identical_for_a_seed(template):
     )
     np.testing.assert_array_equal(first, again)
     assert not np.array_equal(first, other)
+
+
+class _PythonLaw:
+    """An impedance law the kernel cannot run itself: the per-tick Python path."""
+
+    def __init__(self):
+        self._law = ImpedanceController()
+
+    def wrench(self, pose, twist, setpoint_pose, setpoint_twist, measured_fz, desired_fz):
+        return self._law.wrench(pose, twist, setpoint_pose, setpoint_twist, measured_fz, desired_fz)
+
+
+def test_the_kernel_runs_the_pad_law_exactly_as_python_does(template):
+    # force noise, a twist profile, a workspace clamp and a clipped force: every branch of the law
+    profile = np.column_stack([np.linspace(0.0, 0.06, 40), np.full(40, 0.01), np.zeros(40)])
+    runs = []
+    for laws in ((ImpedanceController(), ImpedanceController()), (_PythonLaw(), _PythonLaw())):
+        physics = FabricTablePhysics(
+            template, MATERIAL, PhysicsConfig(force_noise_std_n=0.05), pad_controllers=laws, seed=3
+        )
+        physics.reset(
+            template.vertices, pad_positions=np.array([(-0.1, 0.0, LOW_Z), (0.58, 0.1, 0.05)])
+        )
+        physics.apply(ArmCommand(fz=3.0), ArmCommand(vx=0.2, fz=25.0))
+        physics.step(0.4)
+        physics.apply(ArmCommand(fz=3.0, profile=profile), ArmCommand(vx=0.2, fz=25.0))
+        physics.step(0.3)
+        runs.append((physics.vertices, physics.pad_poses(), physics.limits))
+    assert isinstance(ImpedanceController(), PadLawController)
+    assert not isinstance(_PythonLaw(), PadLawController)
+    (vertices, poses, limits), (python_vertices, python_poses, python_limits) = runs
+    np.testing.assert_array_equal(vertices, python_vertices)
+    np.testing.assert_array_equal(poses, python_poses)
+    assert limits == python_limits and limits[1].workspace and limits[1].force
 
 
 def _rotation_deg(state, reference):
