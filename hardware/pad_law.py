@@ -34,7 +34,7 @@ G_HOVER_HEIGHT = 12
 GAINS = 13
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=False)  # explicit: a fast-math caller must not lend its flags
 def pad_wrench(gains, pose, twist, setpoint_pose, setpoint_twist, measured_fz, desired_fz, out):
     """Write the generalised force ``(F_x, F_y, F_z, τ_z)`` of the law to ``out`` (4,).
 

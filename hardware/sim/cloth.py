@@ -1111,7 +1111,7 @@ def run_ticks(
             )
 
 
-@numba.njit(cache=True)  # no fast-math: the same arithmetic as the per-tick Python path
+@numba.njit(cache=True, fastmath=False)  # explicit, or it inherits run_ticks's fast-math
 def _law_wrenches(
     k,
     tick,

@@ -250,7 +250,8 @@ class _PythonLaw:
 
 def test_the_kernel_runs_the_pad_law_exactly_as_python_does(template):
     # force noise, a twist profile, a workspace clamp and a clipped force: every branch of the law
-    profile = np.column_stack([np.linspace(0.0, 0.06, 40), np.full(40, 0.01), np.zeros(40)])
+    # (odd twists: a product rounded on its own or fused into the sum differs in the last bit)
+    profile = np.random.default_rng(1).uniform(-0.05, 0.05, (40, 3))
     runs = []
     for laws in ((ImpedanceController(), ImpedanceController()), (_PythonLaw(), _PythonLaw())):
         physics = FabricTablePhysics(
