@@ -296,8 +296,9 @@ def _solve_edges(x, w, edges, rest_lengths, edge_alpha, lam):
         if length < _TINY:
             continue
         c = length - rest_lengths[e]
-        # an index, not a branch: stretched or shortened is a coin flip the CPU would mispredict
-        alpha = edge_alpha[e, np.int64(c < 0.0)]
+        # the shortening compliance is the larger (compression_ratio <= 1): a max, not a branch on
+        # stretched or shortened, which is a coin flip the CPU would mispredict
+        alpha = max(edge_alpha[e, 0], edge_alpha[e, 1] * (c < 0.0))
         s = -(c + alpha * lam[e]) / ((wsum + alpha) * length)  # the multiplier's step / length
         lam[e] += s * length
         sx = s * dx
@@ -562,7 +563,7 @@ def cloth_substep(
         edges: (E, 2) stretch constraints.
         rest_lengths: (E,) their rest lengths, m.
         edge_alpha: (E, 2) their compliances over ``h²`` while stretched (column 0) and while
-            shortened (column 1, ``compression_ratio`` times as stiff), 1/kg.
+            shortened (column 1, ``compression_ratio <= 1`` times as stiff, so never smaller), 1/kg.
         bend_stencils: (B, 4) bending stencils.
         bend_weights: (B, 4) their weights, 1/m.
         bend_compliance: bending compliance, 1/(N m).
