@@ -32,6 +32,7 @@ from hardware.cell import CellConfig
 from hardware.sim.cell import SimCellConfig
 from perception.estimator import EstimatorConfig
 from perception.learned_estimator_config import LearnedEstimatorConfig
+from perception.outline import UNIT_SCALE
 from perception.template import TemplateMesh, default_panel_path
 
 SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "gat_default.safetensors"
@@ -43,20 +44,42 @@ class PanelConfig:
     """The fabric panel.
 
     Attributes:
-        template: its CAD outline (.dxf or .json), or None for the shipped T-shirt front panel.
+        template: its CAD outline (.dxf or .json, or an AAMA / ASTM garment pattern file), or
+            None for the shipped T-shirt front panel.
         scale: uniform scale of the panel.
+        piece: the piece of a pattern file (needed where it holds several).
+        size: the piece's size (needed where it comes in several).
+        unfold: mirror a piece cut on the fold into the whole panel.
+        units: units of the outline file where it states none (m, cm, mm, in, ft).
     """
 
     template: Path | None = None
     scale: float = 1.0
+    piece: str | None = None
+    size: str | None = None
+    unfold: bool = True
+    units: str | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.scale) and self.scale > 0):
             raise ValueError(f"scale must be finite and > 0, got {self.scale}")
+        if self.units is not None and self.units not in UNIT_SCALE:
+            raise ValueError(
+                f"units must be one of {sorted(UNIT_SCALE)} or null, got {self.units!r}"
+            )
+        if self.template is None and (self.piece is not None or self.size is not None):
+            raise ValueError("piece and size choose a piece of a pattern file: set template too")
 
     def load(self) -> TemplateMesh:
         """The panel's template mesh at its scale."""
-        return TemplateMesh.load(self.template or default_panel_path(), scale=self.scale)
+        return TemplateMesh.load(
+            self.template or default_panel_path(),
+            scale=self.scale,
+            units=self.units,
+            piece=self.piece,
+            size=self.size,
+            unfold=self.unfold,
+        )
 
 
 @dataclass(frozen=True)

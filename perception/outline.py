@@ -5,10 +5,12 @@ own coordinates, with optional named keypoints. :mod:`perception.template` meshe
 
 Supported inputs:
 
-* DXF: the closed ``LWPOLYLINE``, ``POLYLINE``, ``SPLINE``, ``CIRCLE`` or ``ELLIPSE`` of largest
-  area (optionally on one layer). Arcs (polyline bulges) and splines are flattened to a chordal
-  deviation of ``flatten_tolerance_m``. Units come from the ``$INSUNITS`` header or the ``units``
-  argument.
+* DXF in the AAMA / ASTM D6673 conventions of garment CAD systems (pattern pieces as inserted
+  blocks): one piece, chosen by name and size, read by :mod:`perception.pattern_pieces`;
+* any other DXF: the closed ``LWPOLYLINE``, ``POLYLINE``, ``SPLINE``, ``CIRCLE`` or ``ELLIPSE`` of
+  largest area (optionally on one layer). Arcs (polyline bulges) and splines are flattened to a
+  chordal deviation of ``flatten_tolerance_m``. Units come from the ``$INSUNITS`` header or the
+  ``units`` argument.
 * JSON: either a bare list of ``[x, y]`` points, or an object
   ``{"units": "mm", "outline": [[x, y], ...], "keypoints": {"name": [x, y], ...}}``.
 
@@ -19,100 +21,25 @@ Keypoints may also come from a sidecar ``<stem>.keypoints.json`` beside the outl
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import shapely
 
-UNIT_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
-"""Metres per unit for the units an outline may be given in."""
+from perception.panel_outline import UNIT_SCALE, Outline, OutlineError
+from perception.pattern_pieces import has_pieces, pieces_of, select_piece
+
+__all__ = [
+    "UNIT_SCALE",
+    "Outline",
+    "OutlineError",
+    "read_keypoints",
+    "read_outline",
+    "write_outline_dxf",
+]
 
 _DXF_INSUNITS = {1: "in", 2: "ft", 4: "mm", 5: "cm", 6: "m"}
 _DXF_CLOSED_TYPES = ("LWPOLYLINE", "POLYLINE", "SPLINE", "CIRCLE", "ELLIPSE")
-
-
-class OutlineError(ValueError):
-    """An outline file cannot be used; the message names the file and the problem."""
-
-    def __init__(self, source: str | Path, problem: str) -> None:
-        super().__init__(f"{source}: {problem}")
-        self.source = str(source)
-        self.problem = problem
-
-
-@dataclass(frozen=True)
-class Outline:
-    """A closed panel outline in metres.
-
-    Attributes:
-        points: (M, 2) polygon vertices, counter-clockwise, without repeating the first point.
-        keypoints: named positions (2,) in the same frame, metres.
-        source: where the outline came from, for messages.
-    """
-
-    points: np.ndarray
-    keypoints: dict[str, np.ndarray] = field(default_factory=dict)
-    source: str = "<memory>"
-
-    def __post_init__(self) -> None:
-        points = np.asarray(self.points, dtype=float)
-        if points.ndim != 2 or points.shape[1] != 2:
-            raise OutlineError(self.source, f"outline must be (M, 2) points, got {points.shape}")
-        if len(points) > 1 and np.allclose(points[0], points[-1]):
-            points = points[:-1]
-        if len(points) < 3:
-            raise OutlineError(self.source, f"outline needs at least 3 points, got {len(points)}")
-        if not np.all(np.isfinite(points)):
-            raise OutlineError(self.source, "outline has non-finite coordinates")
-        polygon = shapely.Polygon(points)
-        if not polygon.is_valid:
-            reason = shapely.is_valid_reason(polygon)
-            raise OutlineError(
-                self.source, f"outline is self-intersecting or degenerate ({reason})"
-            )
-        if polygon.area <= 0.0:
-            raise OutlineError(self.source, "outline encloses no area")
-        if not polygon.exterior.is_ccw:
-            points = points[::-1].copy()
-        keypoints = {k: np.asarray(v, dtype=float).reshape(2) for k, v in self.keypoints.items()}
-        object.__setattr__(self, "points", points)
-        object.__setattr__(self, "keypoints", keypoints)
-
-    @property
-    def polygon(self) -> shapely.Polygon:
-        """The outline as a shapely polygon."""
-        return shapely.Polygon(self.points)
-
-    @property
-    def area(self) -> float:
-        """Enclosed area in m²."""
-        return float(self.polygon.area)
-
-    @property
-    def centroid(self) -> np.ndarray:
-        """Area centroid (2,) in metres."""
-        c = self.polygon.centroid
-        return np.array([c.x, c.y])
-
-    def transformed(self, scale: float = 1.0, offset: np.ndarray | None = None) -> Outline:
-        """The outline and its keypoints as ``scale * (p + offset)``."""
-        shift = np.zeros(2) if offset is None else np.asarray(offset, dtype=float)
-        return Outline(
-            scale * (self.points + shift),
-            {k: scale * (v + shift) for k, v in self.keypoints.items()},
-            self.source,
-        )
-
-    def corners(self, min_turn_deg: float = 30.0) -> np.ndarray:
-        """Indices of high-curvature outline vertices (turning angle above ``min_turn_deg``)."""
-        incoming = self.points - np.roll(self.points, 1, axis=0)
-        outgoing = np.roll(self.points, -1, axis=0) - self.points
-        turn = np.arctan2(
-            incoming[:, 0] * outgoing[:, 1] - incoming[:, 1] * outgoing[:, 0],
-            np.einsum("ij,ij->i", incoming, outgoing),
-        )
-        return np.flatnonzero(np.abs(np.degrees(turn)) > min_turn_deg)
 
 
 def _unit_scale(source: str | Path, units: str) -> float:
@@ -127,6 +54,9 @@ def read_outline(
     layer: str | None = None,
     keypoints_path: str | Path | None = None,
     flatten_tolerance_m: float = 2e-4,
+    piece: str | None = None,
+    size: str | None = None,
+    unfold: bool = True,
 ) -> Outline:
     """Read a closed panel outline from a DXF or JSON file.
 
@@ -138,30 +68,46 @@ def read_outline(
         keypoints_path: a keypoints JSON; by default ``<stem>.keypoints.json`` beside ``path``
             is used when it exists.
         flatten_tolerance_m: chordal deviation for flattening arcs and splines, metres.
+        piece: AAMA / ASTM files: the piece's name (needed where the file holds several).
+        size: AAMA / ASTM files: the piece's size (needed where it comes in several).
+        unfold: AAMA / ASTM files: mirror a piece cut on the fold into the whole panel.
 
     Returns:
-        The outline in metres.
+        The outline in metres (for a pattern piece: grain along +y, notches as keypoints).
 
     Raises:
         FileNotFoundError: the file does not exist.
         OutlineError: the file cannot be parsed, declares unknown units, has no closed outline,
-            or its outline is self-intersecting.
+            or its outline is self-intersecting; a piece or size that the file does not hold, or
+            one given for a file without pattern pieces.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: outline file not found")
     suffix = path.suffix.lower()
+    sidecar = Path(keypoints_path) if keypoints_path else path.with_suffix(".keypoints.json")
+    if keypoints_path and not sidecar.is_file():
+        raise FileNotFoundError(f"{sidecar}: keypoints file not found")
+    keypoints = read_keypoints(sidecar, units) if sidecar.is_file() else None
     if suffix == ".dxf":
-        outline = _read_dxf(path, units, layer, flatten_tolerance_m)
+        document = _open_dxf(path)
+        if has_pieces(document):
+            pieces = pieces_of(document, path, units, flatten_tolerance_m=flatten_tolerance_m)
+            chosen = select_piece(pieces, piece, size)
+            return chosen.outline(unfold, keypoints)
+        outline = _read_dxf(document, path, units, layer, flatten_tolerance_m)
     elif suffix == ".json":
         outline = _read_json(path, units)
     else:
         raise OutlineError(path, f"unsupported outline format {suffix!r}; use .dxf or .json")
-    sidecar = Path(keypoints_path) if keypoints_path else path.with_suffix(".keypoints.json")
-    if keypoints_path and not sidecar.is_file():
-        raise FileNotFoundError(f"{sidecar}: keypoints file not found")
-    if sidecar.is_file():
-        outline = Outline(outline.points, read_keypoints(sidecar, units), outline.source)
+    if piece is not None or size is not None:
+        raise OutlineError(
+            path,
+            "holds a plain outline, not AAMA / ASTM pattern pieces: a piece or size applies only "
+            "to pattern files",
+        )
+    if keypoints is not None:
+        outline = Outline(outline.points, keypoints, outline.source)
     return outline
 
 
@@ -208,14 +154,20 @@ def _read_json(path: Path, units: str | None) -> Outline:
     return Outline(scale * points, keypoints, str(path))
 
 
-def _read_dxf(path: Path, units: str | None, layer: str | None, tolerance_m: float) -> Outline:
+def _open_dxf(path: Path):
     import ezdxf
-    from ezdxf import path as dxf_path
 
     try:
-        document = ezdxf.readfile(path)
+        return ezdxf.readfile(path)
     except (OSError, ezdxf.DXFStructureError) as error:
         raise OutlineError(path, f"not a readable DXF file ({error})") from error
+
+
+def _read_dxf(
+    document, path: Path, units: str | None, layer: str | None, tolerance_m: float
+) -> Outline:
+    from ezdxf import path as dxf_path
+
     if units is None:
         code = int(document.header.get("$INSUNITS", 0))
         if code not in _DXF_INSUNITS:

@@ -157,7 +157,7 @@ class TemplateMesh:
             boundary=boundary_loop(planar.faces),
             keypoints={n: i for i, n in enumerate(names)},  # fixed points come first
             outline=centred.points,
-            name=name or Path(outline.source).stem,
+            name=name or outline.name or Path(outline.source).stem,
         )
 
     @classmethod
@@ -169,9 +169,20 @@ class TemplateMesh:
         units: str | None = None,
         keypoints_path: str | Path | None = None,
         layer: str | None = None,
+        piece: str | None = None,
+        size: str | None = None,
+        unfold: bool = True,
     ) -> TemplateMesh:
         """Read an outline file (see :func:`perception.outline.read_outline`) and mesh it."""
-        outline = read_outline(path, units=units, layer=layer, keypoints_path=keypoints_path)
+        outline = read_outline(
+            path,
+            units=units,
+            layer=layer,
+            keypoints_path=keypoints_path,
+            piece=piece,
+            size=size,
+            unfold=unfold,
+        )
         return cls.from_outline(outline, n_vertices=n_vertices, scale=scale)
 
     def scaled(self, factor: float) -> TemplateMesh:

@@ -65,6 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--template", type=Path, help="panel.template: outline, .dxf or .json (default: T-shirt)"
     )
+    parser.add_argument("--piece", help="panel.piece: the piece of an AAMA / ASTM pattern file")
+    parser.add_argument("--size", help="panel.size: the piece's size")
     parser.add_argument("--fabric", help="cell.fabric: material preset or YAML file")
     parser.add_argument("--scale", type=positive, help="panel.scale (default: 1.0)")
     parser.add_argument(
@@ -131,6 +133,8 @@ def estimator_overrides(
 SHORTCUTS = (
     ("seed", "task.seed"),
     ("template", "panel.template"),
+    ("piece", "panel.piece"),
+    ("size", "panel.size"),
     ("fabric", "cell.fabric"),
     ("scale", "panel.scale"),
     ("orientation", "task.orientation_deg"),

@@ -11,8 +11,12 @@ cell:
   fabric: default            # a material preset or a YAML file
 
 panel:
-  template: null             # CAD outline (.dxf/.json); null: the shipped T-shirt front panel
+  template: null             # CAD outline (.dxf/.json, AAMA/ASTM pattern); null: the T-shirt panel
   scale: 1.0
+  piece: null                # a pattern file's piece (needed where it holds several)
+  size: null                 # the piece's size (needed where it comes in several)
+  unfold: true               # a piece cut on the fold: mirror it into the whole panel
+  units: null                # units of an outline file that states none (m, cm, mm, in, ft)
 
 task:
   targets: []                # [{x: m, y: m, yaw_deg: deg}, ...] in turn; []: one random target

@@ -84,3 +84,23 @@ def test_config_without_an_action_exits_with_usage(capsys):
         main(["config"])
     assert stopped.value.code == 2
     assert "rtff config: error" in capsys.readouterr().err
+
+
+def test_template_lists_the_pieces_of_a_pattern_file_and_meshes_one(tmp_path, capsys):
+    from pattern_files import tee_pattern
+
+    path = tee_pattern(tmp_path / "tee.dxf")
+    assert main(["template", str(path), "--list"]) == 0
+    listing = capsys.readouterr().out
+    assert "6 piece(s)" in listing and listing.count("FRONT") == 3
+    assert main(["template", str(path)]) == 2  # several pieces: which one?
+    assert "choose one with --piece: FRONT (S, M, L), SLEEVE (S, M, L)" in capsys.readouterr().err
+    mesh = tmp_path / "front.obj"
+    png = tmp_path / "front.png"
+    args = ["template", str(path), "--piece", "FRONT", "--size", "L", "--mesh", str(mesh)]
+    assert main([*args, "--png", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "piece          FRONT (L): unfolded, grain up, 6 notches, 2 drill holes" in out
+    assert mesh.is_file() and (tmp_path / "front.template.json").is_file()
+    assert main(["template", str(default_panel_path()), "--list"]) == 2
+    assert "no pattern piece" in capsys.readouterr().err

@@ -112,6 +112,17 @@ def test_three_targets_from_a_file_are_reached_in_turn(tmp_path, capsys):
     assert data["config"]["task"]["targets"] == poses
 
 
+def test_a_piece_of_a_garment_pattern_file_is_flattened_onto_its_target(tmp_path, capsys):
+    from pattern_files import tee_pattern
+
+    pattern, out = tee_pattern(tmp_path / "tee.dxf", astm=True), tmp_path / "run.json"
+    argv = ["run", "--template", str(pattern), "--piece", "FRONT", "--size", "M"]
+    assert main([*argv, "--estimator", "oracle", "--no-record", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["ended_by"] == "done" and result["converged"], result
+    assert result["config"]["panel"]["piece"] == "FRONT"
+
+
 def test_rtff_run_prints_a_summary_and_writes_json_with_the_config(tmp_path, capsys):
     path = tmp_path / "summary.json"
     argv = ["run", "--seed", "2", "--timeout", "0.5", "--json", str(path), "--no-record"]
