@@ -8,7 +8,8 @@ patterns as DXF files that follow the AAMA / ASTM D6673 layer conventions:
   that meet end to end; they are chained into one closed outline, bridging endpoints that nearly
   meet (within ``join_tolerance_m``; the largest gap bridged is reported);
 * layer ``4`` holds notches (a short line from the boundary, or a point), ``6`` the mirror line
-  of a piece cut on the fold, ``7`` the grain line, ``8`` internal lines, ``13`` drill holes;
+  of a piece cut on the fold, ``7`` the grain line, ``8`` internal lines, ``13`` drill holes
+  (points or small circles);
   ASTM files may add ``84`` / ``85`` (sew line and its curve points), which are not the boundary;
 * the piece's text carries ``Piece Name: ...`` and ``Size: ...``; a graded file holds every
   piece in every size, one block each;
@@ -46,7 +47,7 @@ DEFAULT_JOIN_TOLERANCE_M = 5e-4
 
 _INSUNITS = {1: "in", 2: "ft", 4: "mm", 5: "cm", 6: "m"}
 _METRIC = ("mm", "cm", "m")
-_GEOMETRY = "LINE LWPOLYLINE POLYLINE ARC SPLINE"
+_GEOMETRY = "LINE LWPOLYLINE POLYLINE ARC SPLINE CIRCLE ELLIPSE"
 _FIELD = re.compile(r"^\s*([A-Za-z ]+?)\s*:\s*(.*?)\s*$")
 
 
@@ -352,8 +353,8 @@ def _piece(insert, scale: float, join_tolerance_m: float, flatten: float, source
             mirror = vertices[[0, -1]]
         elif layer == GRAIN_LAYER:
             grain = vertices[[0, -1]]
-        elif layer == DRILL_LAYER and kind != "LINE":
-            points[DRILL_LAYER].append(vertices.mean(axis=0))
+        elif layer == DRILL_LAYER and kind in ("CIRCLE", "ELLIPSE"):
+            points[DRILL_LAYER].append(scale * np.asarray(entity.dxf.center)[:2])
     boundary, gap = _chain(segments, join_tolerance_m, f"piece {label}", source)
     ring = shapely.Polygon(boundary).exterior
     notches = list(points[NOTCH_LAYER])

@@ -65,6 +65,7 @@ class Piece:
     notches: list[float] = field(default_factory=list)  # fractions along the boundary
     drill_holes: list[tuple[float, float]] = field(default_factory=list)
     extra_boundary: np.ndarray | None = None  # a second cut line (malformed)
+    drill_as_circles: bool = False
     with_boundary: bool = True
     as_lines: bool = False  # the cut line as LINE entities instead of polylines
 
@@ -114,7 +115,10 @@ def write_pattern(
         if piece.grain is not None:
             block.add_line(*map(tuple, piece.grain), dxfattribs={"layer": "7"})
         for hole in piece.drill_holes:
-            block.add_point(hole, dxfattribs={"layer": "13"})
+            if piece.drill_as_circles:
+                block.add_circle(hole, 0.0625, dxfattribs={"layer": "13"})
+            else:
+                block.add_point(hole, dxfattribs={"layer": "13"})
         if astm:
             inner = shapely.Polygon(piece.boundary).buffer(-0.375).exterior.coords
             block.add_lwpolyline(list(inner), dxfattribs={"layer": "84"})

@@ -154,7 +154,7 @@ def list_pieces(path: Path, units: str | None) -> str:
     lines = [
         f"{path}: {len(pieces)} piece(s)",
         f"{'piece':<16} {'size':<6} {'area m^2':>9} {'bounding box mm':>17} "
-        f"{'fold':>5} {'grain':>6} {'notches':>8} {'drills':>7}",
+        f"{'fold':>5} {'grain':>6} {'notches':>8} {'drills':>7} {'gap mm':>7}",
     ]
     for piece in pieces:
         x0, y0, x1, y1 = piece.bounds
@@ -163,7 +163,7 @@ def list_pieces(path: Path, units: str | None) -> str:
             f"{piece.name:<16} {piece.size or '-':<6} {piece.area:>9.4f} {box:>17} "
             f"{'yes' if piece.mirror is not None else 'no':>5} "
             f"{'yes' if piece.grain is not None else 'no':>6} "
-            f"{len(piece.notches):>8} {len(piece.drill_holes):>7}"
+            f"{len(piece.notches):>8} {len(piece.drill_holes):>7} {1000 * piece.gap_m:>7.2f}"
         )
     return "\n".join(lines)
 

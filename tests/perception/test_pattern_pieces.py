@@ -1,5 +1,6 @@
 """AAMA / ASTM D6673 pattern files: pieces in blocks, split cut lines, folds, grain, notches."""
 
+import ezdxf
 import numpy as np
 import pytest
 import shapely
@@ -137,6 +138,21 @@ def test_an_astm_sew_line_and_cut_lines_drawn_as_lines_are_read(tmp_path):
     )
     (piece,) = read_pattern(path)
     assert piece.area == pytest.approx(shapely.Polygon(sleeve() * INCH).area, rel=1e-9)
+
+
+def test_drill_holes_drawn_as_circles_and_a_round_piece_are_read(tmp_path):
+    holes = [(0.0, 5.0), (1.0, 8.0)]
+    path = _front(tmp_path / "drills.dxf", drill_holes=holes, drill_as_circles=True)
+    (piece,) = read_pattern(path)
+    np.testing.assert_allclose(piece.drill_holes, np.asarray(holes) * INCH, atol=1e-9)
+    document = ezdxf.new("R2000")
+    document.blocks.new("PATCH").add_circle((0.0, 0.0), 2.0, dxfattribs={"layer": "1"})
+    document.modelspace().add_text("Units: ENGLISH")
+    document.modelspace().add_blockref("PATCH", (5.0, 5.0))
+    document.saveas(tmp_path / "patch.dxf")
+    (patch,) = read_pattern(tmp_path / "patch.dxf")
+    # flattened to 0.2 mm chords: a little under the circle's area
+    assert patch.name == "PATCH" and patch.area == pytest.approx(np.pi * (2 * INCH) ** 2, rel=3e-3)
 
 
 def test_a_small_gap_is_bridged_and_reported(tmp_path):
