@@ -84,9 +84,13 @@ def write_pattern(
     insunits: int | None = None,
     astm: bool = False,
     missing_block: str | None = None,
+    version: str = "R2000",
 ) -> Path:
-    """Write ``pieces`` as an AAMA (or, with ``astm``, ASTM) DXF file and return its path."""
-    document = ezdxf.new("R2000")
+    """Write ``pieces`` as an AAMA (or, with ``astm``, ASTM) DXF file and return its path.
+
+    ``version="R12"`` writes the cut lines as the old 2-D POLYLINE entities.
+    """
+    document = ezdxf.new(version)
     if insunits is not None:
         document.header["$INSUNITS"] = insunits
     else:
@@ -99,7 +103,7 @@ def write_pattern(
         name = piece.block or f"{piece.name}_{piece.size or k}"
         block = document.blocks.new(name)
         if piece.with_boundary:
-            _add_cut_line(block, piece)
+            _add_cut_line(block, piece, old=version == "R12")
         if piece.extra_boundary is not None:
             block.add_lwpolyline(
                 piece.extra_boundary.tolist(), close=True, dxfattribs={"layer": "1"}
@@ -133,7 +137,7 @@ def write_pattern(
     return path
 
 
-def _add_cut_line(block, piece: Piece) -> None:
+def _add_cut_line(block, piece: Piece, old: bool = False) -> None:
     points = np.vstack([piece.boundary, piece.boundary[:1]])
     cuts = np.linspace(0, len(points) - 1, piece.splits + 1).round().astype(int)
     for k in range(piece.splits):
@@ -146,6 +150,8 @@ def _add_cut_line(block, piece: Piece) -> None:
         if piece.as_lines:
             for a, b in zip(segment[:-1], segment[1:], strict=True):
                 block.add_line(tuple(a), tuple(b), dxfattribs={"layer": "1"})
+        elif old:
+            block.add_polyline2d(segment.tolist(), dxfattribs={"layer": "1"})
         else:
             block.add_lwpolyline(segment.tolist(), dxfattribs={"layer": "1"})
 

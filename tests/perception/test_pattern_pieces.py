@@ -132,6 +132,12 @@ def test_a_file_without_units_asks_for_them(tmp_path):
         read_pattern(path)
 
 
+def test_an_r12_file_with_old_polylines_is_read(tmp_path):
+    path = write_pattern(tmp_path / "r12.dxf", [Piece("SLEEVE", sleeve())], version="R12")
+    (piece,) = read_pattern(path)
+    assert piece.area == pytest.approx(shapely.Polygon(sleeve() * INCH).area, rel=1e-9)
+
+
 def test_an_astm_sew_line_and_cut_lines_drawn_as_lines_are_read(tmp_path):
     path = write_pattern(
         tmp_path / "astm.dxf", [Piece("SLEEVE", sleeve(), as_lines=True)], astm=True
