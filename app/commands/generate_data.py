@@ -71,6 +71,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--template", type=Path, help="panel outline, .dxf or .json (default: the shipped panel)"
     )
+    parser.add_argument("--piece", help="the piece of an AAMA / ASTM pattern --template")
+    parser.add_argument("--size", help="that piece's size")
     parser.add_argument(
         "--vertices", type=count, help=f"template vertices (default: {DEFAULT_VERTEX_COUNT})"
     )
@@ -133,7 +135,11 @@ def run(args: argparse.Namespace) -> int:
     check_output_folder("--out", args.out)
     template = None
     if args.template is not None:
-        template = TemplateMesh.load(args.template, n_vertices=config.template_vertices)
+        template = TemplateMesh.load(
+            args.template, n_vertices=config.template_vertices, piece=args.piece, size=args.size
+        )
+    elif args.piece is not None or args.size is not None:
+        raise ValueError("--piece and --size choose a piece of a pattern file: pass --template")
     summary = generate_data(args.out, config, template, progress=not args.no_progress)
     print(
         f"{summary.count} samples in {summary.root} ({summary.generated} made in "

@@ -259,3 +259,16 @@ def test_command_reports_a_bad_option_without_a_traceback(tmp_path, capsys):
     argv = ["generate-data", "--out", str(tmp_path), "--test-size", "--manipulations", "fold"]
     assert main(argv) == 2
     assert "--manipulations (manipulations): must be a non-empty subset" in capsys.readouterr().err
+
+
+def test_a_pattern_piece_can_be_the_panel_and_a_piece_needs_a_template(tmp_path, capsys):
+    from pattern_files import tee_pattern
+
+    pattern = tee_pattern(tmp_path / "tee.dxf")
+    argv = ["generate-data", "--out", str(tmp_path / "data"), "--samples", "2", "--test-size"]
+    assert main([*argv, "--template", str(pattern), "--piece", "SLEEVE", "--size", "S"]) == 0
+    manifest = json.loads((tmp_path / "data" / "manifest.json").read_text())
+    assert manifest["header"]["template"]["name"] == "tee_SLEEVE_S"
+    other = ["generate-data", "--out", str(tmp_path / "other"), "--samples", "2", "--test-size"]
+    assert main([*other, "--piece", "SLEEVE"]) == 2
+    assert "pass --template" in capsys.readouterr().err
