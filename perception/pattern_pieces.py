@@ -11,10 +11,11 @@ patterns as DXF files that follow the AAMA / ASTM D6673 layer conventions:
   of a piece cut on the fold, ``7`` the grain line, ``8`` internal lines, ``13`` drill holes
   (points or small circles);
   ASTM files may add ``84`` / ``85`` (sew line and its curve points), which are not the boundary;
-* the piece's text carries ``Piece Name: ...`` and ``Size: ...``; a graded file holds every
-  piece in every size, one block each;
+* the piece's text carries ``Piece Name: ...`` and ``Size: ...`` (or the insert's attributes
+  ``PIECE_NAME`` and ``SIZE``); a graded file holds every piece in every size, one block each;
 * the file's text states the units: ``Units: ENGLISH`` is inches, ``Units: METRIC`` is
-  millimetres unless the header's ``$INSUNITS`` names another metric unit (cm or m); without
+  millimetres unless the header's ``$INSUNITS`` names another metric unit (cm or m), and
+  ``INCH``, ``MM`` or ``CM`` (spelt out or not) are what they say; without
   that text ``$INSUNITS`` decides; an explicit ``units`` overrides both.
 
 :func:`read_pattern` returns every :class:`PatternPiece`; :func:`select_piece` picks one by name
@@ -47,6 +48,21 @@ DEFAULT_JOIN_TOLERANCE_M = 5e-4
 
 _INSUNITS = {1: "in", 2: "ft", 4: "mm", 5: "cm", 6: "m"}
 _METRIC = ("mm", "cm", "m")
+_UNIT_WORDS = {  # what exporters write besides ENGLISH and METRIC
+    "english": "in",
+    "inch": "in",
+    "inches": "in",
+    "mm": "mm",
+    "millimeter": "mm",
+    "millimeters": "mm",
+    "millimetre": "mm",
+    "millimetres": "mm",
+    "cm": "cm",
+    "centimeter": "cm",
+    "centimeters": "cm",
+    "centimetre": "cm",
+    "centimetres": "cm",
+}
 _GEOMETRY = "LINE LWPOLYLINE POLYLINE ARC SPLINE CIRCLE ELLIPSE"
 _FIELD = re.compile(r"^\s*([A-Za-z ]+?)\s*:\s*(.*?)\s*$")
 
@@ -310,10 +326,10 @@ def _file_scale(document, path: Path) -> float:
     header = _INSUNITS.get(int(document.header.get("$INSUNITS", 0)))
     if stated is not None:
         word = stated.strip().casefold()
-        if word == "english":
-            return UNIT_SCALE["in"]
         if word == "metric":
             return UNIT_SCALE[header if header in _METRIC else "mm"]
+        if word in _UNIT_WORDS:
+            return UNIT_SCALE[_UNIT_WORDS[word]]
         raise OutlineError(
             path, f"unknown units {stated!r} in the file's text (expected ENGLISH or METRIC)"
         )
@@ -330,7 +346,9 @@ def _piece(insert, scale: float, join_tolerance_m: float, flatten: float, source
     from ezdxf import path as dxf_path
 
     block_name = insert.dxf.name
-    fields = _fields(_texts(insert.virtual_entities()))
+    # the piece's texts, and the insert's attributes (PIECE_NAME, SIZE) where an exporter uses them
+    attributes = [f"{a.dxf.tag.replace('_', ' ')}: {a.dxf.text}" for a in insert.attribs]
+    fields = _fields(_texts(insert.virtual_entities()) + attributes)
     name = fields.get("piece name", block_name)
     size = fields.get("size")
     label = name if size is None else f"{name} ({size})"

@@ -126,6 +126,30 @@ def test_units_come_from_the_file_text_the_header_or_the_caller(
     assert piece.area == pytest.approx(shapely.Polygon(sleeve() * INCH).area, rel=1e-9)
 
 
+@pytest.mark.parametrize(("word", "scale"), [("Inches", 1.0), ("MM", 25.4), ("centimetres", 2.54)])
+def test_units_written_as_a_unit_name_are_understood(tmp_path, word, scale):
+    path = write_pattern(tmp_path / "u.dxf", [Piece("SLEEVE", sleeve() * scale)], units_text=word)
+    (piece,) = read_pattern(path)
+    assert piece.area == pytest.approx(shapely.Polygon(sleeve() * INCH).area, rel=1e-9)
+    unknown = write_pattern(tmp_path / "x.dxf", [Piece("SLEEVE", sleeve())], units_text="CUBITS")
+    with pytest.raises(OutlineError, match="unknown units 'CUBITS'"):
+        read_pattern(unknown)
+
+
+def test_names_and_sizes_may_come_from_the_inserts_attributes(tmp_path):
+    document = ezdxf.new("R2000")
+    block = document.blocks.new("P7")
+    block.add_lwpolyline(sleeve().tolist(), close=True, dxfattribs={"layer": "1"})
+    block.add_attdef("PIECE_NAME", (0, 0))
+    block.add_attdef("SIZE", (0, 1))
+    document.modelspace().add_text("Units: ENGLISH")
+    insert = document.modelspace().add_blockref("P7", (0.0, 0.0))
+    insert.add_auto_attribs({"PIECE_NAME": "CUFF", "SIZE": "XL"})
+    document.saveas(tmp_path / "attribs.dxf")
+    (piece,) = read_pattern(tmp_path / "attribs.dxf")
+    assert (piece.name, piece.size) == ("CUFF", "XL")
+
+
 def test_a_file_without_units_asks_for_them(tmp_path):
     path = write_pattern(tmp_path / "bare.dxf", [Piece("SLEEVE", sleeve())], units_text=None)
     with pytest.raises(OutlineError, match="no units.*--units"):
