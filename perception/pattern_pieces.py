@@ -63,6 +63,7 @@ _UNIT_WORDS = {  # what exporters write besides ENGLISH and METRIC
     "centimetre": "cm",
     "centimetres": "cm",
 }
+_FOLD_WELD_M = 1e-6  # halves this close along the mirror line are one panel
 _GEOMETRY = "LINE LWPOLYLINE POLYLINE ARC SPLINE CIRCLE ELLIPSE"
 _FIELD = re.compile(r"^\s*([A-Za-z ]+?)\s*:\s*(.*?)\s*$")
 
@@ -126,6 +127,11 @@ class PatternPiece:
         half = shapely.Polygon(self.boundary)
         mirrored = _reflect(half, self.mirror)
         whole = shapely.union(half, mirrored).buffer(0)
+        if not isinstance(whole, shapely.Polygon):
+            # a mirror line a rounding error off the boundary leaves a hairline between halves
+            grow = {"distance": _FOLD_WELD_M, "join_style": "mitre"}
+            whole = shapely.union(half.buffer(**grow), mirrored.buffer(**grow))
+            whole = whole.buffer(-_FOLD_WELD_M, join_style="mitre")
         if not isinstance(whole, shapely.Polygon) or whole.area < 1.999 * half.area:
             raise OutlineError(
                 self.source,

@@ -67,6 +67,14 @@ def test_unfolding_mirrors_the_half_into_a_panel_of_twice_its_area(tmp_path):
     assert len(front.notches) == 3 and len(whole.notches) == 6
 
 
+def test_a_mirror_line_a_hair_off_the_boundary_still_unfolds_and_one_across_it_does_not(tmp_path):
+    (piece,) = read_pattern(_front(tmp_path / "hair.dxf", mirror=FRONT_FOLD + [1e-5, 0.0]))
+    assert piece.unfolded().area == pytest.approx(2.0 * piece.area, rel=1e-5)
+    (piece,) = read_pattern(_front(tmp_path / "across.dxf", mirror=FRONT_FOLD + [4.0, 0.0]))
+    with pytest.raises(OutlineError, match="mirror line does not run along its boundary"):
+        piece.unfolded()
+
+
 def test_the_grain_line_points_the_panel_up(tmp_path):
     pieces = read_pattern(tee_pattern(tmp_path / "tee.dxf"))
     sleeve_m = select_piece(pieces, "SLEEVE", "M")  # drawn turned by 30 degrees
