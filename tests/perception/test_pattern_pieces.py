@@ -258,3 +258,10 @@ def test_plain_outlines_still_read_and_refuse_a_piece(tmp_path):
     assert read_outline(path).area == pytest.approx(shapely.Polygon(front_half() * INCH).area)
     with pytest.raises(OutlineError, match="not AAMA / ASTM pattern pieces"):
         read_outline(path, piece="FRONT")
+
+
+def test_the_shipped_example_pattern_holds_two_pieces_in_three_sizes():
+    from importlib import resources
+
+    path = resources.files("perception") / "data" / "tshirt_pattern_astm.dxf"
+    assert describe(read_pattern(path)) == "FRONT (S, M, L), SLEEVE (S, M, L)"
