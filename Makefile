@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 # One episode (seed 0, default T-shirt panel, scripted expert, the learned estimator with the
-# shipped models/gat_default.safetensors, or the oracle without it); the summary ends with where
+# shipped perception/checkpoints/gat_default.safetensors, or the oracle without it); the summary ends with where
 # the rerun recording is and the command that opens it.
 run: $(STAMP)
 	$(BIN)/rtff run

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from importlib import resources
 from pathlib import Path
 
 from behaviors.config import TreeConfig
@@ -35,8 +36,10 @@ from perception.learned_estimator_config import LearnedEstimatorConfig
 from perception.outline import UNIT_SCALE
 from perception.template import TemplateMesh, default_panel_path
 
-SHIPPED_CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "gat_default.safetensors"
-"""The MeshGAT checkpoint of the default panel that the repository ships."""
+SHIPPED_CHECKPOINT = Path(
+    str(resources.files("perception") / "checkpoints" / "gat_default.safetensors")
+)
+"""The MeshGAT checkpoint of the default panel that the package ships (package data)."""
 
 
 @dataclass(frozen=True)

@@ -2,22 +2,22 @@
 
 Frames come from :class:`~hardware.sim.world.SimWorld` (default camera, 562-vertex panel, random
 wrinkled states with both pads hovering over the fabric). The model is the shipped checkpoint
-``models/gat_default.safetensors`` when present, else an untrained MeshGAT of the default
-configuration (same architecture, same cost). Stages: segmentation, point cloud, rasterisation,
-GAT and refinement (the target is < 50 ms per frame on 2 CPU cores), wall time, and the CPU time
-of the whole call (less sensitive to other jobs on a shared machine); then the GAT stage and
-the whole call with torch on one thread and with the BLAS libraries left unlimited (two thread
-settings the estimator's defaults avoid), the model alone at batch 1 and one training step at
-batch 16.
+``perception/checkpoints/gat_default.safetensors`` when present, else an untrained MeshGAT of the
+default configuration (same architecture, same cost). Stages: segmentation, point cloud,
+rasterisation, GAT and refinement (the target is < 50 ms per frame on 2 CPU cores), wall time,
+and the CPU time of the whole call (less sensitive to other jobs on a shared machine); then the
+GAT stage and the whole call with torch on one thread and with the BLAS libraries left unlimited
+(two thread settings the estimator's defaults avoid), the model alone at batch 1 and one training
+step at batch 16.
 """
 
 import dataclasses
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
 
+from app.config import SHIPPED_CHECKPOINT
 from benchmarks.timing import median_ms
 from control.impedance import ImpedanceController
 from hardware.sim.world import SimWorld, SimWorldConfig
@@ -31,7 +31,7 @@ from perception.learned_estimator import (
 from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
 from perception.template import default_template
 
-CHECKPOINT = Path(__file__).resolve().parents[1] / "models" / "gat_default.safetensors"
+CHECKPOINT = SHIPPED_CHECKPOINT
 FRAMES = 6
 REPEATS = 15
 

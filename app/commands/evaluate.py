@@ -48,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--checkpoint",
         type=Path,
         help="estimator.checkpoint of --estimator learned (.safetensors; default: the shipped "
-        "models/gat_default.safetensors)",
+        "perception/checkpoints/gat_default.safetensors)",
     )
     parser.add_argument("--fabric", help="cell.fabric: material preset or YAML file")
     parser.add_argument("--scale", type=positive, help="panel.scale: the panel's scale factor")

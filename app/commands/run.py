@@ -12,7 +12,8 @@ Examples::
 
 The flags are shortcuts for keys of the config tree (see :func:`shortcut_overrides`). The
 estimator is ``auto`` by default: the config's (the learned one with the shipped checkpoint
-``models/gat_default.safetensors``) when that checkpoint is present, else the oracle.
+``perception/checkpoints/gat_default.safetensors``) when that checkpoint is present, else
+the oracle.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ task:
 
 estimator:
   type: learned              # learned (camera frames) | oracle (the simulator's true mesh)
-  checkpoint: null           # MeshGAT .safetensors; null: the shipped models/gat_default
+  checkpoint: null           # MeshGAT .safetensors; null: the shipped perception/checkpoints/gat_default
 
 coarse:
   type: expert               # the scripted expert
