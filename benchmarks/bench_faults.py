@@ -18,17 +18,12 @@ fault's start (learned episodes are slow).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
-import py_trees
 
-from app.assembly import assemble
 from app.config import RunConfig, TaskConfig
-from app.run_episode import EpisodeObserver
-from app.runtime import run_targets
-from behaviors import keys
+from app.watched_episode import watch_episode
 from hardware.sim.cell import SimCellConfig
 from hardware.sim.faults import (
     ArmNaN,
@@ -128,60 +123,33 @@ def run_case(case: Case) -> Row:
     estimator: EstimatorConfig = (
         LearnedEstimatorConfig() if case.learned else OracleConfig(faults=list(case.estimator))
     )
-    timeout = case.timeout_s
     config = RunConfig(
         cell=SimCellConfig(faults=list(case.cell)),
         estimator=estimator,
-        task=TaskConfig(seed=SEED, timeout_s=timeout),
+        task=TaskConfig(seed=SEED, timeout_s=case.timeout_s),
     )
-    started = time.perf_counter()
-    run = assemble(config)
-    try:
-        observer = EpisodeObserver(run)
-        reader = py_trees.blackboard.Client(name="bench faults")
-        keys.register(reader, reads=keys.ALL_KEYS)
-        ticks = []
-
-        def on_tick(index: int) -> None:
-            observer.on_tick(index)
-            now = keys.read(reader, keys.TIME)
-            sent = keys.read(reader, keys.SENT)
-            finite = np.all(np.isfinite(sent.as_vector())) and all(
-                arm.profile is None or np.all(np.isfinite(arm.profile))
-                for arm in (sent.left, sent.right)
+    run = watch_episode(config)
+    after = run.since(case.start_s)
+    non_finite = sum(
+        not (
+            np.all(np.isfinite(sent.as_vector()))
+            and all(
+                a.profile is None or np.all(np.isfinite(a.profile)) for a in (sent.left, sent.right)
             )
-            frame_age = now - keys.read(reader, keys.FRAME).timestamp
-            estimate_age = keys.read(reader, keys.ESTIMATE_AGE)
-            ticks.append((now, keys.read(reader, keys.FAULT), finite, frame_age, estimate_age))
-
-        run_targets(
-            run.cell,
-            run.tree,
-            run.target_meshes,
-            config.control_period_s,
-            timeout,
-            on_tick=on_tick,
-            on_end=observer.finish,
         )
-        pressing = any(contact.pressing for contact in run.cell.world.truth.contact())
-        errors = run.estimates.errors
-    finally:
-        run.close()
-    wall = time.perf_counter() - started
-    result = observer.results[0]
-    after = [tick for tick in ticks if tick[0] >= case.start_s - 1e-9]
-    detected = next((t - case.start_s for t, fault, *_ in after if fault), None)
+        for sent in run.sent
+    )
     return Row(
-        detected_s=detected,
-        ended_by=result.ended_by,
-        fault=result.safety_fault,
-        end_s=result.sim_time_s,
-        pressing=pressing,
-        non_finite=sum(not tick[2] for tick in ticks),
-        max_frame_age_s=max(tick[3] for tick in after),
-        max_estimate_age_s=max(tick[4] for tick in after),
-        estimator_errors=errors,
-        wall_s=wall,
+        detected_s=run.detected_after(case.start_s),
+        ended_by=run.result.ended_by,
+        fault=run.result.safety_fault,
+        end_s=run.result.sim_time_s,
+        pressing=any(run.pressing),
+        non_finite=non_finite,
+        max_frame_age_s=max(run.frame_ages[after]),
+        max_estimate_age_s=max(run.estimate_ages[after]),
+        estimator_errors=run.estimator_errors,
+        wall_s=run.wall_s,
     )
 
 

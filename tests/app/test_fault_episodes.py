@@ -10,20 +10,16 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
-import py_trees
 import pytest
 
-from app.assembly import assemble
 from app.cli import main
 from app.config import RunConfig, TaskConfig
-from app.run_episode import EpisodeObserver, EpisodeResult
-from app.runtime import SimTimeEstimates, run_targets
-from behaviors import keys
+from app.runtime import SimTimeEstimates
+from app.watched_episode import WatchedEpisode, watch_episode
 from behaviors.config import SafetyConfig
-from hardware.interfaces import ArmState, DualArmCommand, DualArmState
+from hardware.interfaces import ArmState, DualArmState
 from hardware.sim.cell import SimCellConfig
 from hardware.sim.faults import ArmNaN, ArmSilent, CameraDrop, CameraFreeze, ForceSpike
 from perception.estimator import FabricEstimate, OracleConfig
@@ -37,83 +33,18 @@ START = 0.5  # s: the pads hover
 PRESSED_FOR_S = 0.3  # how long both pads have been commanded to press at the faults' start
 
 
-@dataclass
-class FaultRun:
-    """One episode with faults, watched tick by tick."""
-
-    result: EpisodeResult
-    times: list[float] = field(default_factory=list)
-    faults: list[str] = field(default_factory=list)
-    sent: list[DualArmCommand] = field(default_factory=list)
-    frame_ages: list[float] = field(default_factory=list)
-    estimate_ages: list[float] = field(default_factory=list)
-    pressing: tuple[bool, bool] = (False, False)
-    estimator_errors: list[BaseException] = field(default_factory=list)
-
-    def detected_after(self, start: float) -> float | None:
-        """Sim time from ``start`` to the first tick with a safety fault, None without one."""
-        return next((t - start for t, f in zip(self.times, self.faults, strict=True) if f), None)
-
-    def tick_at(self, time: float) -> int:
-        """The index of the tick at ``time``."""
-        return min(range(len(self.times)), key=lambda k: abs(self.times[k] - time))
-
-
-def run_with(cell_faults=(), estimator_faults=(), timeout_s: float = 3.0) -> FaultRun:
+def run_with(cell_faults=(), estimator_faults=(), timeout_s: float = 3.0) -> WatchedEpisode:
     """The seed-6 episode with these faults, as ``run_task`` runs it, watched every tick."""
-    config = RunConfig(
-        cell=SimCellConfig(faults=list(cell_faults)),
-        estimator=OracleConfig(faults=list(estimator_faults)),
-        task=TaskConfig(seed=SEED, timeout_s=timeout_s),
-    )
-    run = assemble(config)
-    try:
-        observer = EpisodeObserver(run)
-        reader = py_trees.blackboard.Client(name="fault test")
-        keys.register(reader, reads=keys.ALL_KEYS)
-        watched = []
-
-        def on_tick(index: int) -> None:
-            observer.on_tick(index)
-            now = keys.read(reader, keys.TIME)
-            watched.append(
-                (
-                    now,
-                    keys.read(reader, keys.FAULT),
-                    keys.read(reader, keys.SENT),
-                    now - keys.read(reader, keys.FRAME).timestamp,
-                    keys.read(reader, keys.ESTIMATE_AGE),
-                )
-            )
-
-        run_targets(
-            run.cell,
-            run.tree,
-            run.target_meshes,
-            config.control_period_s,
-            timeout_s,
-            on_tick=on_tick,
-            on_end=observer.finish,
+    return watch_episode(
+        RunConfig(
+            cell=SimCellConfig(faults=list(cell_faults)),
+            estimator=OracleConfig(faults=list(estimator_faults)),
+            task=TaskConfig(seed=SEED, timeout_s=timeout_s),
         )
-        contact = run.cell.world.truth.contact()
-        assert isinstance(run.estimates, SimTimeEstimates)
-        errors = [run.estimates.last_error] if run.estimates.errors else []
-    finally:
-        run.close()
-    times, faults, sent, frame_ages, estimate_ages = (list(c) for c in zip(*watched, strict=True))
-    return FaultRun(
-        observer.results[0],
-        times,
-        faults,
-        sent,
-        frame_ages,
-        estimate_ages,
-        (contact[0].pressing, contact[1].pressing),
-        errors,
     )
 
 
-def assert_stopped_safely(run: FaultRun, fault: str) -> None:
+def assert_stopped_safely(run: WatchedEpisode, fault: str) -> None:
     """Ended by the safety stop with ``fault``: every command finite, lifting and slowing down
     from the stop on, neither pad pressing at the end (ground truth)."""
     assert run.result.ended_by == "safety" and run.result.safety_fault == fault
@@ -181,7 +112,7 @@ def test_an_estimator_that_raises_is_survived_as_a_lost_estimate():
     bound = LIMITS.max_estimate_age_s + ESTIMATE_PERIOD + PERIOD
     assert detected is not None and -1e-9 <= detected <= bound + 1e-9
     assert_stopped_safely(run, "fabric estimate 1.05 s old (limit 1.0 s)")
-    assert isinstance(run.estimator_errors[0], InjectedEstimatorError)
+    assert isinstance(run.last_estimator_error, InjectedEstimatorError)
 
 
 @pytest.fixture(scope="module")
