@@ -19,6 +19,7 @@ Images and meshes are the bulk of the file, hence their periods; the rest is sma
 
 from __future__ import annotations
 
+import uuid
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +50,10 @@ class EpisodeRecorder:
         faces: (F, 3) the template's triangles.
         target: (N, 3) the target mesh ``M*``.
         config: what to record how often.
-        name: recording id shown in the viewer.
+        name: the recording's name in the viewer (its id is new for every recording, so the
+            viewer never merges two runs).
+        properties: what made the recording (seed, estimator, coarse policy, commit, ...),
+            stored as its recording properties.
     """
 
     def __init__(
@@ -59,14 +63,18 @@ class EpisodeRecorder:
         target: np.ndarray,
         config: RecordingConfig | None = None,
         name: str = "rtff episode",
+        properties: dict[str, str] | None = None,
     ) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.config = config or RecordingConfig()
         self.faces = np.asarray(faces, dtype=np.uint32)
         self.target = np.asarray(target, dtype=float)
-        self._stream = rr.RecordingStream("rtff", recording_id=name)
+        self._stream = rr.RecordingStream("rtff", recording_id=str(uuid.uuid4()))
         self._stream.save(self.path)
+        self._stream.send_recording_name(name)
+        if properties:
+            self._stream.send_property("rtff", rr.AnyValues(**properties))
         self._next_image = 0.0
         self._next_mesh = 0.0
         self._camera_logged = False

@@ -27,6 +27,7 @@ from app.recording import EpisodeRecorder
 from app.runtime import OverrunReport, TargetRun, run_targets
 from behaviors import keys
 from perception.metrics import flatness, mean_alignment_error_norm, projected_iou
+from perception.provenance import code_version
 
 FAILURE_ERROR_M = 0.05
 """The method's failure rule: an episode fails when ‖ē_T‖ exceeds this, m."""
@@ -350,6 +351,28 @@ class TaskResult:
     timing: OverrunReport | None = None
 
 
+def recording_name(config: RunConfig) -> str:
+    """The recording's name in the viewer: ``rtff seed 0, learned estimator, expert``."""
+    properties = recording_properties(config)
+    return (
+        f"rtff seed {properties['seed']}, {properties['estimator']} estimator, "
+        f"{properties['coarse_policy']}"
+    )
+
+
+def recording_properties(config: RunConfig) -> dict[str, str]:
+    """What made a run, for its recording: seed, estimator, coarse policy, panel, code."""
+    code = code_version()
+    return {
+        "seed": str(config.task.seed),
+        "estimator": config.estimator.get_choice_name(type(config.estimator)),
+        "coarse_policy": config.coarse.get_choice_name(type(config.coarse)),
+        "panel": str(config.panel.template or "shipped T-shirt front panel"),
+        "rtff_version": str(code["version"]),
+        "commit": str(code["commit"]) + (" (dirty)" if code["dirty"] else ""),
+    }
+
+
 def run_task(
     config: RunConfig, progress: ProgressCallback | None = None, show_tree: bool = False
 ) -> TaskResult:
@@ -374,7 +397,8 @@ def run_task(
                 run.template.faces,
                 run.target_meshes[0],
                 config.recording,
-                name=f"rtff seed {config.task.seed}",
+                name=recording_name(config),
+                properties=recording_properties(config),
             )
             recorder.log_config(encode(config))
         observer = EpisodeObserver(run, progress, show_tree, recorder)

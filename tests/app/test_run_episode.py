@@ -61,6 +61,20 @@ def test_the_same_config_gives_the_same_result_with_or_without_a_recording(recor
     assert json.dumps(again.to_json()) == json.dumps(result.to_json())
 
 
+def test_two_recordings_of_one_seed_are_distinct_and_say_what_made_them(recorded, tmp_path):
+    import rerun.dataframe
+
+    config, _ = recorded
+    again = replace(config, recording=replace(config.recording, path=tmp_path / "again.rrd"))
+    run_episode(again)
+    first, second = (rerun.dataframe.load_recording(c.recording.path) for c in (config, again))
+    assert first.recording_id() != second.recording_id()
+    columns = " ".join(str(c) for c in first.schema().component_columns())
+    for name in ("RecordingInfo:name", "rtff:seed", "rtff:estimator", "rtff:coarse_policy"):
+        assert f"property:{name}" in columns
+    assert "property:rtff:commit" in columns
+
+
 def test_the_recording_is_a_non_empty_rerun_file(recorded):
     config, _ = recorded
     data = config.recording.path.read_bytes()
