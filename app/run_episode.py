@@ -368,8 +368,8 @@ def recording_properties(config: RunConfig) -> dict[str, str]:
         "estimator": config.estimator.get_choice_name(type(config.estimator)),
         "coarse_policy": config.coarse.get_choice_name(type(config.coarse)),
         "panel": str(config.panel.template or "shipped T-shirt front panel"),
-        "rtff_version": str(code["version"]),
-        "commit": str(code["commit"]) + (" (dirty)" if code["dirty"] else ""),
+        "rtff_version": str(code["version"] or "unknown"),
+        "commit": (code["commit"] or "not a git checkout") + (" (dirty)" if code["dirty"] else ""),
     }
 
 
