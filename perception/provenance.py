@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import platform
+import shlex
 import subprocess
+import sys
 from functools import lru_cache
 from importlib import metadata
 from pathlib import Path
@@ -28,6 +32,17 @@ def code_version() -> dict:
     except (OSError, subprocess.CalledProcessError):
         commit = dirty = None
     return {"version": version, "commit": commit, "dirty": dirty}
+
+
+def made_by() -> dict:
+    """What made a result: :func:`code_version`, the command line, Python and the machine."""
+    return {
+        **code_version(),
+        "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "python": platform.python_version(),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, "
+        f"{platform.system()} {platform.release()}",
+    }
 
 
 def describe(version: dict | None) -> str:

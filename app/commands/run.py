@@ -235,12 +235,20 @@ def describe_estimator(config: RunConfig) -> str:
 
 
 def results_json(config: RunConfig, results: list[EpisodeResult]) -> dict:
-    """The JSON of a run: one target's summary and trace (several: under ``targets``), config."""
+    """The JSON of a run: summary and trace (several targets: under ``targets``), config, maker.
+
+    ``made_by`` is :func:`perception.provenance.made_by`: version, commit, command, machine.
+    """
     from app.config_files import encode
+    from perception.provenance import made_by
 
     if len(results) == 1:
-        return {**results[0].to_json(), "config": encode(config)}
-    return {"targets": [r.to_json() for r in results], "config": encode(config)}
+        return {**results[0].to_json(), "config": encode(config), "made_by": made_by()}
+    return {
+        "targets": [r.to_json() for r in results],
+        "config": encode(config),
+        "made_by": made_by(),
+    }
 
 
 def run(args: argparse.Namespace) -> int:

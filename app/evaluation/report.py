@@ -28,6 +28,7 @@ import numpy as np  # noqa: E402
 
 from app.config_files import encode  # noqa: E402
 from app.evaluation.harness import VariantRun, slug  # noqa: E402
+from perception.provenance import describe, made_by  # noqa: E402
 
 PHASE_COLOURS = {
     "coarse": "#f4d6a0",
@@ -38,6 +39,8 @@ PHASE_COLOURS = {
 }
 CSV_COLUMNS = (
     "variant",
+    "estimator",
+    "coarse_policy",
     "trials",
     "failures",
     "mean_error_m",
@@ -59,8 +62,11 @@ def summarise(run: VariantRun) -> dict:
     ok = [t for t in trials if not t["failed"]]
     ious = np.array([t["iou"] for t in ok], dtype=float)
     times = [t["time_to_converge_s"] for t in trials if t["time_to_converge_s"] is not None]
+    config = run.variant.config
     return {
         "variant": run.variant.name,
+        "estimator": config.estimator.get_choice_name(type(config.estimator)),
+        "coarse_policy": config.coarse.get_choice_name(type(config.coarse)),
         "trials": len(trials),
         "failures": sum(bool(t["failed"]) for t in trials),
         "mean_error_m": float(errors.mean()) if len(errors) else float("nan"),
@@ -81,13 +87,20 @@ def _cell(mean: float, std: float, scale: float, digits: int) -> str:
     return f"{mean * scale:.{digits}f} ± {std * scale:.{digits}f}"
 
 
-def results_markdown(rows: list[dict], title: str) -> str:
-    """Table I: terminal error (mm), IoU (non-failures) and failures per variant."""
+def results_markdown(rows: list[dict], title: str, maker: dict | None = None) -> str:
+    """Table I: terminal error (mm), IoU (non-failures) and failures per variant.
+
+    Args:
+        rows: the variants' rows (:func:`summarise`).
+        title: the heading.
+        maker: what made the results (:func:`perception.provenance.made_by`), for the footer.
+    """
     lines = [
         f"# {title}",
         "",
-        "| Variant | ‖ē_T‖ (mm) | IoU | Failures | Converged | Median time to converge (s) |",
-        "|---|---|---|---|---|---|",
+        "| Variant | Estimator | Coarse policy | ‖ē_T‖ (mm) | IoU | Failures | Converged "
+        "| Median time to converge (s) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         note = " (stopped after 5 failures)" if r["stopped_early"] else ""
@@ -97,7 +110,8 @@ def results_markdown(rows: list[dict], title: str) -> str:
             else f"{r['median_time_to_converge_s']:.1f}"
         )
         lines.append(
-            f"| {r['variant']}{note} | {_cell(r['mean_error_m'], r['std_error_m'], 1000.0, 1)} "
+            f"| {r['variant']}{note} | {r['estimator']} | {r['coarse_policy']} "
+            f"| {_cell(r['mean_error_m'], r['std_error_m'], 1000.0, 1)} "
             f"| {_cell(r['mean_iou'], r['std_iou'], 1.0, 3)} | {r['failures']}/{r['trials']} "
             f"| {r['converged']}/{r['trials']} | {time} |"
         )
@@ -106,12 +120,19 @@ def results_markdown(rows: list[dict], title: str) -> str:
         "Failure: ‖ē_T‖ > 0.05 m. IoU over non-failures only. Mean ± standard deviation.",
         "",
     ]
+    if maker is not None:
+        lines += [
+            f"Made by rtff {maker['version']}, {describe(maker)}: `{maker['command']}` "
+            f"(Python {maker['python']}, {maker['machine']}).",
+            "",
+        ]
     return "\n".join(lines)
 
 
 def write_trial(out: Path, result: dict) -> Path:
     """Write one trial's summary as ``trials/<variant>_trialNN.json``."""
     path = out / "trials" / f"{slug(result['variant'])}_trial{result['trial']:02d}.json"
+    result = {**result, "made_by": made_by()}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(result, indent=2) + "\n")
     return path
@@ -180,7 +201,8 @@ def write_report(out: Path, runs: list[VariantRun], title: str) -> list[dict]:
     """Write results.md/.csv/.json and the plots for ``runs``; returns the rows."""
     out.mkdir(parents=True, exist_ok=True)
     rows = [summarise(run) for run in runs]
-    (out / "results.md").write_text(results_markdown(rows, title))
+    maker = made_by()
+    (out / "results.md").write_text(results_markdown(rows, title, maker))
     with (out / "results.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
         writer.writeheader()
@@ -189,6 +211,7 @@ def write_report(out: Path, runs: list[VariantRun], title: str) -> list[dict]:
         r["variant"]: {
             **{k: v for k, v in r.items() if k != "variant"},
             "config": encode(run.variant.config),
+            "made_by": maker,
         }
         for r, run in zip(rows, runs, strict=True)
     }

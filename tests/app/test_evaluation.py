@@ -9,7 +9,7 @@ import torch
 from app.cli import main
 from app.config import RunConfig
 from app.evaluation.harness import TrialJob, run_variants, share_the_cores
-from app.evaluation.report import CSV_COLUMNS, write_report
+from app.evaluation.report import CSV_COLUMNS, write_report, write_trial
 from app.evaluation.variants import Variant, paper_suite
 from app.task import TargetPose, fits_in_view, protocol_trials, read_targets, sample_targets
 from perception.estimator import OracleConfig
@@ -184,7 +184,13 @@ def test_report_files_have_the_right_columns(tmp_path, template):
     assert summary["w/o VS"]["config"]["tree"]["visual_servo"] is False
     assert summary["Full"]["mean_error_m"] == pytest.approx(np.mean([0.001, 0.002, 0.003] * 2))
     table = (tmp_path / "results.md").read_text()
-    assert "| Full |" in table and "stopped after 5 failures" in table
+    assert "| Full | oracle | expert |" in table and "stopped after 5 failures" in table
+    assert "Made by rtff" in table and "commit" in table
+    for row in summary.values():
+        assert row["estimator"] == "oracle" and row["coarse_policy"] == "expert"
+        assert {"version", "commit", "dirty", "command", "machine"} <= set(row["made_by"])
+    trial = json.loads(write_trial(tmp_path, runs[0].trials[0]).read_text())
+    assert trial["made_by"]["commit"] == summary["Full"]["made_by"]["commit"]
     assert (tmp_path / "plots" / "variants.png").stat().st_size > 0
     assert (tmp_path / "plots" / "full_trial05.png").stat().st_size > 0
 

@@ -148,6 +148,7 @@ def test_rtff_run_prints_a_summary_and_writes_json_with_the_config(tmp_path, cap
     assert set(SUMMARY_KEYS) <= set(summary) and summary["sim_time_s"] == pytest.approx(0.5)
     assert summary["config"]["task"]["seed"] == 2
     assert summary["config"]["estimator"]["type"] == "oracle"
+    assert {"version", "commit", "dirty", "command", "python", "machine"} <= set(summary["made_by"])
 
 
 def test_rtff_run_rejects_bad_flags_with_exit_status_2(capsys):
