@@ -35,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     add_config_arguments(parser)
     parser.add_argument("--out", type=Path, default=Path("runs/evaluate"), help="report folder")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a report already in --out (its results, trials, plots and recordings)",
+    )
     parser.add_argument("--suite", choices=["paper"], help="run the rows of Table I that exist")
     parser.add_argument("--no-vs", action="store_true", help="coarse policy only (90 s)")
     parser.add_argument(
@@ -88,13 +93,14 @@ def run(args: argparse.Namespace) -> int:
     """Run the evaluation described by ``args`` and write its report; returns the exit code."""
     from app.config_files import config_from_arguments, flag_names
     from app.evaluation.harness import run_variants
-    from app.evaluation.report import write_report, write_trial
+    from app.evaluation.report import clear_report, write_report, write_trial
     from app.evaluation.variants import Variant, describe, paper_suite
     from app.task import check_targets, protocol_trials, read_targets, sample_targets
 
     flags = {**flag_names(SHORTCUTS), "estimator.checkpoint": "--checkpoint"}
     base = config_from_arguments(args, shortcut_overrides(args), flags=flags)
     check_output_folder("--out", args.out)
+    clear_report(args.out, overwrite=args.overwrite)
     variants = paper_suite(base) if args.suite == "paper" else [Variant(describe(base), base)]
     template = base.panel.load()
     margin = base.task.target_margin_m

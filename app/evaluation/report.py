@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
 import matplotlib
@@ -127,6 +128,36 @@ def results_markdown(rows: list[dict], title: str, maker: dict | None = None) ->
             "",
         ]
     return "\n".join(lines)
+
+
+REPORT_ENTRIES = ("results.md", "results.csv", "results.json", "trials", "plots", "recordings")
+"""What a report writes into its folder (and :func:`clear_report` removes)."""
+
+
+def clear_report(out: Path, overwrite: bool = False) -> None:
+    """Make ``out`` ready for a new report: refuse an earlier one, or remove it with ``overwrite``.
+
+    Only the report's own files and folders (:data:`REPORT_ENTRIES`) are removed; anything else
+    in ``out`` stays.
+
+    Raises:
+        ValueError: ``out`` holds an earlier report and ``overwrite`` is false (names what it
+            holds).
+    """
+    found = [name for name in REPORT_ENTRIES if (out / name).exists()]
+    if not found:
+        return
+    if not overwrite:
+        raise ValueError(
+            f"--out {out}: holds an earlier report ({', '.join(found)}); pass --overwrite to "
+            "replace it, or choose another folder"
+        )
+    for name in found:
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
 
 
 def write_trial(out: Path, result: dict) -> Path:

@@ -9,7 +9,7 @@ import torch
 from app.cli import main
 from app.config import RunConfig
 from app.evaluation.harness import TrialJob, run_variants, share_the_cores
-from app.evaluation.report import CSV_COLUMNS, write_report, write_trial
+from app.evaluation.report import CSV_COLUMNS, clear_report, write_report, write_trial
 from app.evaluation.variants import Variant, paper_suite
 from app.task import TargetPose, fits_in_view, protocol_trials, read_targets, sample_targets
 from perception.estimator import OracleConfig
@@ -215,3 +215,17 @@ def test_workers_share_the_cores_between_their_torch_threads():
         assert torch.get_num_threads() == 1
     finally:
         torch.set_num_threads(threads)
+
+
+def test_an_earlier_report_is_refused_or_replaced_and_other_files_stay(tmp_path):
+    (tmp_path / "trials").mkdir()
+    (tmp_path / "trials" / "full_trial00.json").write_text("{}")
+    (tmp_path / "results.md").write_text("old")
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(
+        ValueError, match=r"earlier report \(results.md, trials\); pass --overwrite"
+    ):
+        clear_report(tmp_path)
+    clear_report(tmp_path, overwrite=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    clear_report(tmp_path)  # nothing of a report left: nothing to refuse
