@@ -178,9 +178,13 @@ class PatternPiece:
         return Outline(points, named, f"{self.source} [{piece.label}]", re.sub(r"\s+", "-", name))
 
 
-def is_pattern_file(path: str | Path) -> bool:
-    """Whether a DXF file holds AAMA / ASTM pattern pieces (see :func:`has_pieces`)."""
-    return has_pieces(_read_document(Path(path)))
+def pieces_in(path: str | Path, units: str | None = None) -> list[PatternPiece]:
+    """:func:`read_pattern`, but an empty list for a DXF file that holds no pattern pieces."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: pattern file not found")
+    document = _read_document(path)
+    return pieces_of(document, path, units) if has_pieces(document) else []
 
 
 def has_pieces(document) -> bool:

@@ -170,11 +170,12 @@ def list_pieces(path: Path, units: str | None) -> str:
 
 def chosen_piece(args: argparse.Namespace) -> str | None:
     """A line on the pattern piece that was meshed, or None for a plain outline."""
-    from perception.pattern_pieces import is_pattern_file, read_pattern, select_piece
+    from perception.pattern_pieces import pieces_in, select_piece
 
-    if args.outline.suffix.lower() != ".dxf" or not is_pattern_file(args.outline):
+    pieces = pieces_in(args.outline, args.units) if args.outline.suffix.lower() == ".dxf" else []
+    if not pieces:
         return None
-    piece = select_piece(read_pattern(args.outline, units=args.units), args.piece, args.size)
+    piece = select_piece(pieces, args.piece, args.size)
     fold = "unfolded" if piece.mirror is not None and args.unfold else "as drawn"
     shown = piece.unfolded() if args.unfold else piece
     return (

@@ -1113,6 +1113,62 @@ def run_ticks(
 
 
 @numba.njit(cache=True, fastmath=False)  # explicit, or it inherits run_ticks's fast-math
+def command_setpoints(
+    k,
+    tick,
+    profiles,
+    profile_range,
+    profile_index,
+    setpoints,
+    desired,
+    noise,
+    hover_height,
+    pad_state,
+    low,
+    high,
+    max_force,
+    limit_flags,
+    setpoint_pose,
+    setpoint_twist,
+    forces,
+):
+    """Tick ``k``'s inputs of each pad's law: setpoint pose and twist, desired and measured force.
+
+    Each pad's setpoint ``(x, y, yaw)`` advances by its twist (the next row of its profile, rows
+    ``profile_range[p] = (start, count)`` of ``profiles``, holding the last), clamped to the
+    workspace ``low``..``high`` (which sets ``limit_flags[p, 0]`` and stops that axis); its
+    desired force is clipped to ``max_force`` (``limit_flags[p, 1]``); ``noise[k, p]`` is added
+    to its measured contact force. Writes ``setpoint_pose[p]`` (z: ``hover_height``),
+    ``setpoint_twist[p]`` and ``forces[p] = (desired, measured)``; the same arithmetic as plain
+    Python, so a law run from Python gets exactly what the compiled one gets.
+    """
+    for p in range(setpoints.shape[0]):
+        row = profile_range[p, 0] + min(profile_index[p], profile_range[p, 1] - 1)
+        profile_index[p] += 1
+        vx, vy, wz = profiles[row, 0], profiles[row, 1], profiles[row, 2]
+        sx = setpoints[p, 0] + vx * tick
+        sy = setpoints[p, 1] + vy * tick
+        syaw = setpoints[p, 2] + wz * tick
+        if not low[0] <= sx <= high[0]:
+            sx, vx = min(max(sx, low[0]), high[0]), 0.0
+            limit_flags[p, 0] = True
+        if not low[1] <= sy <= high[1]:
+            sy, vy = min(max(sy, low[1]), high[1]), 0.0
+            limit_flags[p, 0] = True
+        setpoints[p, 0], setpoints[p, 1], setpoints[p, 2] = sx, sy, syaw
+        force = desired[p]
+        if force > max_force:
+            force = max_force
+            limit_flags[p, 1] = True
+        setpoint_pose[p, 0], setpoint_pose[p, 1] = sx, sy
+        setpoint_pose[p, 2], setpoint_pose[p, 3] = hover_height, syaw
+        setpoint_twist[p, 0], setpoint_twist[p, 1] = vx, vy
+        setpoint_twist[p, 2], setpoint_twist[p, 3] = 0.0, wz
+        forces[p, 0] = force
+        forces[p, 1] = pad_state[p, 8] + noise[k, p]
+
+
+@numba.njit(cache=True, fastmath=False)  # explicit, or it inherits run_ticks's fast-math
 def _law_wrenches(
     k,
     tick,
@@ -1133,46 +1189,40 @@ def _law_wrenches(
 ):
     """Tick ``k``'s wrench of each pad's :func:`~hardware.pad_law.pad_wrench`, into ``wrenches``.
 
-    Each pad's setpoint ``(x, y, yaw)`` advances by its twist (the next row of its profile, rows
-    ``profile_range[p] = (start, count)`` of ``profiles``, holding the last), clamped to the
-    workspace; its desired force is clipped to ``max_force``; ``noise[k, p]`` is added to its
-    measured contact force. Mirrors ``FabricTablePhysics._wrenches``.
+    Its inputs are :func:`command_setpoints`'.
     """
-    setpoint_pose = np.zeros(4)
-    setpoint_twist = np.zeros(4)
-    for p in range(wrenches.shape[0]):
-        row = profile_range[p, 0] + min(profile_index[p], profile_range[p, 1] - 1)
-        profile_index[p] += 1
-        vx, vy, wz = profiles[row, 0], profiles[row, 1], profiles[row, 2]
-        sx = setpoints[p, 0] + vx * tick
-        sy = setpoints[p, 1] + vy * tick
-        syaw = setpoints[p, 2] + wz * tick
-        if not low[0] <= sx <= high[0]:
-            sx, vx = min(max(sx, low[0]), high[0]), 0.0
-            limit_flags[p, 0] = True
-        if not low[1] <= sy <= high[1]:
-            sy, vy = min(max(sy, low[1]), high[1]), 0.0
-            limit_flags[p, 0] = True
-        setpoints[p, 0], setpoints[p, 1], setpoints[p, 2] = sx, sy, syaw
-        force = desired[p]
-        if force > max_force:
-            force = max_force
-            limit_flags[p, 1] = True
-        setpoint_pose[0], setpoint_pose[1], setpoint_pose[2], setpoint_pose[3] = (
-            sx,
-            sy,
-            hover_height,
-            syaw,
-        )
-        setpoint_twist[0], setpoint_twist[1], setpoint_twist[3] = vx, vy, wz
+    n = wrenches.shape[0]
+    setpoint_pose = np.zeros((n, 4))
+    setpoint_twist = np.zeros((n, 4))
+    forces = np.zeros((n, 2))
+    command_setpoints(
+        k,
+        tick,
+        profiles,
+        profile_range,
+        profile_index,
+        setpoints,
+        desired,
+        noise,
+        hover_height,
+        pad_state,
+        low,
+        high,
+        max_force,
+        limit_flags,
+        setpoint_pose,
+        setpoint_twist,
+        forces,
+    )
+    for p in range(n):
         pad_wrench(
             gains[p],
             pad_state[p, 0:4],
             pad_state[p, 4:8],
-            setpoint_pose,
-            setpoint_twist,
-            pad_state[p, 8] + noise[k, p],
-            force,
+            setpoint_pose[p],
+            setpoint_twist[p],
+            forces[p, 1],
+            forces[p, 0],
             wrenches[p],
         )
 

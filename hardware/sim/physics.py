@@ -56,7 +56,13 @@ from hardware.interfaces import (
     PanelGeometry,
 )
 from hardware.pad_law import GAINS, check_gains
-from hardware.sim.cloth import GRAVITY_M_S2, TABLE_CONTACT_TOLERANCE_M, ClothModel, run_ticks
+from hardware.sim.cloth import (
+    GRAVITY_M_S2,
+    TABLE_CONTACT_TOLERANCE_M,
+    ClothModel,
+    command_setpoints,
+    run_ticks,
+)
 from hardware.sim.materials import FabricMaterial
 
 # Columns of the pad state: pose (x, y, z, yaw), twist, contact force, reaction (fx, fy, τz).
@@ -293,6 +299,10 @@ class FabricTablePhysics:
         self._time = 0.0
         self._carry_s = 0.0
         self._kernel_args: tuple[tuple, tuple] | None = None
+        self._workspace = tuple(
+            np.asarray(bound, dtype=np.float64)
+            for bound in (self.config.workspace_min, self.config.workspace_max)
+        )
         self._no_law = (
             False,
             np.zeros((2, GAINS)),
@@ -516,57 +526,52 @@ class FabricTablePhysics:
         if not self.has_pads:
             self._run(n_ticks, 0, n_ticks, np.zeros((2, 4)), active=False)
         elif self._law_gains is not None:
-            self._run(
-                n_ticks, 0, n_ticks, np.zeros((2, 4)), active=True, law=self._law_args(n_ticks)
-            )
+            law = (True, self._law_gains, *self._command_args(n_ticks))
+            self._run(n_ticks, 0, n_ticks, np.zeros((2, 4)), active=True, law=law)
         else:
+            commands = self._command_args(n_ticks)
             for k in range(n_ticks):
-                self._run(1, k, n_ticks, self._wrenches(), active=True)
+                self._run(1, k, n_ticks, self._wrenches(k, commands), active=True)
         self._pin_from[self._pinned] = self._pin_to[self._pinned]
         self._time += n_ticks * tick
 
-    def _wrenches(self) -> np.ndarray:
+    def _wrenches(self, k: int, commands: tuple) -> np.ndarray:
+        """Tick ``k``'s wrenches of the pad controllers, called from Python."""
         c = self.config
-        tick = c.tick_s
-        (low_x, low_y, _), (high_x, high_y, _) = c.workspace_min, c.workspace_max
+        setpoint_pose, setpoint_twist, forces = np.zeros((2, 4)), np.zeros((2, 4)), np.zeros((2, 2))
+        command_setpoints(
+            k,
+            c.tick_s,
+            *commands,
+            c.hover_height_m,
+            self._pads,
+            *self._workspace,
+            c.max_force_n,
+            self._limit_flags,
+            setpoint_pose,
+            setpoint_twist,
+            forces,
+        )
         wrenches = np.zeros((2, 4))
         for p in range(2):
-            command = self._commands[p]
-            if command.profile is not None and len(command.profile):
-                index = min(self._profile_index[p], len(command.profile) - 1)
-                self._profile_index[p] += 1
-                vx, vy, wz = command.profile[index, :3].tolist()
-            else:
-                vx, vy, wz = command.vx, command.vy, command.wz
-            sx, sy, syaw = self._setpoints[p].tolist()
-            sx, sy, syaw = sx + vx * tick, sy + vy * tick, syaw + wz * tick
-            clamped = False
-            if not low_x <= sx <= high_x:
-                sx, vx, clamped = min(max(sx, low_x), high_x), 0.0, True
-            if not low_y <= sy <= high_y:
-                sy, vy, clamped = min(max(sy, low_y), high_y), 0.0, True
-            self._setpoints[p] = (sx, sy, syaw)
-            desired = command.fz
-            if desired > c.max_force_n:
-                desired = c.max_force_n
-                self._limit_flags[p, 1] = True
-            self._limit_flags[p, 0] |= clamped
             row = self._pads[p]
-            measured = float(row[_S_CONTACT])
-            if c.force_noise_std_n > 0:
-                measured += self._rng.normal(0.0, c.force_noise_std_n)
             wrenches[p] = self.pad_controllers[p].wrench(
                 row[_S_POSE].copy(),
                 row[_S_TWIST].copy(),
-                np.array((sx, sy, c.hover_height_m, syaw)),
-                np.array((vx, vy, 0.0, wz)),
-                measured,
-                float(desired),
+                setpoint_pose[p],
+                setpoint_twist[p],
+                float(forces[p, 1]),
+                float(forces[p, 0]),
             )
         return wrenches
 
-    def _law_args(self, n_ticks: int) -> tuple:
-        """The arguments with which :func:`run_ticks` runs the pads' laws itself."""
+    def _command_args(self, n_ticks: int) -> tuple:
+        """The commands of the next ``n_ticks`` as :func:`command_setpoints` takes them.
+
+        ``(profiles, profile_range, profile_index, setpoints, desired, noise)``: each pad's twist
+        samples (a command without a profile holds its one twist), the force noise of every tick
+        (drawn pad by pad, tick by tick), and the setpoint state, updated in place.
+        """
         c = self.config
         rows, ranges = [], np.zeros((2, 2), dtype=np.int64)
         for p, command in enumerate(self._commands):
@@ -582,16 +587,7 @@ class FabricTablePhysics:
             noise = np.zeros((n_ticks, 2))
         desired = np.array([float(command.fz) for command in self._commands])
         profiles = np.ascontiguousarray(np.concatenate(rows))
-        return (
-            True,
-            self._law_gains,
-            profiles,
-            ranges,
-            self._profile_index,
-            self._setpoints,
-            desired,
-            noise,
-        )
+        return profiles, ranges, self._profile_index, self._setpoints, desired, noise
 
     def _run(
         self,
@@ -663,8 +659,7 @@ class FabricTablePhysics:
         )
         after = (
             self._limit_flags,
-            np.asarray(c.workspace_min, dtype=np.float64),
-            np.asarray(c.workspace_max, dtype=np.float64),
+            *self._workspace,
             c.max_force_n,
             c.max_torque_nm,
             c.pad_mass_kg,

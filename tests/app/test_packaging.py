@@ -1,6 +1,7 @@
 """A wheel of rtff carries what a run needs and finds it through the package, not the checkout."""
 
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -23,7 +24,10 @@ PACKAGE_DATA = (
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
     command = [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation"]
+    leftover = not (ROOT / "build").exists()  # setuptools builds in the checkout's build/
     subprocess.run([*command, "--quiet", "-w", str(out), str(ROOT)], check=True)
+    if leftover:
+        shutil.rmtree(ROOT / "build", ignore_errors=True)
     (path,) = out.glob("rtff-*.whl")
     return path
 
