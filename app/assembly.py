@@ -3,12 +3,13 @@
 :func:`assemble` resolves the plug-in choices of the config through their registries (the cell,
 the estimator, the coarse policy), builds the panel's template, the task's targets, the dual-arm
 controller, the visual-servoing law, the estimate source the runtime offers the tree and the tree
-itself, and sets the tree up with them. It clears the process-wide py_trees blackboard first, so
-a process assembles one run at a time.
+itself, and sets the tree up with them; the cell starts last, once all is built. It clears the
+process-wide py_trees blackboard first, so a process assembles one run at a time.
 """
 
 from __future__ import annotations
 
+import gc
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,6 +61,8 @@ class Assembly:
         if close is not None:
             close()
         self.cell.close()
+        if self.cell.realtime:
+            gc.unfreeze()
 
 
 def task_targets(config: RunConfig, template: TemplateMesh) -> list[TargetPose]:
@@ -91,7 +94,6 @@ def assemble(config: RunConfig) -> Assembly:
     seed = config.task.seed
     pad_laws = (ImpedanceController(config.impedance), ImpedanceController(config.impedance))
     cell = config.cell.build(template, pad_laws, config.control_rate_hz, seed)
-    cell.start(EpisodeStart(seed=seed, neckline_deg=config.task.orientation_deg))
     truth = None if cell.observer is None else cell.observer.vertices
     estimator = config.estimator.build(
         EstimatorContext(template, cell.pad_radius_m, seed=seed, truth=truth)
@@ -104,12 +106,20 @@ def assemble(config: RunConfig) -> Assembly:
         arms=cell.arms,
         camera=cell.camera,
         clock=cell.now,
+        hardware_fault=cell.fault,
         estimates=estimates,
         controller=controller,
         coarse_policy=coarse,
         visual_servo=VisualServo(config.visual_servo),
         template=template,
     )
+    if cell.realtime:
+        # a full collection over all that was just built (torch, numba, ...) holds the interpreter
+        # for ~0.1 s, long enough to starve a live link's 500 Hz threads: collect before the
+        # cell starts and keep what exists out of later collections
+        gc.collect()
+        gc.freeze()
+    cell.start(EpisodeStart(seed=seed, neckline_deg=config.task.orientation_deg))
     return Assembly(
         config=config,
         template=template,

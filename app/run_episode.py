@@ -345,10 +345,12 @@ class TaskResult:
     Attributes:
         episodes: one result per target reached or tried, in order.
         timing: how the control loop held its period on the wall clock (real-time cells only).
+        cell: what the cell measured of itself (a CAN cell's link: latency, bus load, faults).
     """
 
     episodes: list[EpisodeResult]
     timing: OverrunReport | None = None
+    cell: dict[str, Any] = field(default_factory=dict)
 
 
 def recording_name(config: RunConfig) -> str:
@@ -411,7 +413,7 @@ def run_task(
             on_tick=observer.on_tick,
             on_end=observer.finish,
         )
-        return TaskResult(observer.results, runtime.timing)
+        return TaskResult(observer.results, runtime.timing, run.cell.report())
     finally:
         if recorder is not None:
             recorder.close()

@@ -343,6 +343,23 @@ def run_targets(
     if cell.realtime:
         clock = clock or WallClock(period_s)
         clock.start()
+    runs = _run_each(cell, tree, board, targets, period_s, timeout_s, on_tick, clock, until, on_end)
+    return RuntimeResult(runs, clock.report() if cell.realtime else None)
+
+
+def _run_each(
+    cell: Cell,
+    tree: py_trees.trees.BehaviourTree,
+    board: py_trees.blackboard.Client,
+    targets: Sequence[np.ndarray],
+    period_s: float,
+    timeout_s: float,
+    on_tick: TickCallback | None,
+    clock: WallClock | None,
+    until: Callable[[], bool] | None,
+    on_end: Callable[[TargetRun], None] | None,
+) -> list[TargetRun]:
+    """The loop of :func:`run_targets` over the targets."""
     runs = []
     for index, target in enumerate(targets):
         if index > 0:  # the last tick ended the previous target; the next starts a period later
@@ -372,4 +389,4 @@ def run_targets(
             on_end(runs[-1])
         if fault:
             break
-    return RuntimeResult(runs, clock.report() if cell.realtime else None)
+    return runs

@@ -40,6 +40,11 @@ TICK = Key(
 )
 ARMS = Key("/arms/state", "DualArmState", "latest state m_t of both end-effectors")
 ESTOP = Key("/safety/estop", "bool", "whether the emergency stop is pressed")
+HARDWARE_FAULT = Key(
+    "/safety/hardware_fault",
+    "str",
+    "a fault the hardware reports of itself (a lost link, a controller's fault code), '' if none",
+)
 FRAME = Key("/camera/frame", "RgbdFrame | None", "latest RGB-D frame, None before the first")
 ESTIMATE = Key(
     "/fabric/estimate",
@@ -68,7 +73,7 @@ STALLS = Key(
 )
 
 ALL_KEYS = (
-    TIME, TICK, ARMS, ESTOP, FRAME, ESTIMATE, ESTIMATE_AGE, TARGET,
+    TIME, TICK, ARMS, ESTOP, HARDWARE_FAULT, FRAME, ESTIMATE, ESTIMATE_AGE, TARGET,
     REQUEST, SENT, PHASE, FAULT, GRASPS, STALLS,
 )  # fmt: skip
 

@@ -26,8 +26,9 @@ ReleaseAndGoHome) ▸ CoarsePhase. The action leaves only request
 commands; ``SendArmCommand`` passes the tick's request through the dual-arm controller.
 Hardware and models arrive through ``setup`` keyword arguments: ``arms``, ``camera``, ``clock``,
 ``estimates`` (the runtime's :class:`~perception.estimator.EstimateSource`), ``controller``,
-``coarse_policy``, ``visual_servo``, ``template`` and optionally ``estop``. The task's target
-reaches the tree through ``/task/target``, written by the runtime.
+``coarse_policy``, ``visual_servo``, ``template`` and optionally ``estop`` and
+``hardware_fault``. The task's target reaches the tree through ``/task/target``, written by the
+runtime.
 """
 
 from __future__ import annotations

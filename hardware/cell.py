@@ -14,7 +14,7 @@ configs): ``@CellConfig.register_subclass("sim")``. The config tree selects one 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import draccus
 import numpy as np
@@ -72,6 +72,12 @@ class Cell(Protocol):
 
     def advance(self) -> None:
         """End the current control period (simulation: step the physics by one period)."""
+
+    def fault(self) -> str:
+        """A fault the hardware reports of itself (a lost link, a controller fault), '' if none."""
+
+    def report(self) -> dict[str, Any]:
+        """What the cell measured of itself, as plain values ({} when nothing: the simulator)."""
 
     def close(self) -> None:
         """Disconnect the hardware."""

@@ -29,6 +29,7 @@ from app.commands._arguments import check_output_file, finite, index, positive
 if TYPE_CHECKING:
     from app.config import RunConfig
     from app.run_episode import EpisodeProgress, EpisodeResult
+    from app.runtime import OverrunReport
 
 NAME = "run"
 ORDER = 40
@@ -68,6 +69,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--piece", help="panel.piece: the piece of an AAMA / ASTM pattern file")
     parser.add_argument("--size", help="panel.size: the piece's size")
+    parser.add_argument(
+        "--cell",
+        help="cell.type: sim (default), can-emulated (the simulator behind the CAN bus, on the "
+        "wall clock) or another registered cell",
+    )
+    parser.add_argument(
+        "--can.interface",
+        dest="can_interface",
+        metavar="NAME",
+        help="cell.can.interface: python-can interface (virtual, socketcan, pcan, kvaser, ...)",
+    )
+    parser.add_argument(
+        "--can.channel", dest="can_channel", metavar="NAME", help="cell.can.channel"
+    )
+    parser.add_argument(
+        "--can.bitrate", dest="can_bitrate", type=index, metavar="BPS", help="cell.can.bitrate"
+    )
     parser.add_argument("--fabric", help="cell.fabric: material preset or YAML file")
     parser.add_argument("--scale", type=positive, help="panel.scale (default: 1.0)")
     parser.add_argument(
@@ -133,6 +151,10 @@ def estimator_overrides(
 
 SHORTCUTS = (
     ("seed", "task.seed"),
+    ("cell", "cell.type"),
+    ("can_interface", "cell.can.interface"),
+    ("can_channel", "cell.can.channel"),
+    ("can_bitrate", "cell.can.bitrate"),
     ("template", "panel.template"),
     ("piece", "panel.piece"),
     ("size", "panel.size"),
@@ -145,7 +167,7 @@ SHORTCUTS = (
 )
 """Flag attribute -> the key of the config tree it sets (the flags that set one key)."""
 FLAGS = {
-    **{key: "--" + flag for flag, key in SHORTCUTS},
+    **{key: "--" + flag.replace("can_", "can.") for flag, key in SHORTCUTS},
     "task.targets": "--target/--targets",
     "tree.visual_servo": "--no-vs",
     "estimator.type": "--estimator",
@@ -234,21 +256,60 @@ def describe_estimator(config: RunConfig) -> str:
     return kind + (f" ({checkpoint})" if checkpoint is not None else "")
 
 
-def results_json(config: RunConfig, results: list[EpisodeResult]) -> dict:
+def results_json(
+    config: RunConfig,
+    results: list[EpisodeResult],
+    timing: OverrunReport | None = None,
+    cell: dict | None = None,
+) -> dict:
     """The JSON of a run: summary and trace (several targets: under ``targets``), config, maker.
 
-    ``made_by`` is :func:`perception.provenance.made_by`: version, commit, command, machine.
+    A real-time run adds ``timing`` (the control loop's periods and overruns) and ``cell`` (what
+    the cell measured of itself: a CAN cell's latency, bus load and faults). ``made_by`` is
+    :func:`perception.provenance.made_by`: version, commit, command, machine.
     """
+    from dataclasses import asdict
+
     from app.config_files import encode
     from perception.provenance import made_by
 
+    extra = {"config": encode(config), "made_by": made_by()}
+    if timing is not None:
+        extra["timing"] = asdict(timing)
+    if cell:
+        extra["cell"] = cell
     if len(results) == 1:
-        return {**results[0].to_json(), "config": encode(config), "made_by": made_by()}
-    return {
-        "targets": [r.to_json() for r in results],
-        "config": encode(config),
-        "made_by": made_by(),
-    }
+        return {**results[0].to_json(), **extra}
+    return {"targets": [r.to_json() for r in results], **extra}
+
+
+def format_cell_report(report: dict) -> list[str]:
+    """The summary lines of a CAN cell's report (none for a cell that reports nothing)."""
+    link = report.get("link")
+    if not link:
+        return []
+    trip = link["round_trip_ms"]
+    jitter = link["sender_jitter_ms"]
+    lines = [
+        f"CAN link        {link['interface']} at {link['bitrate'] / 1e6:g} Mbit/s, "
+        f"bus load {link['bus_load'] * 100:.1f} %, {link['frames_sent']} frames sent, "
+        f"{link['frames_received']} received, {link['frames_lost']} lost, "
+        f"{link['bad_frames']} bad",
+        "round trip      "
+        + (f"p50 {trip[0]:.2f} ms, p99 {trip[1]:.2f} ms" if trip else "not measured")
+        + f" ({link['round_trips']} samples)",
+        f"500 Hz sender   {link['sender_periods']} periods, {link['sender_overruns']} overran"
+        + (f", jitter p50 {jitter[0]:.3f} / p99 {jitter[1]:.3f} ms" if jitter else ""),
+    ]
+    if link["fault"]:
+        lines.append(f"link fault      {link['fault']} at t={link['fault_at_s']:.3f} s")
+    emulator = report.get("emulator")
+    if emulator:
+        lines.append(
+            f"emulator        {emulator['ticks']} ticks, {emulator['overruns']} late"
+            + (f", fault {emulator['fault']}" if emulator["fault"] else "")
+        )
+    return lines
 
 
 def run(args: argparse.Namespace) -> int:
@@ -279,10 +340,11 @@ def run(args: argparse.Namespace) -> int:
             f"control loop    {t.periods} periods, {t.overruns} overran "
             f"(worst by {t.worst_overrun_s * 1e3:.1f} ms), p99 tick {t.p99_tick_s * 1e3:.1f} ms"
         )
+    for line in format_cell_report(task.cell):
+        print(line)
     if args.json is not None:
-        args.json.write_text(
-            json.dumps(results_json(config, results), indent=2, ensure_ascii=False) + "\n"
-        )
+        summary = results_json(config, results, task.timing, task.cell)
+        args.json.write_text(json.dumps(summary, indent=2, ensure_ascii=False) + "\n")
         print(f"summary JSON    {args.json}")
     if config.recording.path is not None:
         print(f"recording       {config.recording.path}")

@@ -1,4 +1,4 @@
-"""Condition of the ``Safety`` branch: force limit, stale sensors, non-finite values, e-stop."""
+"""Condition of the ``Safety`` branch: e-stop, hardware fault, force limit, stale sensors."""
 
 from __future__ import annotations
 
@@ -29,7 +29,8 @@ class IsSafetyStopRequired:
 
     A violation latches: the robot stays stopped until the tree is rebuilt (a human must look
     at it). The first violation's reason is written to ``/safety/fault``. Checked, in order:
-    the e-stop; each arm's state (present, finite, not older than ``max_arm_age_s``, contact
+    the e-stop; the hardware's own fault (a real cell's lost link, a controller's fault code); each
+    arm's state (present, finite, not older than ``max_arm_age_s``, contact
     force magnitude, lateral components included, at most ``max_force_n``); the camera frame
     (present, not older than ``max_frame_age_s``, its image not unchanged for longer than
     ``max_frozen_frame_s`` of frame time, judged on a strided subsample of depth and colour);
@@ -40,14 +41,23 @@ class IsSafetyStopRequired:
     timestamp, so the condition must be evaluated on every tick (the Safety guard is the first
     child of ``Tasks`` and is).
 
-    Blackboard: reads ``/time/now``, ``/safety/estop``, ``/arms/state``, ``/camera/frame``,
-    ``/fabric/estimate``, ``/fabric/estimate_age``; writes ``/safety/fault``.
+    Blackboard: reads ``/time/now``, ``/safety/estop``, ``/safety/hardware_fault``,
+    ``/arms/state``, ``/camera/frame``, ``/fabric/estimate``, ``/fabric/estimate_age``; writes
+    ``/safety/fault``.
 
     Args:
         config: the limits.
     """
 
-    READS = (keys.TIME, keys.ESTOP, keys.ARMS, keys.FRAME, keys.ESTIMATE, keys.ESTIMATE_AGE)
+    READS = (
+        keys.TIME,
+        keys.ESTOP,
+        keys.HARDWARE_FAULT,
+        keys.ARMS,
+        keys.FRAME,
+        keys.ESTIMATE,
+        keys.ESTIMATE_AGE,
+    )
 
     def __init__(self, config: SafetyConfig) -> None:
         self.config = config
@@ -69,6 +79,9 @@ class IsSafetyStopRequired:
         now = keys.read(bb, keys.TIME)
         if keys.read(bb, keys.ESTOP, False):
             return "e-stop pressed"
+        hardware = keys.read(bb, keys.HARDWARE_FAULT, "")
+        if hardware:
+            return hardware
         arms = keys.read(bb, keys.ARMS)
         if arms is None:
             return "no arm state"

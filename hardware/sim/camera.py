@@ -376,7 +376,7 @@ class _NoiseModel:
         return noisy_rgb, noisy_depth
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _mix(x: np.uint64) -> np.uint64:
     """The splitmix64 finaliser: a bijective 64-bit hash."""
     x = (x ^ (x >> _U64(30))) * _U64(0xBF58476D1CE4E5B9)
@@ -384,7 +384,7 @@ def _mix(x: np.uint64) -> np.uint64:
     return x ^ (x >> _U64(31))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _hash_pair(a: np.uint64, b: np.uint64) -> np.uint64:
     return _mix(_mix(a + _U64(0x9E3779B97F4A7C15)) ^ b)
 
@@ -395,7 +395,7 @@ def _frame_key(seed: int, time: float) -> np.uint64:
     return np.uint64(_hash_pair(_U64(seed & mask), _U64(int(round(time * 1e6)) & mask)))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _noisy_depth(
     depth: np.ndarray,
     gaussian: np.ndarray,
@@ -445,7 +445,7 @@ def _noisy_depth(
             o[xi] = z if keep else np.float32(0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _noisy_colour(rgb: np.ndarray, noise: np.ndarray, out: np.ndarray) -> None:
     height, width = rgb.shape
     for yi in range(height):

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 from hardware.cell import CellConfig, EpisodeStart, GroundTruthObserver
 from hardware.interfaces import DualArm, PadController, PanelGeometry, RgbdCamera
@@ -143,6 +144,14 @@ class SimCell:
 
     def advance(self) -> None:  # noqa: D102
         self.world.step()
+
+    def fault(self) -> str:
+        """Never a fault: the simulated devices' faults are values the tree reads (``faults``)."""
+        return ""
+
+    def report(self) -> dict[str, Any]:
+        """Nothing: the simulator measures nothing of itself."""
+        return {}
 
     def close(self) -> None:  # noqa: D102
         self.world.arms.disconnect()

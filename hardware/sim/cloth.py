@@ -276,7 +276,7 @@ def _isometric_bending_weights(x: np.ndarray, area_sum: float) -> np.ndarray:
     return np.sqrt(3.0 / area_sum) * k
 
 
-_JIT = {"cache": True, "fastmath": True, "error_model": "numpy"}
+_JIT = {"cache": True, "fastmath": True, "error_model": "numpy", "nogil": True}
 
 
 @numba.njit(**_JIT)

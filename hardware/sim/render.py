@@ -122,7 +122,7 @@ class RenderResult:
 _X, _Y, _Z, _S, _U, _V = range(6)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _rasterize(
     vertices: np.ndarray,
     faces: np.ndarray,
@@ -432,7 +432,7 @@ def _same_meshes(first: tuple[SurfaceMesh, ...], second: tuple[SurfaceMesh, ...]
     return len(first) == len(second) and all(a is b for a, b in zip(first, second, strict=True))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _lay_in(layer_inv, layer_depth, layer_rgb, layer_labels, inv_depth, depth, rgb, labels):
     """Copy the layer's pixels that are strictly nearer than what was drawn (as if drawn after)."""
     height, width = inv_depth.shape

@@ -195,7 +195,7 @@ def _cylinder_topology(segments: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return result
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals of a triangle mesh (counter-clockwise faces point out)."""
     normals = np.zeros_like(vertices)

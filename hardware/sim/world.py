@@ -28,7 +28,7 @@ import numpy as np
 from hardware.interfaces import DualArm, PadController, PanelGeometry, RgbdCamera
 from hardware.sim import shapes
 from hardware.sim.arms import SimDualArm
-from hardware.sim.camera import CameraConfig, SimCamera
+from hardware.sim.camera import CameraConfig, SceneSource, SimCamera
 from hardware.sim.initial_states import InitialStateConfig, random_wrinkled_state
 from hardware.sim.materials import FabricMaterial, load_material
 from hardware.sim.physics import FabricTablePhysics, PadContact, PadLimits, PhysicsConfig
@@ -124,7 +124,8 @@ class SimWorld:
         self._faces = np.ascontiguousarray(template.faces, dtype=np.int64)
         self._uv = np.ascontiguousarray(template.vertices[:, :2], dtype=float)
         self._surface_offset = np.array([0.0, 0.0, config.material.thickness_m / 2.0])
-        self._camera = SimCamera(config.camera, _WorldScene(self), seed=config.seed)
+        self._scene = _WorldScene(self)
+        self._camera = SimCamera(config.camera, self._scene, seed=config.seed)
         self.truth = GroundTruth(self)
 
     @property
@@ -185,9 +186,14 @@ class SimWorld:
         self._revision += 1
         return self._physics.vertices
 
-    def step(self) -> None:
-        """Advance physics and arms by one control period."""
-        self._physics.step(self.control_period_s)
+    @property
+    def scene(self) -> SceneSource:
+        """What the world's camera watches (for another camera on the same world)."""
+        return self._scene
+
+    def step(self, duration_s: float | None = None) -> None:
+        """Advance physics and arms by one control period, or by ``duration_s`` (whole ticks)."""
+        self._physics.step(self.control_period_s if duration_s is None else duration_s)
         self._revision += 1
 
     def _meshes(self) -> list[SurfaceMesh]:

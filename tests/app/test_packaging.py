@@ -17,6 +17,7 @@ PACKAGE_DATA = (
     "perception/data/tshirt_pattern_astm.dxf",
     "perception/checkpoints/gat_default.safetensors",
     "perception/checkpoints/gat_default.md",
+    "hardware/real/can/rtff_cell.dbc",
 )
 
 
@@ -24,10 +25,12 @@ PACKAGE_DATA = (
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
     command = [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation"]
-    leftover = not (ROOT / "build").exists()  # setuptools builds in the checkout's build/
+    # setuptools builds in the checkout: a stale rtff.egg-info there would shadow the installed
+    # metadata (its entry points) for every later process started in the checkout
+    made = [p for p in (ROOT / "build", ROOT / "rtff.egg-info") if not p.exists()]
     subprocess.run([*command, "--quiet", "-w", str(out), str(ROOT)], check=True)
-    if leftover:
-        shutil.rmtree(ROOT / "build", ignore_errors=True)
+    for path in made:
+        shutil.rmtree(path, ignore_errors=True)
     (path,) = out.glob("rtff-*.whl")
     return path
 

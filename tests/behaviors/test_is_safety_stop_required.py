@@ -33,6 +33,7 @@ class Scene:
 
     now: float = NOW
     estop: bool = False
+    hardware_fault: str = ""
     arms: DualArmState | None = field(default_factory=lambda: dual_state(5.0, 5.0, NOW))
     frame: RgbdFrame | None = field(default_factory=lambda: camera_frame(NOW))
     estimate: FabricEstimate | None = field(default_factory=lambda: estimate(timestamp=NOW))
@@ -42,6 +43,7 @@ class Scene:
         bb = writer()
         keys.write(bb, keys.TIME, self.now)
         keys.write(bb, keys.ESTOP, self.estop)
+        keys.write(bb, keys.HARDWARE_FAULT, self.hardware_fault)
         keys.write(bb, keys.ARMS, self.arms)
         keys.write(bb, keys.FRAME, self.frame)
         keys.write(bb, keys.ESTIMATE, self.estimate)
@@ -87,6 +89,19 @@ CASES = {
     "e-stop before a force violation": (
         Scene(estop=True, arms=dual_state(F + 5, 0.0, NOW)),
         "e-stop pressed",
+    ),
+    # the hardware's own fault: it names the stop, after the e-stop and before everything else
+    "hardware fault": (
+        Scene(hardware_fault="CAN: controller heartbeat lost for 120 ms (limit 100 ms)"),
+        "CAN: controller heartbeat lost for 120 ms (limit 100 ms)",
+    ),
+    "e-stop before a hardware fault": (
+        Scene(estop=True, hardware_fault="CAN: controller bus-off"),
+        "e-stop pressed",
+    ),
+    "hardware fault before a force violation": (
+        Scene(hardware_fault="CAN: controller bus-off", arms=dual_state(F + 5, 0.0, NOW)),
+        "CAN: controller bus-off",
     ),
     # force magnitude on each pad: below, at, above the limit, normal and lateral
     "left pad just below the force limit": (Scene(arms=dual_state(F - 0.1, 0.0, NOW)), ""),

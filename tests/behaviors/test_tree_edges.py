@@ -231,3 +231,24 @@ def test_a_camera_that_fails_keeps_the_last_frame_until_it_is_too_old(template):
     assert "camera frame" in h.read(keys.FAULT) or "fabric estimate" in h.read(keys.FAULT)
     sense = next(node for node in h.root.iterate() if node.name == "EstimateFabric")
     assert "camera read failed (TimeoutError" in sense.feedback_message
+
+
+def test_a_hardware_fault_stops_the_tree_on_its_tick_and_names_the_stop(template):
+    h = TreeHarness(template)
+    drive_to(h, SERVO)
+    assert h.tick() == SERVO and h.read(keys.HARDWARE_FAULT) == ""
+    h.hardware_fault = "CAN: no left arm state for 60 ms (limit 50 ms)"
+    assert h.tick() == STOP
+    assert h.read(keys.FAULT) == "CAN: no left arm state for 60 ms (limit 50 ms)"
+    h.hardware_fault = ""  # the stop latches: a human must look at it
+    assert h.tick() == STOP
+    read = next(node for node in h.root.iterate() if node.name == "ReadArms")
+    assert "CAN" not in read.feedback_message
+
+
+def test_a_hardware_fault_that_cannot_be_read_is_a_fault(template):
+    h = TreeHarness(template)
+    drive_to(h, COARSE)
+    h.hardware_fault = OSError("link gone")
+    assert h.tick() == STOP
+    assert h.read(keys.FAULT) == "hardware fault unreadable (OSError: link gone)"

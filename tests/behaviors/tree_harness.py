@@ -65,6 +65,7 @@ class TreeHarness:
         self.policy = RecordingPolicy()
         self.controller = controller or PassThroughController()
         self.estop = False
+        self.hardware_fault: str | Exception = ""
         self.ticks = 0
         self.root = create_root(config or scripted_config())
         self.runtime = py_trees.blackboard.Client(name="test runtime")
@@ -82,11 +83,17 @@ class TreeHarness:
             visual_servo=VisualServo(),
             template=template,
             estop=lambda: self.estop,
+            hardware_fault=self._hardware_fault,
         )
         self.tasks = next(node for node in self.root.iterate() if node.name == "Tasks")
         self.reader = py_trees.blackboard.Client(name="test reader")
         keys.register(self.reader, reads=keys.ALL_KEYS)
         self._base = FabricEstimate.from_vertices(template.vertices, self.target, 0.0)
+
+    def _hardware_fault(self) -> str:
+        if isinstance(self.hardware_fault, Exception):
+            raise self.hardware_fault
+        return self.hardware_fault
 
     def fabric(self, flatness: float, error: float, theta: float = 0.0) -> None:
         """Script the estimator's next estimates."""
