@@ -103,3 +103,16 @@ class CellConfig(draccus.ChoiceRegistry):
             seed: seed of the cell's noise.
         """
         raise NotImplementedError(f"{type(self).__name__} does not implement build()")
+
+
+@dataclass(frozen=True)
+class CameraDriverConfig(draccus.ChoiceRegistry):
+    """Base of a real cell's camera drivers; ``type`` names the registered kind.
+
+    A driver package registers its kind (``@CameraDriverConfig.register_subclass("realsense")``)
+    and builds its :class:`~hardware.interfaces.RgbdCamera`, in metres on the table's frame.
+    """
+
+    def build(self) -> RgbdCamera:
+        """The camera this config describes (not yet connected)."""
+        raise NotImplementedError(f"{type(self).__name__} does not implement build()")

@@ -338,6 +338,15 @@ class CanDualArm(ConnectionContext):
             self._check_watchdogs(self.clock())
         return self._fault
 
+    def report_json(self) -> dict[str, Any]:
+        """:meth:`report` as plain values, with the interface and the bitrate."""
+        return {
+            **vars(self.report()),
+            "interface": self.link.interface,
+            "channel": self.link.channel,
+            "bitrate": self.link.bitrate,
+        }
+
     def report(self) -> LinkReport:
         """The link's statistics so far."""
         with self._lock:

@@ -159,14 +159,9 @@ class EmulatedCanCell:
         """The link's statistics and the emulator's, as plain values."""
         if self.emulator is None:
             return {}
-        link = self.bridge.report()
         stats = self.emulator.stats
         return {
-            "link": {
-                **{k: v for k, v in vars(link).items()},
-                "bitrate": self.config.can.bitrate,
-                "interface": self.config.can.interface,
-            },
+            "link": self.bridge.report_json(),
             "emulator": {
                 "ticks": stats.ticks,
                 "overruns": stats.overruns,

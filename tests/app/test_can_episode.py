@@ -1,0 +1,37 @@
+"""Episodes through the CAN bus: the whole stack against the controller emulator, in real time."""
+
+import json
+
+from app.cli import main
+
+
+def run_json(tmp_path, *flags: str) -> dict:
+    """``rtff run --cell can-emulated --estimator oracle`` with ``flags``; its JSON summary."""
+    out = tmp_path / "run.json"
+    argv = ["run", "--cell", "can-emulated", "--estimator", "oracle", "--no-record"]
+    assert main([*argv, "--json", str(out), *flags]) == 0
+    return json.loads(out.read_text())
+
+
+def test_a_short_episode_through_the_bus_presses_and_reports_its_link(tmp_path, capsys):
+    result = run_json(tmp_path, "--seed", "0", "--timeout", "6")
+    link = result["cell"]["link"]
+    assert result["config"]["cell"]["type"] == "can-emulated"
+    assert result["max_force_n"] > 2.0  # the expert pressed through the emulator
+    assert link["fault"] == "" and result["safety_fault"] == ""
+    assert link["round_trips"] > 0 and link["round_trip_ms"][0] <= link["round_trip_ms"][1]
+    assert 0.0 < link["bus_load"] < 1.0 and link["frames_lost"] == 0
+    assert result["timing"]["periods"] > 0
+    assert result["cell"]["emulator"]["fault"] == ""
+    out = capsys.readouterr().out
+    assert "CAN link" in out and "round trip" in out and "500 Hz sender" in out
+
+
+def test_a_controller_fault_on_the_bus_stops_the_tree_safely(tmp_path, capsys):
+    fault = "cell.bus_faults=[{type: controller_fault, code: 6, start_s: 3.0}]"
+    result = run_json(tmp_path, "--seed", "0", "--timeout", "8", "--set", fault)
+    assert result["ended_by"] == "safety"
+    assert result["safety_fault"] == "CAN: controller fault DRIVE_FAULT (6)"
+    assert result["cell"]["link"]["fault_at_s"] >= 3.0
+    assert result["cell"]["emulator"]["fault"] == "DRIVE_FAULT"
+    assert "link fault      CAN: controller fault DRIVE_FAULT (6)" in capsys.readouterr().out
