@@ -475,8 +475,10 @@ class CanDualArm(ConnectionContext):
         except FrameError as error:
             self._bad_frame(str(error), now)
             return
-        counter = self._counters.setdefault(frame.name, AliveCounter())
-        if not counter.accept(frame.counter):
+        counter = self._counters.get(frame.name)
+        if counter is None:
+            counter = self._counters[frame.name] = AliveCounter(self.protocol.cycle_s(frame.name))
+        if not counter.accept(frame.counter, now):
             self._bad_frame(f"{frame.name}: alive counter {frame.counter} out of order", now)
             return
         with self._lock:
@@ -533,7 +535,8 @@ class CanDualArm(ConnectionContext):
 
         if self._fault or not self._armed:
             return
-        state = self._bus.state if self._bus is not None else None
+        bus = self._bus  # disconnect() may let go of it meanwhile
+        state = bus.state if bus is not None else None
         if state == can.BusState.ERROR:
             self._latch("CAN controller bus-off", now)
         elif state == can.BusState.PASSIVE:

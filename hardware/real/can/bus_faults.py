@@ -109,9 +109,9 @@ class FrameCorruption(FrameFaultConfig):
 class FrameDelay(FrameFaultConfig):
     """Late frames: each, with probability ``rate``, is delivered ``delay_s`` late.
 
-    On a real bus: latency in an adapter or driver queue. The held frames come out in order;
-    frames that are not delayed (``rate`` < 1, or after the window) overtake them, and the
-    receiver's alive counters then see the late ones as old.
+    On a real bus: latency in an adapter or driver queue, which keeps its order: a frame that is
+    not delayed itself (``rate`` < 1, or just after the window) waits behind the late ones of its
+    direction, so frames come late but never out of order.
 
     Attributes:
         delay_s: how late, s.
@@ -128,13 +128,14 @@ class FrameDelay(FrameFaultConfig):
 @BusFaultConfig.register_subclass("frame_reorder")
 @dataclass(frozen=True)
 class FrameReorder(FrameFaultConfig):
-    """Swapped frames: each, with probability ``rate``, goes right after the frame behind it.
+    """Swapped frames: each, with probability ``rate``, goes right after the next of its message.
 
-    The chosen frame is held back until the next frame of its direction goes through, and is
-    delivered right after it: the two arrive swapped.
+    The chosen frame is held back until the next frame with its identifier goes through (frames
+    of other messages pass meanwhile), and is delivered right after it: the two arrive swapped,
+    and the receiver's alive counter sees the second of the pair as old. One frame is held back
+    at a time.
 
-    On a real bus: a sender whose transmit buffers go out by priority rather than in order; the
-    receiver's alive counters see the second of the pair as old.
+    On a real bus: a gateway or a driver that reorders its buffers.
     """
 
 
@@ -282,6 +283,7 @@ class FaultyBus:
         self._lock = threading.Lock()
         self._held: dict[str, list[tuple[float, int, can.Message]]] = {d: [] for d in DIRECTIONS}
         self._swapped: dict[str, can.Message | None] = dict.fromkeys(DIRECTIONS)
+        self._late_until = dict.fromkeys(DIRECTIONS, -math.inf)  # the last delayed frame's due
         self._sequence = itertools.count()  # orders held frames due at the same time
         self._counts: Counter[tuple[str, str]] = Counter()
 
@@ -371,6 +373,7 @@ class FaultyBus:
             for direction in DIRECTIONS:
                 self._held[direction].clear()
                 self._swapped[direction] = None
+                self._late_until[direction] = -math.inf
         self.bus.shutdown()
 
     def _off(self, now: float) -> bool:
@@ -383,6 +386,7 @@ class FaultyBus:
                 self._counts["bus_off", direction] += lost
             self._held[direction].clear()
             self._swapped[direction] = None
+            self._late_until[direction] = -math.inf
         return True
 
     def _wake_s(self, now: float, off: bool) -> float | None:
@@ -420,8 +424,16 @@ class FaultyBus:
         message = self._affected(direction, message, now)
         if message is None:
             return []
-        swapped, self._swapped[direction] = self._swapped[direction], None
-        return [message] if swapped is None else [message, swapped]
+        if self._late_until[direction] > now + _TIME_EPSILON_S:  # a queue keeps its order
+            due = self._late_until[direction]
+            late = _restamped(message, message.timestamp + due - now)
+            heapq.heappush(self._held[direction], (due, next(self._sequence), late))
+            return []
+        swapped = self._swapped[direction]
+        if swapped is None or swapped.arbitration_id != message.arbitration_id:
+            return [message]
+        self._swapped[direction] = None
+        return [message, swapped]
 
     def _affected(self, direction: str, message: can.Message, now: float) -> can.Message | None:
         """``message`` as the faults active at ``now`` let it through at once; None if not.
@@ -440,9 +452,9 @@ class FaultyBus:
                 continue
             if isinstance(fault, FrameDelay):
                 late = _restamped(message, message.timestamp + fault.delay_s)
-                heapq.heappush(
-                    self._held[direction], (now + fault.delay_s, next(self._sequence), late)
-                )
+                due = max(now + fault.delay_s, self._late_until[direction])
+                self._late_until[direction] = due
+                heapq.heappush(self._held[direction], (due, next(self._sequence), late))
             elif isinstance(fault, FrameReorder):
                 self._swapped[direction] = message
             return None  # dropped or held
@@ -455,7 +467,7 @@ class FaultyBus:
         if isinstance(fault, HeartbeatStop):
             return message.arbitration_id == fault.frame_id
         if isinstance(fault, FrameReorder) and self._swapped[direction] is not None:
-            return False  # this frame is the one the held-back frame follows
+            return False  # one frame is held back at a time
         if isinstance(fault, FrameCorruption) and not message.data:
             return False  # no bit to flip
         return rng.random() < fault.rate

@@ -56,6 +56,7 @@ from hardware.real.can.protocol import (
 from hardware.sim.world import SimWorld
 
 _LOG_ROWS = 120_000  # two arms' commands over two minutes at 500 Hz
+_ESTOP_BUTTON = 1  # CTRL_ESTOP.Reason: the controller's own e-stop button
 
 
 @dataclass(frozen=True)
@@ -276,8 +277,10 @@ class ControllerEmulator:
         except FrameError:
             self._bad_frame(now)
             return
-        counter = self._counters.setdefault(frame.name, AliveCounter())
-        if not counter.accept(frame.counter):
+        counter = self._counters.get(frame.name)
+        if counter is None:
+            counter = self._counters[frame.name] = AliveCounter(self.protocol.cycle_s(frame.name))
+        if not counter.accept(frame.counter, now):
             self._bad_frame(now)
             return
         if frame.name.startswith("CMD_"):
@@ -321,8 +324,10 @@ class ControllerEmulator:
     def _watch(self, now: float) -> None:
         for fault in self.injected:
             if fault.window.active(now):
+                if fault.estop and not self._estop_active:  # at once, then with each status
+                    self._estop_active = True
+                    self._send_estop()
                 self._latch(fault.code, now)
-                self._estop_active = self._estop_active or fault.estop
         if self._fault or self._shut_down:
             return
         cfg = self.config
@@ -364,7 +369,12 @@ class ControllerEmulator:
             for part in STATE_PARTS:
                 self._send(f"{part}_{suffix}", parts[part])
 
+    def _send_estop(self) -> None:
+        self._send("CTRL_ESTOP", {"Active": 1, "Reason": _ESTOP_BUTTON})
+
     def _send_status(self) -> None:
+        if self._estop_active:
+            self._send_estop()
         self._send(
             "CTRL_STATUS",
             {
@@ -375,8 +385,6 @@ class ControllerEmulator:
                 "Overruns": self.stats.overruns % 256,
             },
         )
-        if self._estop_active:
-            self._send("CTRL_ESTOP", {"Active": 1, "Reason": 1})
 
 
 def _mode_of(value: int) -> Mode:

@@ -134,24 +134,41 @@ class AliveCounter:
     The step from the previous counter, modulo 16, is 1 for the next frame, 2 to 8 when frames
     were lost in between (loss is judged by the receiver's timeouts, not here), 0 for a repeated
     frame and 9 to 15 for one older than the last (reordered or delayed): those two are errors
-    and the frame is to be discarded. The first frame is always accepted.
+    and the frame is to be discarded. The first frame is always accepted, and so is the first one
+    after a gap longer than ``MAX_STEP`` cycles, when the counter may have wrapped: the counter
+    starts again from it and the frames lost are estimated from the gap.
+
+    Args:
+        cycle_s: the message's cycle time, s; None: never resynchronise on a gap.
     """
 
     MAX_STEP = 8
 
-    def __init__(self) -> None:
+    def __init__(self, cycle_s: float | None = None) -> None:
+        self.cycle_s = cycle_s
         self.last: int | None = None
+        self.last_s: float | None = None
         self.lost = 0
 
-    def accept(self, counter: int) -> bool:
-        """Whether a frame with ``counter`` is new; it becomes the last one if so."""
+    def accept(self, counter: int, received_s: float | None = None) -> bool:
+        """Whether a frame with ``counter``, received at ``received_s``, is new (then the last)."""
         if self.last is not None:
-            step = (counter - self.last) % COUNTER_MODULO
-            if step == 0 or step > self.MAX_STEP:
-                return False
-            self.lost += step - 1
-        self.last = counter
+            gap = self._gap_cycles(received_s)
+            if gap is not None and gap > self.MAX_STEP:
+                self.lost += gap - 1
+            else:
+                step = (counter - self.last) % COUNTER_MODULO
+                if step == 0 or step > self.MAX_STEP:
+                    return False
+                self.lost += step - 1
+        self.last, self.last_s = counter, received_s
         return True
+
+    def _gap_cycles(self, received_s: float | None) -> int | None:
+        """Cycles since the last frame accepted, when both times and the cycle are known."""
+        if self.cycle_s is None or received_s is None or self.last_s is None:
+            return None
+        return round((received_s - self.last_s) / self.cycle_s)
 
 
 class CellProtocol:
@@ -173,6 +190,11 @@ class CellProtocol:
             }
             for m in self.database.messages
         }
+
+    def cycle_s(self, name: str) -> float | None:
+        """The cycle time of message ``name``, s (None for one sent on events only)."""
+        cycle_ms = self._message(name).cycle_time
+        return cycle_ms / 1000.0 if cycle_ms else None
 
     def frame_id(self, name: str) -> int:
         """The identifier of message ``name``."""

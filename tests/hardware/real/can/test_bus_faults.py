@@ -188,25 +188,30 @@ def test_delay_delivers_its_windows_frames_late_and_in_order(link, direction):
     cell = link([FrameDelay(**WINDOW, delay_s=0.3, direction=direction)])
     arrived, times = cell.run(direction)
     when = dict(zip((index(m) for m in arrived), times, strict=True))
-    assert sorted(when) == list(range(len(TICKS)))
+    assert [index(m) for m in arrived] == list(range(len(TICKS)))  # a queue keeps its order
+    last_late = IN_WINDOW[-1] + 0.3
     for i, tick in enumerate(TICKS):
-        assert when[i] == pytest.approx(tick + 0.3 if tick in IN_WINDOW else tick)
-    late = [index(m) for m in arrived if TICKS[index(m)] in IN_WINDOW]
-    assert late == sorted(late)
+        if tick in IN_WINDOW:
+            assert when[i] == pytest.approx(tick + 0.3)
+        elif tick > IN_WINDOW[-1] and tick < last_late:  # behind the late ones in the queue
+            assert when[i] == pytest.approx(last_late)
+        else:
+            assert when[i] == pytest.approx(tick)
     assert cell.host.counts == {("frame_delay", direction): len(IN_WINDOW)}
     if direction == TO_HOST:  # a late frame is stamped late
         assert [m.timestamp for m in arrived] == pytest.approx(times)
 
 
-def test_delay_at_a_rate_delays_only_some_frames(link):
+def test_delay_at_a_rate_delays_some_frames_and_the_rest_queue_behind_them(link):
     cell = link([FrameDelay(rate=0.5, delay_s=10.0, direction=TO_HOST)])
     for i in range(200):
         cell.controller.send(tagged(i, TO_HOST))
-    on_time = len(drain(cell.host.recv))
+    on_time = drain(cell.host.recv)  # those before the first delayed one
     cell.clock.time = 10.0
-    assert on_time + len(drain(cell.host.recv)) == 200
-    assert 50 < on_time < 150
-    assert cell.host.counts == {("frame_delay", TO_HOST): 200 - on_time}
+    late = drain(cell.host.recv)
+    assert [index(m) for m in on_time + late] == list(range(200))
+    assert 50 < cell.host.counts[("frame_delay", TO_HOST)] < 150
+    assert len(on_time) < 20
 
 
 def test_recv_sends_the_host_frames_that_fall_due(link):

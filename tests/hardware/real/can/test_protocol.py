@@ -223,6 +223,23 @@ def test_alive_counter_accepts_steps_1_to_8_and_refuses_repeats_and_older_frames
         assert alive.lost == (step - 1 if new else 0)
 
 
+@pytest.mark.parametrize("counter", range(16))
+def test_after_a_gap_longer_than_eight_cycles_any_counter_starts_the_count_again(counter):
+    alive = AliveCounter(cycle_s=0.004)
+    assert alive.accept(5, received_s=1.0)
+    assert alive.accept(counter, received_s=1.040)  # 10 cycles later: it may have wrapped
+    assert alive.last == counter and alive.lost == 9
+    repeated = alive.accept(counter, received_s=1.044)
+    assert not repeated  # within the window the counter is judged again
+
+
+def test_within_eight_cycles_the_counter_is_judged_even_with_times():
+    alive = AliveCounter(cycle_s=0.004)
+    assert alive.accept(5, received_s=1.0)
+    assert not alive.accept(4, received_s=1.032)  # 8 cycles: an older frame, refused
+    assert alive.accept(13, received_s=1.032) and alive.lost == 7
+
+
 def test_alive_counter_counts_lost_frames_across_the_wrap():
     alive = AliveCounter()
     accepted = [alive.accept(counter) for counter in (14, 15, 0, 3, 3, 2, 4, 12, 11)]
