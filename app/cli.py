@@ -81,9 +81,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.handler(args)
-    except (OutlineError, FileNotFoundError, ValueError, PluginError) as error:
+    except (OutlineError, FileNotFoundError, ValueError, PluginError, ConnectionError) as error:
         print(f"rtff: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # the command's own clean-up (a cell lifting its pads) has run
+        print("rtff: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -2,7 +2,10 @@
 
 import json
 
+import app.run_episode
+from app.assembly import assemble
 from app.cli import main
+from hardware.real.can.protocol import ControllerState, Mode
 
 
 def run_json(tmp_path, *flags: str) -> dict:
@@ -35,3 +38,26 @@ def test_a_controller_fault_on_the_bus_stops_the_tree_safely(tmp_path, capsys):
     assert result["cell"]["link"]["fault_at_s"] >= 3.0
     assert result["cell"]["emulator"]["fault"] == "DRIVE_FAULT"
     assert "link fault      CAN: controller fault DRIVE_FAULT (6)" in capsys.readouterr().out
+
+
+def test_ctrl_c_lifts_the_pads_says_goodbye_and_closes_the_bus(monkeypatch, capsys):
+    built = []
+
+    def assemble_and_keep(config):
+        built.append(assemble(config))
+        return built[-1]
+
+    def interrupt(progress):
+        if progress.point.time_s > 2.0:  # pressing by now
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(app.run_episode, "assemble", assemble_and_keep)
+    monkeypatch.setattr("app.commands.run.ProgressLine.__call__", lambda self, p: interrupt(p))
+    argv = ["run", "--cell", "can-emulated", "--estimator", "oracle", "--no-record"]
+    assert main(argv) == 130
+    assert "rtff: interrupted" in capsys.readouterr().err
+    cell = built[0].cell
+    received = cell.emulator.stats.commands_received()
+    assert set(received["mode"][-20:]) == {Mode.LIFT}  # it lifted before it let go
+    assert cell.emulator.state == ControllerState.HOLDING  # the SHUTDOWN heartbeat was heard
+    assert not cell.bridge.is_connected()

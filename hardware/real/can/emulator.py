@@ -208,11 +208,15 @@ class ControllerEmulator:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop the loop (the pads stay where they are); idempotent."""
+        """Stop the loop, after reading what is still on the bus; idempotent.
+
+        The world is no longer stepped, so the pads stay where they are.
+        """
         self._running = False
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
+            self._drain()  # the host's last words (its SHUTDOWN heartbeat)
 
     @property
     def state(self) -> ControllerState:
