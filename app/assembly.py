@@ -17,7 +17,7 @@ import py_trees
 
 from app.config import RunConfig
 from app.plugins import load_plugins
-from app.runtime import estimate_source
+from app.runtime import estimate_source, warm_up
 from app.task import TargetPose, check_targets, sample_target
 from behaviors.tree import create_root
 from control.controller import DualArmController
@@ -120,11 +120,14 @@ def assemble(config: RunConfig) -> Assembly:
         gc.collect()
         gc.freeze()
     cell.start(EpisodeStart(seed=seed, neckline_deg=config.task.orientation_deg))
+    target_meshes = [pose.mesh(template) for pose in targets]
+    if cell.realtime:
+        warm_up(estimator, cell, target_meshes[0], config.estimator_rate_hz)
     return Assembly(
         config=config,
         template=template,
         targets=targets,
-        target_meshes=[pose.mesh(template) for pose in targets],
+        target_meshes=target_meshes,
         cell=cell,
         estimates=estimates,
         coarse=coarse,

@@ -192,6 +192,52 @@ class _Latest:
         return self.estimate
 
 
+WARM_UP_RUNS = 5
+
+
+def warm_up(
+    estimator: FabricStateEstimator,
+    cell: Cell,
+    target: np.ndarray,
+    rate_hz: float,
+    clock: Callable[[], float] = time.perf_counter,
+) -> list[float]:
+    """Run the estimator on the cell's current frame until one run keeps its rate.
+
+    A learned estimator's first runs pay for lazy initialisation (the model's first passes,
+    compiled kernels loading) and take several estimate periods. On the wall clock the first
+    estimate would then age past the Safety branch's limit before the next one is done, so a
+    real-time cell runs it here, before the loop, at most :data:`WARM_UP_RUNS` times. A frame or
+    an estimate that fails ends the warm-up: the runtime's sources deal with failures.
+
+    Args:
+        estimator: the estimator (reset afterwards).
+        cell: the started cell.
+        target: (N, 3) the first target mesh.
+        rate_hz: the estimator's rate, Hz.
+        clock: monotonic time, s.
+
+    Returns:
+        The durations of the runs, s.
+    """
+    try:
+        frame, arms = cell.camera.read(), cell.arms.read()
+    except Exception:  # the tree's Safety branch judges a device that fails
+        return []
+    durations = []
+    for _ in range(WARM_UP_RUNS):
+        start = clock()
+        try:
+            estimator.estimate(frame, arms, cell.now(), target)
+        except Exception:
+            break
+        durations.append(clock() - start)
+        if durations[-1] <= 1.0 / rate_hz:
+            break
+    estimator.reset()
+    return durations
+
+
 def estimate_source(cell: Cell, estimator: FabricStateEstimator, rate_hz: float) -> EstimateSource:
     """The estimate source that fits ``cell``: threaded on the wall clock, else in sim time."""
     return (

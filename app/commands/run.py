@@ -8,6 +8,7 @@ Examples::
     rtff run --no-vs --fabric cotton_light --scale 0.8 --json runs/no_vs.json --no-record
     rtff run --show-tree --timeout 20           # print the live tree on every status change
     rtff run --estimator oracle                 # the simulator's true mesh instead of the camera
+    rtff run --cell can-emulated                # the simulator behind the CAN bus, in real time
     rtff run --set tree.thresholds.flatness.enter=0.96
 
 The flags are shortcuts for keys of the config tree (see :func:`shortcut_overrides`). The

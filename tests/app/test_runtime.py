@@ -7,7 +7,14 @@ import numpy as np
 import py_trees
 import pytest
 
-from app.runtime import SimTimeEstimates, ThreadedEstimates, WallClock, run_targets
+from app.runtime import (
+    WARM_UP_RUNS,
+    SimTimeEstimates,
+    ThreadedEstimates,
+    WallClock,
+    run_targets,
+    warm_up,
+)
 from behaviors import keys
 from hardware.interfaces import ArmState, DualArmState
 from perception.estimator import FabricEstimate
@@ -240,3 +247,64 @@ def test_targets_are_written_in_turn_and_each_starts_a_period_after_the_last_don
     assert all(run.finished and not run.fault for run in result.targets) and ended == result.targets
     assert [id(t) for t in leaf.seen] == [id(t) for t in targets for _ in range(3)]
     assert cell.advanced == 2 + 1 + 2 + 1 + 2  # two steps inside each target, one between them
+
+
+class SlowStartEstimator:
+    """Takes the given seconds of (fake) time per estimate, then 0; counts resets."""
+
+    def __init__(self, clock: FakeClock, durations: list[float], fails: bool = False) -> None:
+        self.clock, self.durations, self.fails = clock, list(durations), fails
+        self.calls = self.resets = 0
+
+    def estimate(self, frame, arms, now, target):
+        self.calls += 1
+        if self.fails:
+            raise RuntimeError("no fabric")
+        self.clock.now += self.durations.pop(0) if self.durations else 0.0
+        return None
+
+    def reset(self) -> None:
+        self.resets += 1
+
+
+class CameraCell(FakeRealCell):
+    """A real-time fake cell with a camera and arms to read."""
+
+    def __init__(self, clock: FakeClock, camera_fails: bool = False) -> None:
+        super().__init__(clock)
+        self.camera = self
+        self.arms = self
+        self.camera_fails = camera_fails
+
+    def read(self):
+        if self.camera_fails:
+            raise TimeoutError("no frame")
+        return ARMS
+
+
+@pytest.mark.parametrize(
+    ("durations", "runs"),
+    [
+        ([0.34, 0.09, 0.05], 2),  # the second run keeps the 10 Hz rate
+        ([0.34, 0.12, 0.11, 0.08], 4),
+        ([0.05], 1),  # warm already
+        ([0.2] * 9, WARM_UP_RUNS),  # never in time: it gives up
+    ],
+)
+def test_warm_up_runs_the_estimator_until_it_keeps_its_rate_then_resets_it(durations, runs):
+    clock = FakeClock()
+    estimator = SlowStartEstimator(clock, durations)
+    taken = warm_up(estimator, CameraCell(clock), TARGET, 10.0, clock=clock)
+    assert estimator.calls == len(taken) == runs
+    assert taken == pytest.approx(durations[:runs])
+    assert estimator.resets == 1
+
+
+def test_warm_up_stops_at_a_failing_estimator_or_camera():
+    clock = FakeClock()
+    failing = SlowStartEstimator(clock, [], fails=True)
+    assert warm_up(failing, CameraCell(clock), TARGET, 10.0, clock=clock) == []
+    assert failing.calls == 1 and failing.resets == 1
+    unread = SlowStartEstimator(clock, [0.3])
+    assert warm_up(unread, CameraCell(clock, camera_fails=True), TARGET, 10.0, clock=clock) == []
+    assert unread.calls == 0
