@@ -17,7 +17,7 @@ import py_trees
 
 from app.config import RunConfig
 from app.plugins import load_plugins
-from app.runtime import estimate_source, warm_up
+from app.runtime import ThreadedEstimates, estimate_source
 from app.task import TargetPose, check_targets, sample_target
 from behaviors.tree import create_root
 from control.controller import DualArmController
@@ -80,6 +80,15 @@ def task_targets(config: RunConfig, template: TemplateMesh) -> list[TargetPose]:
     return targets
 
 
+def _warm_up(estimates: ThreadedEstimates, cell: Cell, target: np.ndarray) -> None:
+    """Warm the threaded estimator up on the cell's first observation (if it can be read)."""
+    try:
+        frame, arms = cell.camera.read(), cell.arms.read()
+    except Exception:  # the tree's Safety branch judges a device that fails
+        return
+    estimates.warm_up(frame, arms, cell.now(), target)
+
+
 def assemble(config: RunConfig) -> Assembly:
     """Build and set up everything ``config`` describes (see the module).
 
@@ -121,8 +130,8 @@ def assemble(config: RunConfig) -> Assembly:
         gc.freeze()
     cell.start(EpisodeStart(seed=seed, neckline_deg=config.task.orientation_deg))
     target_meshes = [pose.mesh(template) for pose in targets]
-    if cell.realtime:
-        warm_up(estimator, cell, target_meshes[0], config.estimator_rate_hz)
+    if isinstance(estimates, ThreadedEstimates):
+        _warm_up(estimates, cell, target_meshes[0])
     return Assembly(
         config=config,
         template=template,

@@ -109,6 +109,8 @@ class ThreadedEstimates:
         self.errors = 0
         self.last_error: BaseException | None = None
         self.estimates = 0
+        self.runs = 0
+        self.last_run_s = 0.0
         self._latest = _Latest()
         self._pending: tuple[RgbdFrame, DualArmState, float, np.ndarray] | None = None
         self._lock = threading.Lock()
@@ -129,8 +131,37 @@ class ThreadedEstimates:
     ) -> FabricEstimate | None:
         with self._lock:
             self._pending = (frame, arms, now, target)
-            self._wake.notify()
+            self._wake.notify_all()
             return self._latest.against(target)
+
+    def warm_up(
+        self, frame: RgbdFrame, arms: DualArmState, now: float, target: np.ndarray
+    ) -> list[float]:
+        """Run the estimator on its thread on one observation until a run keeps the rate.
+
+        A learned estimator's first runs on a thread pay for lazy initialisation (the model's
+        first passes, the thread's own pools) and take several periods; on the wall clock the
+        first estimate would age past the Safety branch's limit before the next one is done. So
+        a real-time run warms it up before its loop, at most :data:`WARM_UP_RUNS` times, and
+        then starts afresh (:meth:`reset`).
+
+        Returns:
+            The durations of the runs on the worker thread, s.
+        """
+        durations = []
+        for _ in range(WARM_UP_RUNS):
+            with self._lock:
+                runs, errors = self.runs, self.errors
+                self._pending = (frame, arms, now, target)
+                self._wake.notify_all()
+                while self.runs == runs and not self._stopped:
+                    self._wake.wait()
+                durations.append(self.last_run_s)
+                failed = self.errors > errors
+            if failed or durations[-1] <= self.period_s:
+                break
+        self.reset()
+        return durations
 
     def close(self) -> None:
         """Stop the worker thread (waits for a running estimate to finish)."""
@@ -154,6 +185,7 @@ class ThreadedEstimates:
             if generation != reset_for:
                 self.estimator.reset()
                 reset_for = generation
+            started = time.perf_counter()
             try:
                 estimate = self.estimator.estimate(frame, arms, now, target)
             except Exception as error:  # a fault is the tree's to see, as an ageing estimate
@@ -165,6 +197,9 @@ class ThreadedEstimates:
                 if estimate is not None and generation == self._generation:
                     self._latest.offer(estimate, target)
                     self.estimates += 1
+                self.last_run_s = time.perf_counter() - started
+                self.runs += 1
+                self._wake.notify_all()
             next_start += self.period_s
             pause = next_start - self.clock()
             if pause > 0:
@@ -193,49 +228,7 @@ class _Latest:
 
 
 WARM_UP_RUNS = 5
-
-
-def warm_up(
-    estimator: FabricStateEstimator,
-    cell: Cell,
-    target: np.ndarray,
-    rate_hz: float,
-    clock: Callable[[], float] = time.perf_counter,
-) -> list[float]:
-    """Run the estimator on the cell's current frame until one run keeps its rate.
-
-    A learned estimator's first runs pay for lazy initialisation (the model's first passes,
-    compiled kernels loading) and take several estimate periods. On the wall clock the first
-    estimate would then age past the Safety branch's limit before the next one is done, so a
-    real-time cell runs it here, before the loop, at most :data:`WARM_UP_RUNS` times. A frame or
-    an estimate that fails ends the warm-up: the runtime's sources deal with failures.
-
-    Args:
-        estimator: the estimator (reset afterwards).
-        cell: the started cell.
-        target: (N, 3) the first target mesh.
-        rate_hz: the estimator's rate, Hz.
-        clock: monotonic time, s.
-
-    Returns:
-        The durations of the runs, s.
-    """
-    try:
-        frame, arms = cell.camera.read(), cell.arms.read()
-    except Exception:  # the tree's Safety branch judges a device that fails
-        return []
-    durations = []
-    for _ in range(WARM_UP_RUNS):
-        start = clock()
-        try:
-            estimator.estimate(frame, arms, cell.now(), target)
-        except Exception:
-            break
-        durations.append(clock() - start)
-        if durations[-1] <= 1.0 / rate_hz:
-            break
-    estimator.reset()
-    return durations
+"""The most runs :meth:`ThreadedEstimates.warm_up` makes."""
 
 
 def estimate_source(cell: Cell, estimator: FabricStateEstimator, rate_hz: float) -> EstimateSource:

@@ -13,7 +13,6 @@ from app.runtime import (
     ThreadedEstimates,
     WallClock,
     run_targets,
-    warm_up,
 )
 from behaviors import keys
 from hardware.interfaces import ArmState, DualArmState
@@ -111,7 +110,7 @@ class SlowEstimator:
         self.resets = 0
 
     def reset(self) -> None:
-        self.resets += 1
+        pass
 
     def estimate(self, frame, arms, time, target):
         self.calls += 1
@@ -250,61 +249,48 @@ def test_targets_are_written_in_turn_and_each_starts_a_period_after_the_last_don
 
 
 class SlowStartEstimator:
-    """Takes the given seconds of (fake) time per estimate, then 0; counts resets."""
+    """Sleeps the given seconds per estimate (then none), on whichever thread calls it."""
 
-    def __init__(self, clock: FakeClock, durations: list[float], fails: bool = False) -> None:
-        self.clock, self.durations, self.fails = clock, list(durations), fails
-        self.calls = self.resets = 0
+    def __init__(self, durations: list[float], fails: bool = False) -> None:
+        self.durations, self.fails = list(durations), fails
+        self.threads: list[str] = []
 
     def estimate(self, frame, arms, now, target):
-        self.calls += 1
+        self.threads.append(threading.current_thread().name)
         if self.fails:
             raise RuntimeError("no fabric")
-        self.clock.now += self.durations.pop(0) if self.durations else 0.0
+        time.sleep(self.durations.pop(0) if self.durations else 0.0)
         return None
 
     def reset(self) -> None:
-        self.resets += 1
-
-
-class CameraCell(FakeRealCell):
-    """A real-time fake cell with a camera and arms to read."""
-
-    def __init__(self, clock: FakeClock, camera_fails: bool = False) -> None:
-        super().__init__(clock)
-        self.camera = self
-        self.arms = self
-        self.camera_fails = camera_fails
-
-    def read(self):
-        if self.camera_fails:
-            raise TimeoutError("no frame")
-        return ARMS
+        pass
 
 
 @pytest.mark.parametrize(
     ("durations", "runs"),
     [
-        ([0.34, 0.09, 0.05], 2),  # the second run keeps the 10 Hz rate
-        ([0.34, 0.12, 0.11, 0.08], 4),
-        ([0.05], 1),  # warm already
-        ([0.2] * 9, WARM_UP_RUNS),  # never in time: it gives up
+        ([0.3, 0.15, 0.0], 3),  # the third run keeps the 10 Hz rate
+        ([0.0], 1),  # warm already
+        ([0.12] * 9, WARM_UP_RUNS),  # never in time: it gives up
     ],
 )
-def test_warm_up_runs_the_estimator_until_it_keeps_its_rate_then_resets_it(durations, runs):
-    clock = FakeClock()
-    estimator = SlowStartEstimator(clock, durations)
-    taken = warm_up(estimator, CameraCell(clock), TARGET, 10.0, clock=clock)
-    assert estimator.calls == len(taken) == runs
-    assert taken == pytest.approx(durations[:runs])
-    assert estimator.resets == 1
+def test_warm_up_runs_the_estimator_on_its_thread_until_it_keeps_its_rate(durations, runs):
+    estimator = SlowStartEstimator(durations)
+    source = ThreadedEstimates(estimator, 10.0)
+    try:
+        taken = source.warm_up(None, ARMS, 0.0, TARGET)
+    finally:
+        source.close()
+    assert len(taken) == runs and estimator.threads == ["rtff-estimator"] * runs
+    assert all(t >= d for t, d in zip(taken, durations, strict=False))  # measured on the thread
+    assert source.update(None, ARMS, 0.0, TARGET) is None  # the warm-up leaves no estimate
 
 
-def test_warm_up_stops_at_a_failing_estimator_or_camera():
-    clock = FakeClock()
-    failing = SlowStartEstimator(clock, [], fails=True)
-    assert warm_up(failing, CameraCell(clock), TARGET, 10.0, clock=clock) == []
-    assert failing.calls == 1 and failing.resets == 1
-    unread = SlowStartEstimator(clock, [0.3])
-    assert warm_up(unread, CameraCell(clock, camera_fails=True), TARGET, 10.0, clock=clock) == []
-    assert unread.calls == 0
+def test_warm_up_stops_at_an_estimator_that_fails():
+    estimator = SlowStartEstimator([], fails=True)
+    source = ThreadedEstimates(estimator, 10.0)
+    try:
+        assert len(source.warm_up(None, ARMS, 0.0, TARGET)) == 1
+    finally:
+        source.close()
+    assert source.errors == 1
