@@ -23,6 +23,11 @@ heartbeat says ``SAFE``; whatever the tree sends afterwards is dropped. :meth:`d
 (also run at interpreter exit) streams ``LIFT`` for ``shutdown_lift_s``, sends one ``SHUTDOWN``
 heartbeat, stops both threads and closes the bus. python-can is imported only when
 :meth:`connect` opens a bus itself.
+
+The stream, the heartbeat and the watchdogs begin with the first :meth:`send`, not at
+:meth:`connect`: what runs in between (the first frame, the estimator's warm-up, compiling) may
+hold the interpreter for a while, and the controller stays ``READY`` with its pads hovering until
+it is commanded.
 """
 
 from __future__ import annotations
@@ -245,7 +250,7 @@ class CanDualArm(ConnectionContext):
 
     # ------------------------------------------------------------------ DualArm
     def connect(self) -> None:
-        """Open the bus, start streaming and wait for both arms' first state; idempotent.
+        """Open the bus and wait for both arms' first state and the controller's; idempotent.
 
         Raises:
             ConnectionError: the bus cannot be opened, or no full state and status arrive within
@@ -271,7 +276,6 @@ class CanDualArm(ConnectionContext):
                     a.state() is not None for a in self._assemblers.values()
                 )
             if ready:
-                self._armed = True
                 return
             time.sleep(0.005)
         heard = self._heard_summary()
@@ -311,6 +315,7 @@ class CanDualArm(ConnectionContext):
             if self._fault:
                 return
             self._streams = {"left": _Stream.of(command.left), "right": _Stream.of(command.right)}
+            self._armed = True
 
     def disconnect(self) -> None:
         """Lift the pads, stop the heartbeat and close the bus; idempotent."""
@@ -319,7 +324,7 @@ class CanDualArm(ConnectionContext):
         with self._lock:
             self._streams = dict.fromkeys(ARM_SIDES, _SAFE)
             self._closing = True
-        if self._running and self.link.shutdown_lift_s > 0:
+        if self._running and self._armed and self.link.shutdown_lift_s > 0:
             time.sleep(self.link.shutdown_lift_s)
         self._running = False
         for thread in self._threads:
@@ -409,6 +414,10 @@ class CanDualArm(ConnectionContext):
         tick = 0
         while self._running:
             now = time.monotonic()
+            if not self._armed:  # nothing is streamed before the first command
+                time.sleep(period)
+                deadline = time.monotonic()
+                continue
             if now < deadline:
                 time.sleep(deadline - now)
             elif now - deadline > period:

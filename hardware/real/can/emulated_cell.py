@@ -125,8 +125,13 @@ class EmulatedCanCell:
         """Reset the world, start the emulator on a fresh bus and connect the bridge."""
         import can
 
-        self.world.reset(seed=episode.seed, neckline_deg=episode.neckline_deg)
         self.world.arms.connect()
+        # compiling the physics' and the renderer's kernels holds the interpreter for seconds on
+        # a cold cache: do it now, before any thread of the link runs
+        self.world.step(self.world.config.physics.tick_s)
+        self._camera.connect()
+        self._camera.read()
+        self.world.reset(seed=episode.seed, neckline_deg=episode.neckline_deg)
         link = self.config.can
         if link.interface == "virtual":
             channel = f"{link.channel}-{uuid.uuid4().hex[:12]}"
@@ -141,7 +146,6 @@ class EmulatedCanCell:
         self.emulator.start()
         host = can.Bus(interface=link.interface, channel=channel)
         self.host_bus = FaultyBus(host, self.config.bus_faults, self.now, self.seed)
-        self._camera.connect()
         try:
             self.bridge.connect()
         except ConnectionError:
