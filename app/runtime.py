@@ -32,6 +32,8 @@ from perception.estimator import EstimateSource, FabricEstimate, FabricStateEsti
 Status = py_trees.common.Status
 
 _TIME_EPSILON_S = 1e-9
+WARM_UP_RUNS = 5
+"""The most runs :meth:`ThreadedEstimates.warm_up` makes."""
 
 
 class SimTimeEstimates:
@@ -225,10 +227,6 @@ class _Latest:
         if self.estimate is not None and target is not self.target:
             self.estimate, self.target = self.estimate.against(target), target
         return self.estimate
-
-
-WARM_UP_RUNS = 5
-"""The most runs :meth:`ThreadedEstimates.warm_up` makes."""
 
 
 def estimate_source(cell: Cell, estimator: FabricStateEstimator, rate_hz: float) -> EstimateSource:

@@ -238,10 +238,9 @@ class CanDualArm(ConnectionContext):
         self.clock = clock
         self.protocol = protocol or shipped_protocol()
         self._bus_factory = bus_factory or link.open_bus
-        self.command_period_s = self.protocol.database.get_message_by_name("CMD_LEFT").cycle_time
-        self.command_period_s /= 1000.0
-        heartbeat_ms = self.protocol.database.get_message_by_name(_HEARTBEAT_MESSAGE).cycle_time
-        self._heartbeat_every = max(1, round(heartbeat_ms / 1000.0 / self.command_period_s))
+        self.command_period_s = self.protocol.cycle_s("CMD_LEFT")
+        heartbeat_s = self.protocol.cycle_s(_HEARTBEAT_MESSAGE)
+        self._heartbeat_every = max(1, round(heartbeat_s / self.command_period_s))
         self._lock = threading.Lock()
         self._bus: Bus | None = None
         self._threads: list[threading.Thread] = []

@@ -14,6 +14,7 @@ the host and the bus, and a fault code or an e-stop raised by the emulated contr
 
 from __future__ import annotations
 
+import contextlib
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -202,18 +203,7 @@ class EmulatedCanCell:
     @property
     def lock(self):
         """The emulator's lock over the world (a no-op context before it starts)."""
-        return self.emulator.lock if self.emulator is not None else _NO_LOCK
-
-
-class _NoLock:
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, *exc: object) -> None:
-        return None
-
-
-_NO_LOCK = _NoLock()
+        return self.emulator.lock if self.emulator is not None else contextlib.nullcontext()
 
 
 class _LockedScene:

@@ -172,15 +172,15 @@ class ControllerEmulator:
         self.protocol = protocol or shipped_protocol()
         self.lock = threading.Lock()
         self.tick_s = world.config.physics.tick_s
-        database = self.protocol.database
-        self._state_every = self._ticks_of(database.get_message_by_name("POS_LEFT").cycle_time)
-        self._status_every = self._ticks_of(database.get_message_by_name("CTRL_STATUS").cycle_time)
+        self._state_every = self._ticks_of("POS_LEFT")
+        self._status_every = self._ticks_of("CTRL_STATUS")
         self._thread: threading.Thread | None = None
         self._running = False
         self.reset()
 
-    def _ticks_of(self, cycle_ms: float) -> int:
-        return max(1, round(cycle_ms / 1000.0 / self.tick_s))
+    def _ticks_of(self, message: str) -> int:
+        """Physics ticks in one cycle of ``message``."""
+        return max(1, round(self.protocol.cycle_s(message) / self.tick_s))
 
     def reset(self) -> None:
         """Forget commands, counters and faults (a new episode); the world is not touched."""
