@@ -136,12 +136,18 @@ class TaskConfig:
             raise ValueError(f"target_margin_m must be finite and >= 0, got {self.target_margin_m}")
 
 
+SPAWN_VIEWER = "spawn"
+DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
+
+
 @dataclass(frozen=True)
 class RecordingConfig:
     """Whether and how much of an episode goes into the recording.
 
     Attributes:
         path: the ``.rrd`` file to write, or None for no recording.
+        viewer: also stream live to a rerun viewer: ``spawn`` starts one, a ``rerun+http://``
+            URL connects to a running one (``rerun`` prints its URL), None streams nowhere.
         image_period_s: time between logged RGB-D images, s.
         mesh_period_s: time between logged true and estimated meshes, s.
         depth_stride: keep every n-th depth pixel in both directions.
@@ -150,6 +156,7 @@ class RecordingConfig:
     """
 
     path: Path | None = None
+    viewer: str | None = None
     image_period_s: float = 0.5
     mesh_period_s: float = 0.1
     depth_stride: int = 4
@@ -165,6 +172,12 @@ class RecordingConfig:
             raise ValueError(f"depth_stride must be >= 1, got {self.depth_stride}")
         if not 1 <= self.jpeg_quality <= 100:
             raise ValueError(f"jpeg_quality must lie in [1, 100], got {self.jpeg_quality}")
+        urls = ("rerun://", "rerun+http://", "rerun+https://")
+        if self.viewer not in (None, SPAWN_VIEWER) and not self.viewer.startswith(urls):
+            raise ValueError(
+                f"viewer must be {SPAWN_VIEWER!r} or a rerun URL such as "
+                f"{DEFAULT_VIEWER_URL}, got {self.viewer!r}"
+            )
 
 
 @dataclass(frozen=True)

@@ -44,3 +44,4 @@ tree:
 
 recording:
   path: runs/episode_seed{seed}.rrd   # rerun recording; {seed} is the task's seed; null: none
+  viewer: null   # also stream live: spawn (start a viewer) or a rerun+http:// URL to connect to
