@@ -1,17 +1,26 @@
-"""Rerun recording of an episode: a ``.rrd`` file to open with ``rerun FILE.rrd``.
+"""Rerun recording of an episode: a ``.rrd`` file to open with ``rerun FILE.rrd``, or a live view.
 
-:class:`EpisodeRecorder` writes straight to a file (no viewer is spawned) on the ``sim_time``
-timeline. What it logs, by entity path:
+:class:`EpisodeRecorder` writes to a file and, with ``recording.viewer``, streams the same data
+live to a viewer it spawns or connects to, on the ``sim_time`` timeline. Every recording carries
+its blueprint (:func:`episode_blueprint`), so the viewer opens on rtff's layout. What it logs, by
+entity path:
 
-* ``config``: the resolved run config the episode ran with (YAML text, once);
-* ``world/camera`` (pinhole and pose, once) with ``world/camera/rgb`` (JPEG), and ``depth``
-  (millimetres, every ``depth_stride``-th pixel), every ``image_period_s``;
+* ``config``: the resolved run config the episode ran with (YAML text, once), and ``legend``:
+  what the colours, arrows and lines mean (once);
+* ``world/camera`` (the camera's pose, once) with ``world/camera/rgb`` (pinhole and the JPEG
+  image) and ``world/camera/depth`` (pinhole and depth in millimetres, every ``depth_stride``-th
+  pixel), every ``image_period_s``; both pinholes sit under the camera's pose, so the depth
+  projects into the 3-D view;
 * ``world/target`` (the flat target mesh ``M*``, once), ``world/true`` (the simulator's mesh)
   and ``world/estimate`` (``V̂``), every ``mesh_period_s``, each coloured by its per-vertex
   alignment error ‖V − V*‖ (green at 0, red at ``error_colour_max_m`` and above);
 * ``world/pads`` (both pads' positions) and ``world/pads/force`` (their measured forces as
-  arrows), ``plots/...`` scalars (true and estimated ‖ē‖, Φ, both F_z), ``episode/phase`` (a
-  log line on every phase switch) and ``tree/status`` (the tree's live snapshot), every tick.
+  arrows), every tick;
+* ``plots/error_mm/*`` (true and estimated ‖ē‖ with the handoff and convergence thresholds),
+  ``plots/flatness/*`` (true Φ with the handoff threshold) and ``plots/force_n/*`` (each pad's
+  F_z with the grasp threshold), every tick;
+* ``episode/phase`` (a log line on every phase switch) and ``tree/status`` (the tree's live
+  snapshot), every tick.
 
 The triangles are logged once (static) and the meshes' vertex positions and colours over time.
 Images and meshes are the bulk of the file, hence their periods; the rest is small.
@@ -20,19 +29,23 @@ Images and meshes are the bulk of the file, hence their periods; the rest is sma
 from __future__ import annotations
 
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 import yaml
 
-from app.config import RecordingConfig
+from app.config import SPAWN_VIEWER, RecordingConfig
 from hardware.interfaces import DualArmState, RgbdFrame
 
 TIMELINE = "sim_time"
 _GREEN = np.array([40, 180, 70], dtype=float)
 _RED = np.array([220, 40, 30], dtype=float)
+_TARGET_GREY = 160
 _FORCE_ARROW_M_PER_N = 0.01  # a 4 N press draws a 4 cm arrow
+_THRESHOLD_GREY = [150, 150, 150]
 
 
 def error_colours(vertices: np.ndarray, target: np.ndarray, max_error_m: float) -> np.ndarray:
@@ -42,36 +55,165 @@ def error_colours(vertices: np.ndarray, target: np.ndarray, max_error_m: float) 
     return np.round(_GREEN + share * (_RED - _GREEN)).astype(np.uint8)
 
 
-class EpisodeRecorder:
-    """Writes one episode to a ``.rrd`` file; use as a context manager or call :meth:`close`.
+@dataclass(frozen=True)
+class PlotThresholds:
+    """The thresholds drawn as lines in the recording's plots.
+
+    Attributes:
+        handoff_error_m: ‖ē‖ below which the coarse stage may hand off (ε_ē), m.
+        converged_error_m: ‖ē_T‖ of a converged episode, m.
+        handoff_flatness: Φ above which the coarse stage may hand off (ε_Φ).
+        grasp_force_n: F_z both pads must reach before servoing (F_z^g), N.
+    """
+
+    handoff_error_m: float = 0.05
+    converged_error_m: float = 0.01
+    handoff_flatness: float = 0.95
+    grasp_force_n: float = 2.5
+
+
+#: Time series: entity, series name, colour (None: a threshold, drawn thin and grey).
+_SERIES = (
+    ("plots/error_mm/true", "true ‖ē‖", [30, 110, 220]),
+    ("plots/error_mm/estimate", "estimated ‖ē‖", [240, 140, 20]),
+    ("plots/flatness/true", "true Φ", [30, 110, 220]),
+    ("plots/force_n/left", "left pad F_z", [200, 60, 160]),
+    ("plots/force_n/right", "right pad F_z", [20, 160, 150]),
+)
+
+
+def _threshold_series(thresholds: PlotThresholds) -> dict[str, tuple[str, float]]:
+    """Threshold line entities: their name and value, in the plot's unit."""
+    return {
+        "plots/error_mm/handoff": (
+            f"handoff ε_ē = {thresholds.handoff_error_m * 1000:g} mm",
+            thresholds.handoff_error_m * 1000,
+        ),
+        "plots/error_mm/converged": (
+            f"converged ≤ {thresholds.converged_error_m * 1000:g} mm",
+            thresholds.converged_error_m * 1000,
+        ),
+        "plots/flatness/handoff": (
+            f"handoff ε_Φ = {thresholds.handoff_flatness:g}",
+            thresholds.handoff_flatness,
+        ),
+        "plots/force_n/grasp": (
+            f"grasp F_z^g = {thresholds.grasp_force_n:g} N",
+            thresholds.grasp_force_n,
+        ),
+    }
+
+
+def _legend(config: RecordingConfig) -> str:
+    return (
+        "**Meshes** (3-D view): grey = target M\\*, *true* = the simulator's mesh, *estimate* = "
+        "the estimator's; each vertex coloured by its alignment error ‖V − V\\*‖ from "
+        f"green (0 mm) to red (≥ {config.error_colour_max_m * 1000:g} mm).\n\n"
+        "**Pads**: points; arrows are the measured force on the fabric, "
+        f"{_FORCE_ARROW_M_PER_N * 100:g} cm per N.\n\n"
+        "**Plots**: grey lines are the tree's thresholds (handoff, servoing) and the protocol's "
+        "convergence bound."
+    )
+
+
+def episode_blueprint(end_s: float | None = None) -> rrb.Blueprint:
+    """The viewer layout of an episode recording.
+
+    Left: the table in 3-D seen from above (target, true and estimated meshes, pads, forces and
+    the camera), with a second tab of the depth projected into 3-D, over the colour legend.
+    Middle: the camera's RGB and depth over the ‖ē‖ (mm), Φ and F_z (N) time series. Right: the
+    tree's live view over the phase log.
 
     Args:
-        path: the ``.rrd`` file (its folder is created).
+        end_s: put the time cursor here (the episode's end, so a finished recording opens on
+            its outcome); None leaves it to the viewer.
+    """
+    table = rrb.Tabs(
+        rrb.Spatial3DView(
+            name="Table (top-down)",
+            origin="world",
+            contents=["/world/**", "- /world/camera/depth/**"],
+            line_grid=rrb.LineGrid3D(visible=False),
+        ),
+        rrb.Spatial3DView(
+            name="Depth in 3-D",
+            origin="world",
+            contents=["/world/**", "- /world/camera/rgb/**", "- /world/target/**"],
+            line_grid=rrb.LineGrid3D(visible=False),
+        ),
+    )
+    camera = rrb.Horizontal(
+        rrb.Spatial2DView(name="Camera RGB", origin="world/camera/rgb"),
+        rrb.Spatial2DView(name="Camera depth", origin="world/camera/depth"),
+    )
+    plots = rrb.Vertical(
+        rrb.TimeSeriesView(
+            name="‖ē‖ (mm)", origin="plots/error_mm", plot_legend=rrb.Corner2D.LeftBottom
+        ),
+        rrb.TimeSeriesView(
+            name="Φ",
+            origin="plots/flatness",
+            axis_y=rrb.ScalarAxis(range=(0.0, 1.02)),
+            plot_legend=rrb.Corner2D.RightBottom,
+        ),
+        rrb.TimeSeriesView(
+            name="F_z (N)", origin="plots/force_n", plot_legend=rrb.Corner2D.LeftTop
+        ),
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                table, rrb.TextDocumentView(name="Legend", origin="legend"), row_shares=[5, 1]
+            ),
+            rrb.Vertical(camera, plots, row_shares=[2, 3]),
+            rrb.Vertical(
+                rrb.TextDocumentView(name="Behaviour tree", origin="tree"),
+                rrb.TextLogView(name="Phase", origin="episode"),
+                row_shares=[3, 1],
+            ),
+            column_shares=[4, 4, 3],
+        ),
+        rrb.TimePanel(timeline=TIMELINE, duration_cursor=end_s, state="collapsed"),
+        collapse_panels=True,
+    )
+
+
+class EpisodeRecorder:
+    """Records one episode to a ``.rrd`` file and/or a live viewer; close it when done.
+
+    Use as a context manager or call :meth:`close`.
+
+    Args:
+        config: where to record (``path``, ``viewer``; at least one set) and how often.
         faces: (F, 3) the template's triangles.
         target: (N, 3) the target mesh ``M*``.
-        config: what to record how often.
         name: the recording's name in the viewer (its id is new for every recording, so the
             viewer never merges two runs).
         properties: what made the recording (seed, estimator, coarse policy, commit, ...),
             stored as its recording properties.
+        thresholds: the threshold lines of the plots.
+
+    Raises:
+        ValueError: ``config`` names neither a file nor a viewer.
     """
 
     def __init__(
         self,
-        path: Path,
+        config: RecordingConfig,
         faces: np.ndarray,
         target: np.ndarray,
-        config: RecordingConfig | None = None,
         name: str = "rtff episode",
         properties: dict[str, str] | None = None,
+        thresholds: PlotThresholds | None = None,
     ) -> None:
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.config = config or RecordingConfig()
+        if config.path is None and config.viewer is None:
+            raise ValueError("a recording needs recording.path, recording.viewer or both")
+        self.config = config
         self.faces = np.asarray(faces, dtype=np.uint32)
         self.target = np.asarray(target, dtype=float)
         self._stream = rr.RecordingStream("rtff", recording_id=str(uuid.uuid4()))
-        self._stream.save(self.path)
+        self._stream.set_sinks(*self._sinks(config))
+        self._stream.send_blueprint(episode_blueprint())
         self._stream.send_recording_name(name)
         if properties:
             self._stream.send_property("rtff", rr.AnyValues(**properties))
@@ -79,13 +221,43 @@ class EpisodeRecorder:
         self._next_mesh = 0.0
         self._camera_logged = False
         self._phase = ""
-        self._stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        grey = np.full((len(self.target), 3), 160, np.uint8)
+        self._last_time_s: float | None = None
+        self._log_static(thresholds or PlotThresholds())
+
+    @staticmethod
+    def _sinks(config: RecordingConfig) -> list:
+        sinks = []
+        if config.path is not None:
+            Path(config.path).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(config.path)))
+        if config.viewer == SPAWN_VIEWER:
+            rr.spawn(connect=False, hide_welcome_screen=True)
+            sinks.append(rr.GrpcSink())
+        elif config.viewer is not None:
+            sinks.append(rr.GrpcSink(config.viewer))
+        return sinks
+
+    def _log_static(self, thresholds: PlotThresholds) -> None:
+        rec = self._stream
+        # The table's frame is z-up; declaring it x-right, y-up, z-toward-the-viewer makes the
+        # viewer's default eye look straight down onto the table (a blueprint cannot place it).
+        rec.log("world", rr.ViewCoordinates.RUB, static=True)
+        rec.log(
+            "legend", rr.TextDocument(_legend(self.config), media_type="text/markdown"), static=True
+        )
+        grey = np.full((len(self.target), 3), _TARGET_GREY, np.uint8)
         for entity in ("world/target", "world/true", "world/estimate"):
-            self._stream.log(
-                entity, rr.Mesh3D.from_fields(triangle_indices=self.faces), static=True
-            )
+            rec.log(entity, rr.Mesh3D.from_fields(triangle_indices=self.faces), static=True)
         self._log_mesh("world/target", self.target, grey, static=True)
+        for entity, name, colour in _SERIES:
+            rec.log(entity, rr.SeriesLines(names=name, colors=colour, widths=2), static=True)
+        self._thresholds = _threshold_series(thresholds)
+        for entity, (name, _) in self._thresholds.items():
+            rec.log(
+                entity,
+                rr.SeriesLines(names=name, colors=_THRESHOLD_GREY, widths=1),
+                static=True,
+            )
 
     def __enter__(self) -> EpisodeRecorder:
         return self
@@ -99,7 +271,9 @@ class EpisodeRecorder:
         self._stream.log("config", rr.TextDocument(text), static=True)
 
     def close(self) -> None:
-        """Flush and close the file."""
+        """Put the time cursor on the last tick, then flush and close the file and the viewer."""
+        if self._last_time_s is not None:
+            self._stream.send_blueprint(episode_blueprint(end_s=self._last_time_s))
         self._stream.flush()
         self._stream.disconnect()
 
@@ -134,6 +308,7 @@ class EpisodeRecorder:
         """
         cfg, rec = self.config, self._stream
         rec.set_time(TIMELINE, duration=time_s)
+        self._last_time_s = time_s
         if frame is not None and time_s >= self._next_image - 1e-9:
             self._next_image = time_s + cfg.image_period_s
             self._log_frame(frame)
@@ -150,10 +325,12 @@ class EpisodeRecorder:
             "world/pads/force",
             rr.Arrows3D(origins=pads, vectors=-forces * _FORCE_ARROW_M_PER_N),
         )
-        rec.log("plots/error_m/true", rr.Scalars(true_error_m))
+        rec.log("plots/error_mm/true", rr.Scalars(true_error_m * 1000))
         if estimated_error_m is not None:
-            rec.log("plots/error_m/estimate", rr.Scalars(estimated_error_m))
+            rec.log("plots/error_mm/estimate", rr.Scalars(estimated_error_m * 1000))
         rec.log("plots/flatness/true", rr.Scalars(true_flatness))
+        for entity, (_, value) in self._thresholds.items():
+            rec.log(entity, rr.Scalars(value))
         rec.log("plots/force_n/left", rr.Scalars(arms.left.fz))
         rec.log("plots/force_n/right", rr.Scalars(arms.right.fz))
         if phase != self._phase:
@@ -163,29 +340,35 @@ class EpisodeRecorder:
 
     def _log_frame(self, frame: RgbdFrame) -> None:
         cfg, rec = self.config, self._stream
+        step = cfg.depth_stride
+        depth_m = frame.depth[::step, ::step]
         if not self._camera_logged:
-            k = frame.intrinsics
             pose = np.asarray(frame.camera_to_world, dtype=float)
             rec.log(
                 "world/camera",
                 rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]),
                 static=True,
             )
-            rec.log(
-                "world/camera",
-                rr.Pinhole(
-                    focal_length=[k.fx, k.fy],
-                    principal_point=[k.cx, k.cy],
-                    resolution=[k.width, k.height],
-                ),
-                static=True,
-            )
+            k = frame.intrinsics
+            for entity, scale, shape in (
+                ("world/camera/rgb", 1, frame.rgb.shape),
+                ("world/camera/depth", step, depth_m.shape),
+            ):
+                rec.log(
+                    entity,
+                    rr.Pinhole(
+                        focal_length=[k.fx / scale, k.fy / scale],
+                        principal_point=[k.cx / scale, k.cy / scale],
+                        resolution=[shape[1], shape[0]],
+                        image_plane_distance=0.1,
+                    ),
+                    static=True,
+                )
             self._camera_logged = True
         rec.log("world/camera/rgb", rr.Image(frame.rgb).compress(jpeg_quality=cfg.jpeg_quality))
-        step = cfg.depth_stride
-        millimetres = np.round(frame.depth[::step, ::step] * 1000.0)
+        millimetres = np.round(depth_m * 1000.0)
         depth = np.clip(millimetres, 0, np.iinfo(np.uint16).max).astype(np.uint16)
-        rec.log("depth", rr.DepthImage(depth, meter=1000.0))
+        rec.log("world/camera/depth", rr.DepthImage(depth, meter=1000.0, colormap="turbo"))
 
     def _log_mesh(
         self, entity: str, vertices: np.ndarray, colours: np.ndarray, static: bool = False

@@ -23,7 +23,7 @@ import py_trees
 from app.assembly import Assembly, assemble
 from app.config import RunConfig
 from app.config_files import encode
-from app.recording import EpisodeRecorder
+from app.recording import EpisodeRecorder, PlotThresholds
 from app.runtime import OverrunReport, TargetRun, run_targets
 from behaviors import keys
 from perception.metrics import flatness, mean_alignment_error_norm, projected_iou
@@ -375,6 +375,17 @@ def recording_properties(config: RunConfig) -> dict[str, str]:
     }
 
 
+def plot_thresholds(config: RunConfig) -> PlotThresholds:
+    """The thresholds a recording draws: the tree's handoff and grasp, the protocol's bound."""
+    thresholds = config.tree.thresholds
+    return PlotThresholds(
+        handoff_error_m=thresholds.alignment_m.enter,
+        converged_error_m=CONVERGED_ERROR_M,
+        handoff_flatness=thresholds.flatness.enter,
+        grasp_force_n=thresholds.grasp_force_n.enter,
+    )
+
+
 def run_task(
     config: RunConfig, progress: ProgressCallback | None = None, show_tree: bool = False
 ) -> TaskResult:
@@ -393,14 +404,14 @@ def run_task(
     run = assemble(config)
     recorder = None
     try:
-        if config.recording.path is not None:
+        if config.recording.path is not None or config.recording.viewer is not None:
             recorder = EpisodeRecorder(
-                config.recording.path,
+                config.recording,
                 run.template.faces,
                 run.target_meshes[0],
-                config.recording,
                 name=recording_name(config),
                 properties=recording_properties(config),
+                thresholds=plot_thresholds(config),
             )
             recorder.log_config(encode(config))
         observer = EpisodeObserver(run, progress, show_tree, recorder)

@@ -1,0 +1,148 @@
+"""The rerun recording: its blueprint, its entities and live streaming to a viewer."""
+
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from app.config import RecordingConfig, RunConfig, TaskConfig
+from app.recording import EpisodeRecorder
+from app.run_episode import run_episode
+from perception.estimator import OracleConfig
+
+SHORT = 1.0  # sim seconds
+RERUN = Path(sys.executable).with_name("rerun")
+VIEW_ROW = re.compile(r"┆ \[(\w+)\]\s+┆ \[([^\]]+)\]\s+┆ \[([^\]]*)\]\s+│")
+
+EXPECTED_VIEWS = {
+    ("3D", "Table (top-down)", "world"),
+    ("3D", "Depth in 3-D", "world"),
+    ("2D", "Camera RGB", "world/camera/rgb"),
+    ("2D", "Camera depth", "world/camera/depth"),
+    ("TimeSeries", "‖ē‖ (mm)", "plots/error_mm"),
+    ("TimeSeries", "Φ", "plots/flatness"),
+    ("TimeSeries", "F_z (N)", "plots/force_n"),
+    ("TextDocument", "Behaviour tree", "tree"),
+    ("TextDocument", "Legend", "legend"),
+    ("TextLog", "Phase", "episode"),
+}
+
+
+def short_run(recording: RecordingConfig) -> RunConfig:
+    task = TaskConfig(seed=1, timeout_s=SHORT)
+    return RunConfig(estimator=OracleConfig(), task=task, recording=recording)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("recording") / "episode.rrd"
+    run_episode(short_run(replace(RecordingConfig(), path=path)))
+    return path
+
+
+def views(path: Path) -> set[tuple[str, str, str]]:
+    """(class, name, origin) of every view in the recording's blueprints, read by rerun's tool."""
+    printed = subprocess.run(
+        [str(RERUN), "rrd", "print", "-vvv", str(path)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "Blueprint" in printed  # a blueprint store, beside the recording's
+    return set(VIEW_ROW.findall(printed))
+
+
+def columns(path: Path) -> str:
+    import rerun.dataframe
+
+    schema = rerun.dataframe.load_recording(path).schema()
+    return "\n".join(str(c).split("\n")[0] for c in schema.component_columns())
+
+
+def test_the_recording_carries_its_blueprint_with_every_view(recording):
+    assert views(recording) >= EXPECTED_VIEWS
+
+
+def test_the_camera_pinholes_sit_under_its_pose_so_depth_projects(recording):
+    found = columns(recording)
+    for column in (
+        "/world/camera:Transform3D:translation",
+        "/world/camera/rgb:Pinhole:image_from_camera",
+        "/world/camera/rgb:EncodedImage:blob",
+        "/world/camera/depth:Pinhole:image_from_camera",
+        "/world/camera/depth:DepthImage:buffer",
+    ):
+        assert f"Column name: {column}" in found
+    assert "Column name: /depth:" not in found
+
+
+def test_the_plots_are_in_display_units_with_named_series_and_thresholds(recording):
+    import rerun.dataframe
+
+    found = columns(recording)
+    for entity in (
+        "plots/error_mm/true",
+        "plots/error_mm/estimate",
+        "plots/error_mm/handoff",
+        "plots/error_mm/converged",
+        "plots/flatness/true",
+        "plots/flatness/handoff",
+        "plots/force_n/left",
+        "plots/force_n/right",
+        "plots/force_n/grasp",
+    ):
+        assert f"Column name: /{entity}:SeriesLines:names" in found
+        assert f"Column name: /{entity}:Scalars:scalars" in found
+    view = rerun.dataframe.load_recording(recording).view(index="sim_time", contents="/plots/**")
+    table = view.select().read_all().to_pydict()
+    handoff = [v[0] for v in table["/plots/error_mm/handoff:Scalars:scalars"] if v]
+    true_error = [v[0] for v in table["/plots/error_mm/true:Scalars:scalars"] if v]
+    assert set(handoff) == {50.0}  # the tree's ε_ē in mm
+    assert 5.0 < true_error[0] < 500.0  # mm, not metres
+
+
+def test_a_recording_needs_a_file_or_a_viewer():
+    with pytest.raises(ValueError, match="recording.path, recording.viewer"):
+        EpisodeRecorder(RecordingConfig(), faces=[[0, 1, 2]], target=[[0, 0, 0]] * 3)
+
+
+def test_a_viewer_value_that_is_not_spawn_or_a_rerun_url_is_refused():
+    with pytest.raises(ValueError, match="viewer must be 'spawn' or a rerun URL"):
+        RecordingConfig(viewer="localhost:9876")
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.mark.skipif(not RERUN.exists(), reason="the rerun executable is not beside this Python")
+def test_a_run_streams_live_to_a_viewer_it_connects_to(tmp_path):
+    port = _free_port()
+    received = tmp_path / "received.rrd"
+    server = subprocess.Popen(
+        [str(RERUN), "--save", str(received), "--port", str(port)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:  # until the server listens
+            with socket.socket() as probe:
+                if probe.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.1)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        run_episode(short_run(replace(RecordingConfig(), viewer=url)))
+    finally:
+        server.send_signal(signal.SIGINT)
+        server.wait(timeout=20)
+    assert views(received) >= EXPECTED_VIEWS
+    assert "Column name: /world/true:Mesh3D:vertex_positions" in columns(received)
