@@ -3,7 +3,8 @@
 The commands are found, not listed: every module of :mod:`app.commands` whose name does not
 start with ``_`` is one (see that package for what a command module defines), and ``rtff --help``
 lists them by their ``ORDER``. A command's flags are added only when that command is parsed, so
-``rtff --help`` imports the command modules and nothing they call.
+``rtff --help`` imports the command modules and nothing they call. Every command's help shows
+the flags' defaults (:class:`HelpFormatter`) and ends with the module's ``EXAMPLES``.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import argparse
 import importlib
 import pkgutil
 import sys
+import textwrap
 from collections.abc import Sequence
 from types import ModuleType
 
@@ -19,6 +21,64 @@ import app.commands
 from perception.outline import OutlineError
 
 DESCRIPTION = "Random-to-Target Fabric Flattening with a dual-arm robot."
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows each flag's default where there is one to show; keeps the examples as written.
+
+    No default is added for a flag whose help already names one, nor for a default of None, a
+    boolean, an empty list or :data:`argparse.SUPPRESS` (a switch, or a flag whose default comes
+    from the config). A text with line breaks (the examples) is kept line for line; one without
+    is wrapped.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        default = action.default
+        if (
+            default is None
+            or default is argparse.SUPPRESS
+            or isinstance(default, bool)
+            or default == []
+            or "(default" in (action.help or "")
+        ):
+            return action.help
+        return super()._get_help_string(action)
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if "\n" in text:
+            return textwrap.indent(text, indent)
+        return super()._fill_text(text, width, indent)
+
+
+def examples_epilog(module: ModuleType) -> str | None:
+    """The ``examples:`` section of a command's help: its module's ``EXAMPLES``, if it has any."""
+    examples = getattr(module, "EXAMPLES", None)
+    if not examples:
+        return None
+    return "examples:\n" + textwrap.indent(textwrap.dedent(examples).strip("\n"), "  ") + "\n"
+
+
+def version_line() -> str:
+    """``rtff <version>``; in a git checkout also the commit and whether it has changes."""
+    from perception.provenance import code_version
+
+    code = code_version()
+    line = f"rtff {code['version'] or 'unknown'}"
+    if code["commit"]:
+        changes = ", with uncommitted changes" if code["dirty"] else ""
+        line += f" (commit {code['commit'][:12]}{changes})"
+    return line
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: print :func:`version_line` and exit (git is asked only when it is given)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS, **kwargs) -> None:
+        super().__init__(option_strings, dest=dest, default=argparse.SUPPRESS, nargs=0, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        print(version_line())
+        parser.exit()
 
 
 def command_modules() -> list[ModuleType]:
@@ -63,12 +123,22 @@ class _CommandParser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``rtff`` command."""
     parser = argparse.ArgumentParser(prog="rtff", description=DESCRIPTION)
+    parser.add_argument(
+        "--version",
+        action=_VersionAction,
+        help="print the version (and, in a git checkout, the commit) and exit",
+    )
     commands = parser.add_subparsers(
         dest="command", required=True, metavar="COMMAND", parser_class=_CommandParser
     )
     for module in command_modules():
         command = commands.add_parser(
-            module.NAME, help=module.HELP, description=module.DESCRIPTION, command=module
+            module.NAME,
+            help=module.HELP,
+            description=module.DESCRIPTION,
+            epilog=examples_epilog(module),
+            formatter_class=HelpFormatter,
+            command=module,
         )
         command.set_defaults(handler=module.run)
     return parser

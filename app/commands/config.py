@@ -12,6 +12,12 @@ NAME = "config"
 ORDER = 60
 HELP = "show the resolved config tree"
 DESCRIPTION = "Work with the config tree every command is built from."
+EXAMPLES = """\
+rtff config show                            # the config plain rtff run uses
+rtff config show --estimator oracle --seed 3 --no-vs
+rtff config show --config my_cell.yaml --set task.timeout_s=60 > resolved.yaml
+rtff run --config resolved.yaml             # the same run again
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -24,6 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="print the resolved config (file, shortcut flags and --set overrides) as YAML",
         description="Print the config a run would use: the file of --config (default: the "
         "packaged default.yaml), then the shortcut flags of rtff run, then --set overrides.",
+        epilog=parser.epilog,
+        formatter_class=parser.formatter_class,
     )
     run_command.add_arguments(show_parser)
 

@@ -17,12 +17,17 @@ DESCRIPTION = (
     "Mesh the panel, place a random flat target, perturb a copy with a rigid offset and a "
     "wrinkle, and print every alignment metric between the two."
 )
+EXAMPLES = """\
+rtff demo                                   # the shipped T-shirt front panel
+rtff demo --seed 3 --vertices 300
+rtff demo --template my_panel.dxf --units mm
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``rtff demo``."""
     add_panel_arguments(parser, outline_required=False)
-    parser.add_argument("--seed", type=index, default=0, help="random seed (default: 0)")
+    parser.add_argument("--seed", type=index, default=0, help="random seed")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -19,6 +19,14 @@ DESCRIPTION = (
     "Evaluate a MeshGAT checkpoint on the held-out test split at controlled occlusion levels; "
     "writes a table, JSON and a plot."
 )
+EXAMPLES = """\
+rtff eval-perception --data data/gat_default --checkpoint runs/gat/best.safetensors
+rtff eval-perception --data data/gat_default \\
+    --checkpoint perception/checkpoints/gat_default.safetensors --out runs/eval_perception \\
+    --card perception/checkpoints/gat_default.md   # add the table to the model card
+rtff eval-perception --data data/gat_default --checkpoint best.safetensors --levels 0 0.3 \\
+    --max-samples 20 --refine-steps 0
+"""
 OCCLUSION_LEVELS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
 """The default of ``--levels``: :data:`perception.gat.evaluation.OCCLUSION_LEVELS`."""
 
@@ -41,9 +49,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from app.config_files import add_config_arguments
 
     add_config_arguments(parser)
-    parser.add_argument("--data", type=Path, help="data: dataset directory (required)")
-    parser.add_argument("--checkpoint", type=Path, help="checkpoint: MeshGAT .safetensors")
-    parser.add_argument("--out", type=Path, help="out: output folder (default: eval_perception)")
+    parser.add_argument(
+        "--data", type=Path, metavar="DIR", help="data: dataset directory (required)"
+    )
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        metavar="PATH",
+        help="checkpoint: MeshGAT .safetensors (required)",
+    )
+    parser.add_argument(
+        "--out", type=Path, metavar="DIR", help="out: output folder (default: eval_perception)"
+    )
     parser.add_argument(
         "--levels",
         type=fraction,
@@ -52,11 +69,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         + " ".join(f"{level:g}" for level in OCCLUSION_LEVELS)
         + ")",
     )
-    parser.add_argument("--seed", type=index, help="seed of the occluders (default: 0)")
+    parser.add_argument("--seed", type=index, help="seed: of the occluders (default: 0)")
     parser.add_argument("--max-samples", type=count, help="max_samples: only the first test ones")
     parser.add_argument("--refine-steps", type=index, help="refine.steps: Adam steps (default: 5)")
     parser.add_argument("--threads", type=count, help="threads: torch threads (default: 2)")
-    parser.add_argument("--card", type=Path, help="model card to add the results to")
+    parser.add_argument(
+        "--card", type=Path, metavar="PATH", help="a model card (.md) to add the results to"
+    )
 
 
 def config_of(args: argparse.Namespace):

@@ -1,15 +1,8 @@
 """``rtff evaluate``: the method's protocol for one or more variants, with a report.
 
-Examples::
-
-    rtff evaluate --out runs/eval                       # the full method, 20 trials
-    rtff evaluate --no-vs --trials 5 --out runs/no_vs   # the ablation without visual servoing
-    rtff evaluate --suite paper --workers 2 --out runs/paper
-    rtff evaluate --fabric my_fabric.yaml --template my_panel.dxf --targets targets.json
-    rtff evaluate --config my_cell.yaml --set tree.thresholds.flatness.enter=0.96
-
-The variant's flags are shortcuts for keys of the config tree, as for ``rtff run``; the trials
-set the task's seed, target and start themselves.
+The variant's flags are shortcuts for keys of the config tree, as for ``rtff run`` (and the
+estimator is ``auto`` by default, as there); the trials set the task's seed, target and start
+themselves.
 """
 
 from __future__ import annotations
@@ -17,8 +10,21 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from app.commands._arguments import check_output_folder, count, index, positive
+from app.commands._arguments import (
+    add_estimator_arguments,
+    add_no_progress,
+    add_timeout,
+    check_output_folder,
+    count,
+    estimator_overrides,
+    index,
+    positive,
+)
+
+if TYPE_CHECKING:
+    from app.config import RunConfig
 
 NAME = "evaluate"
 ORDER = 30
@@ -27,6 +33,15 @@ DESCRIPTION = (
     "20 seeded targets x (4 neckline orientations x 5 wrinkle seeds) per variant; writes "
     "results.md/.csv/.json, per-trial JSON and plots to --out."
 )
+EXAMPLES = """\
+rtff evaluate --out runs/eval                       # the full method, 20 trials
+rtff evaluate --no-vs --trials 5 --out runs/no_vs   # the ablation without visual servoing
+rtff evaluate --estimator oracle --out runs/oracle  # the simulator's true mesh as the estimate
+rtff evaluate --suite paper --workers 2 --out runs/paper
+rtff evaluate --trials 5 --record --out runs/eval   # and a rerun recording of every trial
+rtff evaluate --fabric my_fabric.yaml --template my_panel.dxf --targets targets.json
+rtff evaluate --config my_cell.yaml --set tree.thresholds.flatness.enter=0.96
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,36 +49,50 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from app.config_files import add_config_arguments
 
     add_config_arguments(parser)
-    parser.add_argument("--out", type=Path, default=Path("runs/evaluate"), help="report folder")
+    parser.add_argument(
+        "--out", type=Path, default=Path("runs/evaluate"), metavar="DIR", help="report folder"
+    )
     parser.add_argument(
         "--overwrite",
         action="store_true",
         help="replace a report already in --out (its results, trials, plots and recordings)",
     )
-    parser.add_argument("--suite", choices=["paper"], help="run the rows of Table I that exist")
+    parser.add_argument(
+        "--suite",
+        choices=["paper"],
+        help="evaluate the paper's Table I variants that run in simulation: Full, w/o VS, five "
+        "fabrics, 80 %% scale",
+    )
     parser.add_argument("--no-vs", action="store_true", help="coarse policy only (90 s)")
-    parser.add_argument(
-        "--estimator",
-        choices=("oracle", "learned"),
-        default="oracle",
-        help="estimator.type (default: oracle)",
-    )
+    add_estimator_arguments(parser)
     parser.add_argument("--coarse", help="coarse.type: the coarse policy (default: expert)")
-    parser.add_argument(
-        "--checkpoint",
-        type=Path,
-        help="estimator.checkpoint of --estimator learned (.safetensors; default: the shipped "
-        "perception/checkpoints/gat_default.safetensors)",
-    )
     parser.add_argument("--fabric", help="cell.fabric: material preset or YAML file")
     parser.add_argument("--scale", type=positive, help="panel.scale: the panel's scale factor")
     parser.add_argument("--template", help="panel.template: outline (DXF or JSON)")
-    parser.add_argument("--targets", type=Path, help='JSON list of {"x", "y", "yaw_deg"}')
-    parser.add_argument("--trials", type=count, default=20, help="trials per variant (default 20)")
+    parser.add_argument(
+        "--targets", type=Path, metavar="FILE", help='JSON list of {"x", "y", "yaw_deg"}'
+    )
+    parser.add_argument("--trials", type=count, default=20, help="trials per variant")
     parser.add_argument("--seed", type=index, default=0, help="protocol seed (targets, wrinkles)")
     parser.add_argument("--workers", type=count, default=1, help="worker processes")
-    parser.add_argument("--timeout", type=positive, help="task.timeout_s: episode limit, sim s")
-    parser.add_argument("--record", action="store_true", help="write a rerun recording per trial")
+    add_timeout(
+        parser,
+        "task.timeout_s: time limit of each trial, in seconds of sim time (--no-vs trials run "
+        "the tree's coarse-only duration)",
+    )
+    record = parser.add_mutually_exclusive_group()
+    record.add_argument(
+        "--record",
+        action="store_true",
+        help="write a rerun recording of every trial to OUT/recordings/ (<variant>_trialNN.rrd)",
+    )
+    record.add_argument(
+        "--no-record",
+        dest="record",
+        action="store_false",
+        help="write no recordings (rtff evaluate's default)",
+    )
+    add_no_progress(parser, "the trials' progress bar")
 
 
 SHORTCUTS = {
@@ -80,25 +109,34 @@ def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
     """The config overrides the variant flags of ``rtff evaluate`` stand for."""
     from app.config_files import given_flags
 
-    pairs: list[tuple[str, object]] = [("estimator.type", args.estimator), ("recording.path", None)]
-    if args.checkpoint is not None and args.estimator == "learned":
-        pairs.append(("estimator.checkpoint", str(args.checkpoint)))
+    pairs: list[tuple[str, object]] = [("recording.path", None)]
+    pairs += estimator_overrides(args.estimator, args.checkpoint)
     pairs += given_flags(args, SHORTCUTS)
     if args.no_vs:
         pairs.append(("tree.visual_servo", False))
     return pairs
 
 
+def config_of(args: argparse.Namespace) -> RunConfig:
+    """The config the variants of ``rtff evaluate``'s flags start from."""
+    from app.config_files import config_from_arguments, flag_names
+
+    flags = {
+        **flag_names(SHORTCUTS),
+        "estimator.type": "--estimator",
+        "estimator.checkpoint": "--checkpoint",
+    }
+    return config_from_arguments(args, shortcut_overrides(args), flags=flags)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the evaluation described by ``args`` and write its report; returns the exit code."""
-    from app.config_files import config_from_arguments, flag_names
     from app.evaluation.harness import run_variants
     from app.evaluation.report import clear_report, write_report, write_trial
     from app.evaluation.variants import Variant, describe, paper_suite
     from app.task import check_targets, protocol_trials, read_targets, sample_targets
 
-    flags = {**flag_names(SHORTCUTS), "estimator.checkpoint": "--checkpoint"}
-    base = config_from_arguments(args, shortcut_overrides(args), flags=flags)
+    base = config_of(args)
     check_output_folder("--out", args.out)
     clear_report(args.out, overwrite=args.overwrite)
     variants = paper_suite(base) if args.suite == "paper" else [Variant(describe(base), base)]
@@ -119,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
         workers=args.workers,
         record_dir=out / "recordings" if args.record else None,
         on_result=lambda result: write_trial(out, result),
+        show_progress=not args.no_progress,
     )
     title = "RTFF evaluation" + (" (suite: paper)" if args.suite else "")
     rows = write_report(out, runs, title)

@@ -1,4 +1,4 @@
-"""``rtff expert-trials``: the scripted expert alone on the protocol (issue 5's acceptance run).
+"""``rtff expert-trials``: the scripted expert alone on the evaluation's protocol.
 
 The trials run in :mod:`app.evaluation.expert_trials`.
 """
@@ -11,16 +11,21 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from app.evaluation.expert_trials import TrialResult
 
-from app.commands._arguments import index, positive
+from app.commands._arguments import add_timeout, index
 
 NAME = "expert-trials"
 ORDER = 110
-HELP = "the scripted expert alone on the 20-episode protocol (issue 5's acceptance)"
+HELP = "the scripted expert alone on the 20-episode protocol"
 DESCRIPTION = (
     "4 neckline orientations x 5 wrinkle seeds with 20 pre-sampled targets: oracle estimate -> "
     "scripted expert -> dual-arm controller -> simulator at 20 Hz; prints when each episode "
     "first reaches the handoff condition (Φ >= 0.95, ‖ē‖ <= 0.05 m)."
 )
+EXAMPLES = """\
+rtff expert-trials                          # all 20 trials, up to 90 s of sim time each
+rtff expert-trials --episodes 3 13 --timeout 30 --primitives
+rtff expert-trials --target-seed 1          # another draw of the 20 targets
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -35,11 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="I",
         help="run only these protocol trials, 0-19 (default: all)",
     )
+    add_timeout(parser, "time limit of each trial, in seconds of sim time", default=90.0)
     parser.add_argument(
-        "--max-time", type=positive, default=90.0, help="sim seconds per trial (default: 90)"
-    )
-    parser.add_argument(
-        "--target-seed", type=index, default=0, help="seed of the pre-sampled targets (default: 0)"
+        "--target-seed", type=index, default=0, help="seed of the pre-sampled targets"
     )
     parser.add_argument(
         "--primitives", action="store_true", help="list the primitives of failed trials"
@@ -68,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
                 print(f"      {label}")
 
     results = run_protocol(
-        config, args.max_time, args.target_seed, only=args.episodes, progress=show
+        config, args.timeout, args.target_seed, only=args.episodes, progress=show
     )
-    print(format_summary(results, config, args.max_time))
+    print(format_summary(results, config, args.timeout))
     return 0

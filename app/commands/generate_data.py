@@ -9,7 +9,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from app.commands._arguments import check_output_folder, count, index, non_negative, positive
+from app.commands._arguments import (
+    add_no_progress,
+    check_output_folder,
+    count,
+    index,
+    non_negative,
+    positive,
+)
 
 NAME = "generate-data"
 ORDER = 70
@@ -19,6 +26,12 @@ DESCRIPTION = (
     "drops, one- and two-pad drags), each final state rendered through the camera, segmentation, "
     "point cloud and rasteriser; sharded, resumable, deterministic per seed, 80/10/10 split."
 )
+EXAMPLES = """\
+rtff generate-data --out data/gat_default --samples 1000 --seed 0
+rtff generate-data --out data/big --samples 20000 --workers 8 --resolution 256 \\
+    --materials cotton_light cotton_heavy --material-widen 0.1 --scale-range 0.9 1.1
+rtff generate-data --out data/tiny --samples 50 --test-size   # the tests' cheap configuration
+"""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,19 +41,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from perception.template import DEFAULT_VERTEX_COUNT
 
     add_config_arguments(parser)
-    parser.add_argument("--out", type=Path, required=True, help="dataset directory")
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset directory")
     parser.add_argument(
         "--samples", "--count", dest="count", type=count, help="count: samples (default: 1000)"
     )
     parser.add_argument("--seed", type=index, help="seed: dataset seed (default: 0)")
     parser.add_argument("--workers", type=count, help="workers: worker processes (default: 1)")
     parser.add_argument(
-        "--shard-size", type=count, help="samples per shard file (default: 100; test size 50)"
+        "--shard-size",
+        type=count,
+        help="shard_size: samples per shard file (default: 100, 50 with --test-size)",
     )
     parser.add_argument(
         "--resolution",
         type=count,
-        help=f"D^SIM pixels per side (default: {DATASET_RESOLUTION}; test size 32)",
+        help=f"raster.resolution: depth image pixels per side (default: {DATASET_RESOLUTION}, "
+        "32 with --test-size)",
     )
     parser.add_argument(
         "--materials",
@@ -53,19 +69,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--material-widen",
         type=non_negative,
         default=0.0,
-        help="widen the --materials ranges by this fraction at each end (default: 0)",
+        help="widen the --materials ranges by this fraction at each end",
     )
     parser.add_argument(
         "--scale-range",
         nargs=2,
         type=positive,
         metavar=("MIN", "MAX"),
-        help="uniform range of the panel scale (default: 0.95 1.05)",
+        help="scale_range: uniform range of the panel scale (default: 0.95 1.05)",
     )
     parser.add_argument(
         "--manipulations",
         nargs="+",
-        help="manipulation kinds to draw from (default: all of "
+        help="manipulations: the kinds to draw from (default: all of "
         "pinch_drag compress shear lift_drop two_hand_lift pad_drag two_pad_drag)",
     )
     parser.add_argument(
@@ -74,14 +90,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--piece", help="the piece of an AAMA / ASTM pattern --template")
     parser.add_argument("--size", help="that piece's size")
     parser.add_argument(
-        "--vertices", type=count, help=f"template vertices (default: {DEFAULT_VERTEX_COUNT})"
+        "--vertices",
+        type=count,
+        help=f"template_vertices: template vertices (default: {DEFAULT_VERTEX_COUNT})",
     )
     parser.add_argument(
         "--test-size",
         action="store_true",
         help="the cheap configuration of the tests (60-vertex panel, coarse physics, 32x32)",
     )
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    add_no_progress(parser, "the progress bar")
 
 
 SHORTCUTS = {

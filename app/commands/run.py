@@ -1,20 +1,8 @@
 """``rtff run``: one RTFF run in simulation with a progress line, a summary and a recording.
 
-Examples::
-
-    rtff run                                    # = rtff run --config <package>/default.yaml
-    rtff run --seed 3 --target 0.05 -0.02 30    # target x, y (m) and yaw (degrees)
-    rtff run --targets line.json                # several targets, reached one after the other
-    rtff run --no-vs --fabric cotton_light --scale 0.8 --json runs/no_vs.json --no-record
-    rtff run --show-tree --timeout 20           # print the live tree on every status change
-    rtff run --estimator oracle                 # the simulator's true mesh instead of the camera
-    rtff run --cell can-emulated                # the simulator behind the CAN bus, in real time
-    rtff run --set tree.thresholds.flatness.enter=0.96
-
-The flags are shortcuts for keys of the config tree (see :func:`shortcut_overrides`). The
-estimator is ``auto`` by default: the config's (the learned one with the shipped checkpoint
-``perception/checkpoints/gat_default.safetensors``) when that checkpoint is present, else
-the oracle.
+The flags are shortcuts for keys of the config tree (see :func:`shortcut_overrides`); the
+estimator is ``auto`` by default, as for ``rtff evaluate`` (see
+:func:`app.commands._arguments.estimator_overrides`).
 """
 
 from __future__ import annotations
@@ -25,7 +13,16 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
-from app.commands._arguments import check_output_file, finite, index, positive
+from app.commands._arguments import (
+    add_estimator_arguments,
+    add_no_progress,
+    add_timeout,
+    check_output_file,
+    estimator_overrides,
+    finite,
+    index,
+    positive,
+)
 
 if TYPE_CHECKING:
     from app.config import RunConfig
@@ -40,12 +37,23 @@ DESCRIPTION = (
     "tree at 20 Hz of sim time until Done, a safety stop or the timeout; prints a progress line "
     "and a summary, writes a rerun recording."
 )
-ESTIMATOR_CHOICES = ("auto", "oracle", "learned")
+EXAMPLES = """\
+rtff run                                    # seed 0, a random target, the packaged config
+rtff run --seed 3 --target 0.05 -0.02 30    # target x, y (m) and yaw (degrees)
+rtff run --targets line.json                # several targets, reached one after the other
+rtff run --no-vs --fabric cotton_light --scale 0.8 --json runs/no_vs.json --no-record
+rtff run --show-tree --timeout 20           # print the live tree on every status change
+rtff run --estimator oracle                 # the simulator's true mesh instead of the camera
+rtff run --spawn                            # also watch it live in a rerun viewer
+rtff run --cell can-emulated                # the simulator behind the CAN bus, in real time
+rtff run --set tree.thresholds.flatness.enter=0.96
+"""
 _LOG_PERIOD_S = 5.0  # progress line period when the output is not a terminal
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``rtff run`` (also those of ``rtff config show``)."""
+    from app.config import DEFAULT_VIEWER_URL, SPAWN_VIEWER
     from app.config_files import add_config_arguments
 
     add_config_arguments(parser)
@@ -98,56 +106,43 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-vs", action="store_true", help="tree.visual_servo=false: coarse policy only, 90 s"
     )
-    parser.add_argument(
-        "--estimator",
-        choices=ESTIMATOR_CHOICES,
-        default="auto",
-        help="estimator.type (default: auto, the config's when the shipped checkpoint is "
-        "present, else the oracle)",
-    )
-    parser.add_argument(
-        "--checkpoint",
-        type=Path,
-        metavar="PATH",
-        help="estimator.checkpoint: MeshGAT .safetensors of the learned estimator",
-    )
+    add_estimator_arguments(parser)
     parser.add_argument("--coarse", help="coarse.type: the coarse policy (default: expert)")
-    parser.add_argument("--timeout", type=positive, help="task.timeout_s: limit per target, s")
+    add_timeout(parser, "task.timeout_s: time limit per target, in seconds of the cell's clock")
     parser.add_argument("--json", type=Path, metavar="PATH", help="write the summary as JSON")
     record = parser.add_mutually_exclusive_group()
     record.add_argument(
         "--record",
         type=Path,
+        nargs="?",
+        const=True,
         metavar="PATH",
-        help="recording.path: rerun recording (.rrd) (default: runs/episode_seed<SEED>.rrd)",
+        help="recording.path: the rerun recording (.rrd) to write; without PATH the config's, "
+        "runs/episode_seed<SEED>.rrd (rtff run records unless --no-record)",
     )
-    record.add_argument("--no-record", action="store_true", help="recording.path=null")
+    record.add_argument("--no-record", action="store_true", help="recording.path=null: no file")
+    viewer = parser.add_mutually_exclusive_group()
+    viewer.add_argument(
+        "--spawn",
+        dest="viewer",
+        action="store_const",
+        const=SPAWN_VIEWER,
+        help=f"recording.viewer={SPAWN_VIEWER}: also start a rerun viewer and stream the run to "
+        "it live, beside the file",
+    )
+    viewer.add_argument(
+        "--connect",
+        dest="viewer",
+        nargs="?",
+        const=DEFAULT_VIEWER_URL,
+        metavar="URL",
+        help="recording.viewer=URL: also stream the run live to the rerun viewer at URL "
+        f"(without URL: {DEFAULT_VIEWER_URL}, a viewer started with `rerun` on this machine)",
+    )
     parser.add_argument(
         "--show-tree", action="store_true", help="print the live tree on every status change"
     )
-
-
-def estimator_overrides(
-    estimator: str, checkpoint: Path | None, shipped: Path | None = None
-) -> list[tuple[str, object]]:
-    """The overrides of ``--estimator`` and ``--checkpoint``.
-
-    ``auto`` keeps the config's estimator when a checkpoint is given or the shipped one
-    (``shipped``, default :data:`app.config.SHIPPED_CHECKPOINT`) exists, else it is the oracle;
-    ``learned`` and ``oracle`` set the type.
-    """
-    if shipped is None:
-        from app.config import SHIPPED_CHECKPOINT
-
-        shipped = SHIPPED_CHECKPOINT
-    overrides: list[tuple[str, object]] = []
-    if estimator == "auto" and checkpoint is None and not shipped.is_file():
-        estimator = "oracle"
-    if estimator != "auto":
-        overrides.append(("estimator.type", estimator))
-    if checkpoint is not None and estimator != "oracle":
-        overrides.append(("estimator.checkpoint", str(checkpoint)))
-    return overrides
+    add_no_progress(parser, "the progress line (the summary is still printed)")
 
 
 SHORTCUTS = (
@@ -164,7 +159,7 @@ SHORTCUTS = (
     ("orientation", "task.orientation_deg"),
     ("coarse", "coarse.type"),
     ("timeout", "task.timeout_s"),
-    ("record", "recording.path"),
+    ("viewer", "recording.viewer"),
 )
 """Flag attribute -> the key of the config tree it sets (the flags that set one key)."""
 FLAGS = {
@@ -173,6 +168,8 @@ FLAGS = {
     "tree.visual_servo": "--no-vs",
     "estimator.type": "--estimator",
     "estimator.checkpoint": "--checkpoint",
+    "recording.path": "--record",
+    "recording.viewer": "--spawn/--connect",
 }
 """Key of the config tree -> the flag that sets it, for error messages."""
 
@@ -194,16 +191,25 @@ def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
         pairs.append(("task.targets", [vars(t) for t in targets]))
     if args.no_vs:
         pairs.append(("tree.visual_servo", False))
+    if isinstance(args.record, Path):
+        pairs.append(("recording.path", str(args.record)))
     if args.no_record:
         pairs.append(("recording.path", None))
     return pairs + estimator_overrides(args.estimator, args.checkpoint)
 
 
 def config_of(args: argparse.Namespace) -> RunConfig:
-    """The resolved config of ``rtff run``'s flags."""
+    """The resolved config of ``rtff run``'s flags.
+
+    Raises:
+        ValueError: ``--record`` without a path, and the config names no recording file.
+    """
     from app.config_files import config_from_arguments
 
-    return config_from_arguments(args, shortcut_overrides(args), flags=FLAGS)
+    config = config_from_arguments(args, shortcut_overrides(args), flags=FLAGS)
+    if args.record is True and config.recording.path is None:
+        raise ValueError("--record: the config names no recording file; give one: --record PATH")
+    return config
 
 
 class ProgressLine:
@@ -211,11 +217,13 @@ class ProgressLine:
 
     Args:
         stream: where to write.
+        show_line: show the progress line (False: only the tree snapshots, if any, are printed).
     """
 
-    def __init__(self, stream: TextIO) -> None:
+    def __init__(self, stream: TextIO, show_line: bool = True) -> None:
         self.stream = stream
-        self.live = stream.isatty()
+        self.show_line = show_line
+        self.live = show_line and stream.isatty()
         self._next_log = 0.0
         self._phase = None
 
@@ -225,6 +233,8 @@ class ProgressLine:
         if progress.tree_snapshot is not None:
             self._end_line()
             print(progress.tree_snapshot, file=self.stream)
+        if not self.show_line:
+            return
         error_mm = point.mean_error_m * 1e3
         text = (
             f"t={point.time_s:6.2f} s  {point.phase or '-':<8} ‖ē‖={error_mm:6.1f} mm"
@@ -323,7 +333,7 @@ def run(args: argparse.Namespace) -> int:
     if config.recording.path is not None:
         check_output_file("--record", config.recording.path)
     print(f"estimator       {describe_estimator(config)}")
-    line = ProgressLine(sys.stdout)
+    line = ProgressLine(sys.stdout, show_line=not args.no_progress)
     try:
         task = run_task(config, line, show_tree=args.show_tree)
     finally:

@@ -24,6 +24,12 @@ DESCRIPTION = (
     "ASTM garment pattern), print its statistics and keypoints, draw it to a PNG and optionally "
     "write it as a mesh file."
 )
+EXAMPLES = """\
+rtff template perception/data/tshirt_front_panel.dxf --vertices 300 --png panel.png
+rtff template pattern.dxf --list                        # the pieces and sizes of a pattern file
+rtff template pattern.dxf --piece FRONT --size M --mesh front.obj
+rtff template outline.dxf --units mm --scale 0.8
+"""
 
 
 def add_panel_arguments(parser: argparse.ArgumentParser, outline_required: bool) -> None:
@@ -47,14 +53,9 @@ def add_panel_arguments(parser: argparse.ArgumentParser, outline_required: bool)
             help="panel outline, .dxf or .json (default: the shipped T-shirt front panel)",
         )
     parser.add_argument(
-        "--vertices",
-        type=count,
-        default=DEFAULT_VERTEX_COUNT,
-        help="number of mesh vertices (default: %(default)s)",
+        "--vertices", type=count, default=DEFAULT_VERTEX_COUNT, help="number of mesh vertices"
     )
-    parser.add_argument(
-        "--scale", type=positive, default=1.0, help="uniform scale of the panel (default: 1.0)"
-    )
+    parser.add_argument("--scale", type=positive, default=1.0, help="uniform scale of the panel")
     parser.add_argument(
         "--units", choices=sorted(UNIT_SCALE), help="units of the outline file, if it declares none"
     )
@@ -103,7 +104,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="print every piece of an AAMA / ASTM pattern file with its sizes and stop",
     )
     parser.add_argument(
-        "--png", type=Path, help="where to write the picture (default: <name>_template.png)"
+        "--png",
+        type=Path,
+        metavar="PATH",
+        help="the picture to write (default: <name>_template.png)",
     )
     parser.add_argument(
         "--mesh",

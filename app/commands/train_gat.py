@@ -12,7 +12,15 @@ import shlex
 import sys
 from pathlib import Path
 
-from app.commands._arguments import check_output_folder, count, index, non_negative, positive
+from app.commands._arguments import (
+    add_no_progress,
+    add_timeout,
+    check_output_folder,
+    count,
+    index,
+    non_negative,
+    positive,
+)
 
 NAME = "train-gat"
 ORDER = 90
@@ -21,6 +29,12 @@ DESCRIPTION = (
     "L_Vtx + λ_k L_Key + λ_c L_Cham with the dataset's augmentations, validation every epoch, "
     "best/last safetensors checkpoints, a model card, resume."
 )
+EXAMPLES = """\
+rtff train-gat --data data/gat_default --out runs/gat --epochs 50
+rtff train-gat --data data/gat_default --out runs/gat --epochs 80 --resume   # 30 more epochs
+rtff train-gat --data data/big --out runs/gat_big --device cuda --timeout 7200
+rtff train-gat --config train.yaml --set model.heads=8
+"""
 
 
 SHORTCUTS = {
@@ -36,7 +50,6 @@ SHORTCUTS = {
     "seed": "seed",
     "threads": "threads",
     "device": "device",
-    "max_minutes": "max_minutes",
     "encoder_width": "model.encoder_width",
     "hidden": "model.hidden",
     "heads": "model.heads",
@@ -51,12 +64,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from app.config_files import add_config_arguments
 
     add_config_arguments(parser)
-    parser.add_argument("--data", type=Path, help="data: dataset directory (required)")
-    parser.add_argument("--out", type=Path, help="out: output directory (required)")
-    parser.add_argument("--epochs", type=count, help="epochs in total (default: 50)")
+    parser.add_argument(
+        "--data", type=Path, metavar="DIR", help="data: dataset directory (required)"
+    )
+    parser.add_argument("--out", type=Path, metavar="DIR", help="out: output directory (required)")
+    parser.add_argument("--epochs", type=count, help="epochs: in total (default: 50)")
     parser.add_argument("--batch-size", type=count, help="batch_size (default: 16)")
-    parser.add_argument("--lr", type=positive, help="learning_rate of Adam (default: 1e-4)")
-    parser.add_argument("--lr-schedule", choices=("constant", "cosine"), help="constant")
+    parser.add_argument(
+        "--lr", type=positive, help="learning_rate: Adam's (peak) learning rate (default: 1e-4)"
+    )
+    parser.add_argument(
+        "--lr-schedule",
+        choices=("constant", "cosine"),
+        help="lr_schedule: constant, or cosine decay to 1 %% over the epochs (default: constant)",
+    )
     parser.add_argument("--lambda-key", type=non_negative, help="weights.keypoint λ_k (default: 1)")
     parser.add_argument(
         "--lambda-cham", type=non_negative, help="weights.chamfer λ_c (default: 0.5)"
@@ -68,15 +89,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=index, help="seed (default: 0)")
     parser.add_argument("--threads", type=count, help="threads: torch CPU threads (default: 2)")
-    parser.add_argument("--device", choices=("auto", "cpu", "cuda"), help="device (auto)")
-    parser.add_argument("--max-minutes", type=positive, help="max_minutes: wall-time budget")
-    parser.add_argument("--encoder-width", type=count, help="model.encoder_width (16)")
-    parser.add_argument("--hidden", type=count, help="model.hidden: channels per head (16)")
-    parser.add_argument("--heads", type=count, help="model.heads: attention heads (4)")
-    parser.add_argument("--layers", type=count, help="model.layers: GATv2 layers per round (3)")
-    parser.add_argument("--iterations", type=count, help="model.iterations: prediction rounds (2)")
+    parser.add_argument(
+        "--device",
+        choices=("auto", "cpu", "cuda"),
+        help="device: auto is CUDA when torch sees one, else the CPU (default: auto)",
+    )
+    add_timeout(
+        parser,
+        "max_minutes: wall-time budget in seconds; no epoch starts that would end past it "
+        "(default: none)",
+    )
+    parser.add_argument("--encoder-width", type=count, help="model.encoder_width (default: 16)")
+    parser.add_argument(
+        "--hidden", type=count, help="model.hidden: channels per head (default: 16)"
+    )
+    parser.add_argument("--heads", type=count, help="model.heads: attention heads (default: 4)")
+    parser.add_argument(
+        "--layers", type=count, help="model.layers: GATv2 layers per round (default: 3)"
+    )
+    parser.add_argument(
+        "--iterations", type=count, help="model.iterations: prediction rounds (default: 2)"
+    )
     parser.add_argument("--resume", action="store_true", help="continue from out/last.safetensors")
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    add_no_progress(parser, "the progress bars")
 
 
 def config_of(args: argparse.Namespace):
@@ -89,13 +124,14 @@ def config_of(args: argparse.Namespace):
     from perception.gat.training import TrainConfig
 
     shortcuts = given_flags(args, SHORTCUTS)
+    if args.timeout is not None:
+        shortcuts.append(("max_minutes", args.timeout / 60.0))
     if args.resume:
         shortcuts.append(("resume", True))
     if args.no_progress:
         shortcuts.append(("progress", False))
-    return config_from_arguments(
-        args, shortcuts, root=TrainConfig, packaged=None, flags=flag_names(SHORTCUTS)
-    )
+    flags = {**flag_names(SHORTCUTS), "max_minutes": "--timeout"}
+    return config_from_arguments(args, shortcuts, root=TrainConfig, packaged=None, flags=flags)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -157,9 +157,8 @@ def run_variants(
             batch.append(result)
             errors.append(result["terminal_error_m"])
             bar.update(1)
-            bar.set_postfix(
-                variant=result["variant"], mean_error=f"{sum(errors) / len(errors):.4f} m"
-            )
+            mean_mm = 1e3 * sum(errors) / len(errors)
+            bar.set_postfix(variant=result["variant"], mean_error=f"{mean_mm:.1f} mm")
             if on_result is not None:
                 on_result(result)
         return batch

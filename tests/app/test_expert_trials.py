@@ -16,7 +16,7 @@ def test_handoff_needs_both_flatness_and_a_small_mean_error(template):
 
 
 def test_the_handoff_condition_follows_the_tree_thresholds(capsys):
-    argv = ["expert-trials", "--episodes", "13", "--max-time", "1"]
+    argv = ["expert-trials", "--episodes", "13", "--timeout", "1"]
     assert main([*argv, "--set", "tree.thresholds.alignment_m.enter=0.04"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith(" #  neck")

@@ -22,8 +22,8 @@ def dataset(tmp_path_factory):
 
 def test_show_data_writes_one_row_per_sample(dataset, tmp_path, capsys):
     one, three = tmp_path / "one.png", tmp_path / "three.png"
-    assert main(["show-data", str(dataset), "--out", str(one), "--count", "1"]) == 0
-    assert main(["show-data", str(dataset), "--out", str(three), "--count", "3"]) == 0
+    assert main(["show-data", str(dataset), "--png", str(one), "--count", "1"]) == 0
+    assert main(["show-data", str(dataset), "--png", str(three), "--count", "3"]) == 0
     assert str(three) in capsys.readouterr().out
     assert one.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     small, large = imread(one), imread(three)
@@ -52,7 +52,7 @@ def test_an_incomplete_dataset_is_a_clear_error(dataset, tmp_path, capsys):
     shutil.copytree(dataset, copy)
     manifest = json.loads((copy / "manifest.json").read_text())
     (copy / "manifest.json").write_text(json.dumps(dict(manifest, complete=False)))
-    assert main(["show-data", str(copy), "--out", str(tmp_path / "x.png")]) == 2
+    assert main(["show-data", str(copy), "--png", str(tmp_path / "x.png")]) == 2
     assert "incomplete" in capsys.readouterr().err
     with pytest.raises(ValueError, match="count must be >= 1"):
         write_contact_sheet(dataset, tmp_path / "y.png", count=0)
