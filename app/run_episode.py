@@ -233,6 +233,9 @@ class EpisodeObserver:
         self.results: list[EpisodeResult] = []
         self._index = -1
         self._statuses: tuple[str, ...] = ()
+        from app.view_tree import LiveSnapshot
+
+        self.live_tree = LiveSnapshot(run.tree)
 
     def on_tick(self, index: int) -> None:
         """Measure the tick just run for target ``index``."""
@@ -257,7 +260,7 @@ class EpisodeObserver:
         active, feedback = (tip.name, tip.feedback_message) if tip is not None else ("", "")
         snapshot = None
         if self.recorder is not None or self.show_tree:
-            snapshot = py_trees.display.ascii_tree(self.root, show_status=True)
+            snapshot = self.live_tree.text()
         if self.recorder is not None:
             self.recorder.log_tick(
                 now,
