@@ -1,17 +1,19 @@
-"""The evaluation report: Table I as Markdown, CSV and JSON, per-trial JSON and plots.
+"""The evaluation report: Table I as Markdown, CSV and JSON, per-trial JSON and figures.
 
 Layout of ``--out DIR``::
 
-    results.md        one row per variant, in the layout of the method's Table I
-    results.csv       the same numbers, machine-readable
+    results.md        one row per variant, in the layout of the method's Table I (rounded)
+    results.csv       the same numbers, machine-readable (rounded; errors in mm)
     results.json      {variant: {mean_error_m, std_error_m, mean_iou, std_iou, failures,
-                      trials, ..., config}} with the resolved config of each variant
-    trials/<variant>_trialNN.json   one summary per trial, with the trial's resolved config
-    plots/<variant>_trialNN.png     ‖ē‖ and Φ over time with the phases shaded
-    plots/variants.png              terminal error and failures of every variant
+                      trials, ..., config, made_by}}, exact, with each variant's resolved config
+    trials/<variant>_trialNN.json         one summary per trial, with its resolved config
+    plots/<variant>_trialNN.png and .pdf  ‖ē‖ and Φ over time, phases and thresholds
+    plots/variants.png and .pdf           every trial of every variant (box and strip plots)
 
-Failure is the method's rule, ``‖ē_T‖ > 0.05 m``; the IoU statistics cover non-failures only (as
-in the method); the terminal-error statistics cover every trial.
+``<variant>`` is the file-name form of the variant's name (``Full (oracle estimator)``:
+``full_oracle_estimator``). Failure is the method's rule, ``‖ē_T‖ > 0.05 m``; the IoU statistics
+cover non-failures only (as in the method); the terminal-error statistics cover every trial. The
+figures are :mod:`app.evaluation.plots`'.
 """
 
 from __future__ import annotations
@@ -21,24 +23,26 @@ import json
 import shutil
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from app.config_files import encode
+from app.evaluation.harness import VariantRun, slug
+from app.evaluation.plots import save_figure, summary_figure, trial_figure
+from app.run_episode import FAILURE_ERROR_M
+from perception.provenance import describe, made_by
 
-from app.config_files import encode  # noqa: E402
-from app.evaluation.harness import VariantRun, slug  # noqa: E402
-from perception.provenance import describe, made_by  # noqa: E402
-
-PHASE_COLOURS = {
-    "coarse": "#f4d6a0",
-    "handoff": "#b8d8f0",
-    "servo": "#bfe3bf",
-    "done": "#dddddd",
-    "safety": "#f2b6b6",
+ROUNDED = {
+    "mean_error_m": ("mean_error_mm", 1000.0, 1),
+    "std_error_m": ("std_error_mm", 1000.0, 1),
+    "mean_iou": ("mean_iou", 1.0, 3),
+    "std_iou": ("std_iou", 1.0, 3),
+    "median_time_to_converge_s": ("median_time_to_converge_s", 1.0, 1),
+    "mean_phase_switches": ("mean_phase_switches", 1.0, 1),
+    "max_force_n": ("max_force_n", 1.0, 1),
 }
-CSV_COLUMNS = (
+"""Row key -> (CSV column, scale, decimals) of the values results.md and results.csv round:
+errors in mm to 0.1 mm, IoU to 3 decimals, seconds, phase switches and newtons to 1 decimal."""
+ROW_KEYS = (
     "variant",
     "estimator",
     "coarse_policy",
@@ -54,10 +58,12 @@ CSV_COLUMNS = (
     "max_force_n",
     "stopped_early",
 )
+"""The keys of a variant's row (:func:`summarise`), in order."""
+CSV_COLUMNS = tuple(ROUNDED[key][0] if key in ROUNDED else key for key in ROW_KEYS)
 
 
 def summarise(run: VariantRun) -> dict:
-    """The row of one variant: error and IoU statistics, failures and the rest."""
+    """The row of one variant, exact: error and IoU statistics, failures and the rest."""
     trials = run.trials
     errors = np.array([t["terminal_error_m"] for t in trials], dtype=float)
     ok = [t for t in trials if not t["failed"]]
@@ -82,10 +88,33 @@ def summarise(run: VariantRun) -> dict:
     }
 
 
-def _cell(mean: float, std: float, scale: float, digits: int) -> str:
-    if np.isnan(mean):
-        return "–"
-    return f"{mean * scale:.{digits}f} ± {std * scale:.{digits}f}"
+def _shown(row: dict, key: str, missing: str = "–") -> str:
+    """A row's value as results.md and results.csv show it: rounded as :data:`ROUNDED` says.
+
+    Args:
+        row: a variant's row (:func:`summarise`).
+        key: one of :data:`ROUNDED`.
+        missing: what stands for NaN (a statistic over no trials).
+    """
+    _, scale, digits = ROUNDED[key]
+    value = row[key]
+    return missing if np.isnan(value) else f"{value * scale:.{digits}f}"
+
+
+def _csv_row(row: dict) -> dict:
+    """A variant's row keyed by :data:`CSV_COLUMNS`, the values of :data:`ROUNDED` rounded."""
+    values = (_shown(row, key, "") if key in ROUNDED else row[key] for key in ROW_KEYS)
+    return dict(zip(CSV_COLUMNS, values, strict=True))
+
+
+def _mean_std(row: dict, name: str) -> str:
+    mean, std = _shown(row, f"mean_{name}"), _shown(row, f"std_{name}")
+    return mean if mean == "–" else f"{mean} ± {std}"
+
+
+def _json_value(value):
+    """NaN (a statistic over no trials) as null, so results.json is valid JSON; else unchanged."""
+    return None if isinstance(value, float) and np.isnan(value) else value
 
 
 def results_markdown(rows: list[dict], title: str, maker: dict | None = None) -> str:
@@ -105,20 +134,15 @@ def results_markdown(rows: list[dict], title: str, maker: dict | None = None) ->
     ]
     for r in rows:
         note = " (stopped after 5 failures)" if r["stopped_early"] else ""
-        time = (
-            "–"
-            if np.isnan(r["median_time_to_converge_s"])
-            else f"{r['median_time_to_converge_s']:.1f}"
-        )
         lines.append(
             f"| {r['variant']}{note} | {r['estimator']} | {r['coarse_policy']} "
-            f"| {_cell(r['mean_error_m'], r['std_error_m'], 1000.0, 1)} "
-            f"| {_cell(r['mean_iou'], r['std_iou'], 1.0, 3)} | {r['failures']}/{r['trials']} "
-            f"| {r['converged']}/{r['trials']} | {time} |"
+            f"| {_mean_std(r, 'error_m')} | {_mean_std(r, 'iou')} | {r['failures']}/{r['trials']} "
+            f"| {r['converged']}/{r['trials']} | {_shown(r, 'median_time_to_converge_s')} |"
         )
     lines += [
         "",
-        "Failure: ‖ē_T‖ > 0.05 m. IoU over non-failures only. Mean ± standard deviation.",
+        f"Failure: ‖ē_T‖ > {FAILURE_ERROR_M:g} m. IoU over non-failures only. Mean ± standard "
+        "deviation; results.json has the exact values, plots/variants.png every trial.",
         "",
     ]
     if maker is not None:
@@ -169,67 +193,12 @@ def write_trial(out: Path, result: dict) -> Path:
     return path
 
 
-def plot_trial(path: Path, result: dict) -> None:
-    """‖ē‖ and Φ over sim time with the active phase shaded."""
-    trace = result["trace"]
-    time = np.array(trace["time_s"], dtype=float)
-    fig, (ax_e, ax_f) = plt.subplots(2, 1, figsize=(7, 4), sharex=True)
-    for ax in (ax_e, ax_f):
-        _shade_phases(ax, time, trace["phase"])
-    ax_e.plot(time, np.array(trace["mean_error_m"]) * 1000.0, color="k", lw=1)
-    ax_e.axhline(50.0, color="r", lw=0.8, ls="--")
-    ax_e.set_ylabel("‖ē‖ (mm)")
-    ax_e.set_yscale("log")
-    ax_f.plot(time, trace["flatness"], color="k", lw=1)
-    ax_f.axhline(0.95, color="b", lw=0.8, ls="--")
-    ax_f.set_ylabel("Φ")
-    ax_f.set_xlabel("sim time (s)")
-    ax_e.set_title(
-        f"{result['variant']}, trial {result['trial']}: ‖ē_T‖ = "
-        f"{result['terminal_error_m'] * 1000:.1f} mm"
-    )
-    handles = [plt.Rectangle((0, 0), 1, 1, color=c) for c in PHASE_COLOURS.values()]
-    ax_f.legend(handles, PHASE_COLOURS, loc="lower right", fontsize=7, ncol=5)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
-def _shade_phases(ax, time: np.ndarray, phases: list[str]) -> None:
-    start = 0
-    for k in range(1, len(phases) + 1):
-        if k == len(phases) or phases[k] != phases[start]:
-            end = time[k] if k < len(time) else time[-1]
-            ax.axvspan(time[start], end, color=PHASE_COLOURS.get(phases[start], "#ffffff"), lw=0)
-            start = k
-
-
-def plot_variants(path: Path, rows: list[dict]) -> None:
-    """Bar chart of the variants' terminal error (mean ± std) with their failure counts."""
-    names = [r["variant"] for r in rows]
-    means = [r["mean_error_m"] * 1000.0 for r in rows]
-    stds = [r["std_error_m"] * 1000.0 for r in rows]
-    fig, ax = plt.subplots(figsize=(max(5, 1.1 * len(rows)), 3.5))
-    bars = ax.bar(range(len(rows)), means, yerr=stds, color="#6a9fd4", capsize=3)
-    for bar, r in zip(bars, rows, strict=True):
-        ax.annotate(
-            f"{r['failures']}/{r['trials']} failed",
-            (bar.get_x() + bar.get_width() / 2, bar.get_height()),
-            ha="center",
-            va="bottom",
-            fontsize=7,
-        )
-    ax.set_xticks(range(len(rows)), names, rotation=30, ha="right", fontsize=8)
-    ax.set_ylabel("terminal ‖ē_T‖ (mm)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-
-
 def write_report(out: Path, runs: list[VariantRun], title: str) -> list[dict]:
-    """Write results.md/.csv/.json and the plots for ``runs``; returns the rows."""
+    """Write results.md/.csv/.json and the plots for ``runs``; returns the rows (exact values).
+
+    results.md and results.csv round for display (:data:`ROUNDED`); results.json keeps every
+    value exact (a statistic over no trials is null there).
+    """
     out.mkdir(parents=True, exist_ok=True)
     rows = [summarise(run) for run in runs]
     maker = made_by()
@@ -237,20 +206,20 @@ def write_report(out: Path, runs: list[VariantRun], title: str) -> list[dict]:
     with (out / "results.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
         writer.writeheader()
-        writer.writerows(rows)
+        writer.writerows(_csv_row(r) for r in rows)
     report = {
         r["variant"]: {
-            **{k: v for k, v in r.items() if k != "variant"},
+            **{k: _json_value(v) for k, v in r.items() if k != "variant"},
             "config": encode(run.variant.config),
             "made_by": maker,
         }
         for r, run in zip(rows, runs, strict=True)
     }
     (out / "results.json").write_text(json.dumps(report, indent=2) + "\n")
+    plots = out / "plots"
     for run in runs:
         for result in run.trials:
-            plot_trial(
-                out / "plots" / f"{slug(run.variant.name)}_trial{result['trial']:02d}.png", result
-            )
-    plot_variants(out / "plots" / "variants.png", rows)
+            figure = trial_figure(result, run.variant.config.tree)
+            save_figure(figure, plots / f"{slug(run.variant.name)}_trial{result['trial']:02d}")
+    save_figure(summary_figure(runs), plots / "variants")
     return rows

@@ -1,17 +1,20 @@
+import csv
 import json
 import os
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
 import torch
+from PIL import Image
 
 from app.cli import main
 from app.config import RunConfig
-from app.evaluation.harness import TrialJob, run_variants, share_the_cores
+from app.evaluation.harness import TrialJob, VariantRun, run_variants, share_the_cores
 from app.evaluation.report import CSV_COLUMNS, clear_report, write_report, write_trial
-from app.evaluation.variants import Variant, paper_suite
+from app.evaluation.variants import Variant, describe, paper_suite
 from app.task import TargetPose, fits_in_view, protocol_trials, read_targets, sample_targets
+from control.policies.base import CoarsePolicyConfig
 from perception.estimator import OracleConfig
 
 VIEW = RunConfig().view
@@ -32,19 +35,28 @@ def targets_of(template, count: int, seed: int) -> list[TargetPose]:
 
 
 def fake_trial(job: TrialJob) -> dict:
-    """A deterministic stand-in episode: fails when the variant's scale is below 0.5."""
+    """A deterministic stand-in episode: fails when the variant's scale is below 0.5.
+
+    Its times and forces carry float noise (0.1 * 237 = 23.700000000000003), as real ones do.
+    """
     error = 0.2 if job.variant.config.panel.scale < 0.5 else 0.001 * (1 + job.trial.index % 3)
     n = 5
     return {
         "variant": job.variant.name,
         "trial": job.trial.index,
+        "neckline_deg": job.trial.neckline_deg,
+        "wrinkle_seed": job.trial.wrinkle_seed,
         "terminal_error_m": error,
         "iou": 0.95,
         "failed": error > 0.05,
         "converged": error <= 0.01,
-        "time_to_converge_s": 10.0 + job.trial.index,
+        "time_to_converge_s": 0.1 * (237 + job.trial.index),
         "phase_switches": 3,
-        "max_force_n": 4.5,
+        "max_force_n": 4.5 + 1e-13,
+        "ended_by": "done",
+        "initial_error_m": 0.15,
+        "initial_flatness": 0.8,
+        "target": [job.trial.target.x, job.trial.target.y, job.trial.target.yaw_deg],
         "trace": {
             "time_s": list(np.linspace(0, 1, n)),
             "mean_error_m": [error] * n,
@@ -122,13 +134,43 @@ def test_targets_off_the_view_are_refused_through_the_cli(tmp_path, capsys):
     assert "outside the camera's view" in capsys.readouterr().err
 
 
-def test_paper_suite_rows():
+def test_paper_suite_rows_say_what_they_are():
     rows = paper_suite(ORACLE)
     names = [v.name for v in rows]
-    assert names[:2] == ["Full", "w/o VS"] and names[-1] == "80 % scale"
+    assert names[:2] == ["Full (oracle estimator)", "w/o VS (oracle estimator)"]
+    assert names[-1] == "80 % scale (oracle estimator)"
+    assert names[2] == "Type 1: cotton_light (oracle estimator)"
     assert len([n for n in names if n.startswith("Type")]) == 5
     assert not rows[1].config.tree.visual_servo and rows[-1].config.panel.scale == 0.8
-    assert {v.config.cell.fabric for v in rows[2:7]} == {n.split("(")[1][:-1] for n in names[2:7]}
+    fabrics = {n.split(": ")[1].split(" (")[0] for n in names[2:7]}
+    assert {v.config.cell.fabric for v in rows[2:7]} == fabrics
+    assert paper_suite(RunConfig())[0].name == "Full (learned estimator)"
+
+
+@dataclass(frozen=True)
+class FakeCoarseConfig(CoarsePolicyConfig):
+    """A coarse policy other than the expert, only for its name."""
+
+
+def test_a_variant_label_names_estimator_coarse_policy_and_what_differs(monkeypatch):
+    # registered for this test only, so other tests see the real choices
+    monkeypatch.setitem(CoarsePolicyConfig._choice_registry, "fake-coarse", FakeCoarseConfig)
+    assert describe(ORACLE) == "Full (oracle estimator)"
+    assert describe(RunConfig()) == "Full (learned estimator)"
+    no_vs = replace(RunConfig(), tree=replace(ORACLE.tree, visual_servo=False))
+    assert describe(no_vs) == "w/o VS (learned estimator)"
+    changed = replace(
+        ORACLE,
+        coarse=FakeCoarseConfig(),
+        cell=replace(ORACLE.cell, fabric="cotton_heavy"),
+        panel=replace(ORACLE.panel, scale=0.8),
+    )
+    assert describe(changed) == (
+        "Full (oracle estimator, fake-coarse coarse policy, fabric cotton_heavy, 80 % scale)"
+    )
+    assert paper_suite(changed)[3].name == (
+        "Type 2: polyester_thin (oracle estimator, fake-coarse coarse policy)"
+    )
 
 
 def test_a_trial_sets_the_seed_target_start_and_the_coarse_only_time(template):
@@ -162,37 +204,51 @@ def test_results_do_not_depend_on_the_number_of_workers(template):
     assert [r.trials for r in one] == [r.trials for r in two]
 
 
-def test_report_files_have_the_right_columns(tmp_path, template):
+def test_report_names_variants_rounds_for_display_and_keeps_json_exact(tmp_path, template):
     trials = protocol_trials(targets_of(template, 6, seed=0))
-    runs = run_variants(
-        [variant("Full"), variant("w/o VS", scale=0.4, visual_servo=False)],
-        trials,
-        0,
-        show_progress=False,
-        trial_runner=fake_trial,
-    )
+    full = Variant(describe(ORACLE), ORACLE)
+    failing = variant("w/o VS (oracle estimator)", scale=0.4, visual_servo=False)
+    runs = [
+        VariantRun(full, [fake_trial(TrialJob(full, t, 0)) for t in trials[:3]], False),
+        VariantRun(failing, [fake_trial(TrialJob(failing, t, 0)) for t in trials[:2]], True),
+    ]
     write_report(tmp_path, runs, "test")
-    header = (tmp_path / "results.csv").read_text().splitlines()[0].split(",")
-    assert tuple(header) == CSV_COLUMNS
     summary = json.loads((tmp_path / "results.json").read_text())
-    assert set(summary) == {"Full", "w/o VS"}
+    assert list(summary) == ["Full (oracle estimator)", "w/o VS (oracle estimator)"]
+    exact = summary["Full (oracle estimator)"]
     for row in summary.values():
         assert {"mean_error_m", "std_error_m", "mean_iou", "std_iou", "failures", "trials"} <= set(
             row
         )
-    assert summary["Full"]["failures"] == 0 and summary["w/o VS"]["failures"] == 5
-    assert summary["w/o VS"]["config"]["tree"]["visual_servo"] is False
-    assert summary["Full"]["mean_error_m"] == pytest.approx(np.mean([0.001, 0.002, 0.003] * 2))
-    table = (tmp_path / "results.md").read_text()
-    assert "| Full | oracle | expert |" in table and "stopped after 5 failures" in table
-    assert "Made by rtff" in table and "commit" in table
-    for row in summary.values():
         assert row["estimator"] == "oracle" and row["coarse_policy"] == "expert"
         assert {"version", "commit", "dirty", "command", "machine"} <= set(row["made_by"])
+    assert exact["failures"] == 0 and summary["w/o VS (oracle estimator)"]["failures"] == 2
+    assert summary["w/o VS (oracle estimator)"]["config"]["tree"]["visual_servo"] is False
+    assert exact["std_error_m"] == float(np.std([0.001, 0.002, 0.003]))
+    assert exact["median_time_to_converge_s"] == 0.1 * 238 == 23.8
+    assert exact["max_force_n"] == 4.5 + 1e-13
+    assert summary["w/o VS (oracle estimator)"]["mean_iou"] is None  # no non-failure: null
+
+    with (tmp_path / "results.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert tuple(rows[0]) == CSV_COLUMNS
+    assert [r["variant"] for r in rows] == list(summary)
+    assert rows[0]["mean_error_mm"] == "2.0" and rows[0]["std_error_mm"] == "0.8"
+    assert rows[0]["mean_iou"] == "0.950" and rows[0]["median_time_to_converge_s"] == "23.8"
+    assert rows[0]["max_force_n"] == "4.5" and rows[1]["mean_iou"] == ""
+    table = (tmp_path / "results.md").read_text()
+    assert "| Full (oracle estimator) | oracle | expert | 2.0 ± 0.8 | 0.950 ± 0.000 |" in table
+    assert "| w/o VS (oracle estimator) (stopped after 5 failures) |" in table
+    assert "Made by rtff" in table and "commit" in table
+    for text in (table, (tmp_path / "results.csv").read_text()):
+        assert "00000" not in text and "99999" not in text  # no float noise
     trial = json.loads(write_trial(tmp_path, runs[0].trials[0]).read_text())
-    assert trial["made_by"]["commit"] == summary["Full"]["made_by"]["commit"]
-    assert (tmp_path / "plots" / "variants.png").stat().st_size > 0
-    assert (tmp_path / "plots" / "full_trial05.png").stat().st_size > 0
+    assert trial["made_by"]["commit"] == exact["made_by"]["commit"]
+    assert (tmp_path / "trials" / "full_oracle_estimator_trial00.json").is_file()
+    for stem in ("variants", "full_oracle_estimator_trial02", "w_o_vs_oracle_estimator_trial01"):
+        png = tmp_path / "plots" / f"{stem}.png"
+        assert Image.open(png).info["dpi"] == pytest.approx((200, 200), abs=0.01)
+        assert (tmp_path / "plots" / f"{stem}.pdf").read_bytes().startswith(b"%PDF")
 
 
 @pytest.mark.slow
