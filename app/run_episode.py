@@ -23,8 +23,10 @@ import py_trees
 from app.assembly import Assembly, assemble
 from app.config import RunConfig
 from app.config_files import encode
+from app.evaluation.variants import describe
 from app.recording import EpisodeRecorder, PlotThresholds
 from app.runtime import OverrunReport, TargetRun, run_targets
+from app.view_tree import LiveSnapshot
 from behaviors import keys
 from perception.metrics import flatness, mean_alignment_error_norm, projected_iou
 from perception.provenance import code_version
@@ -87,8 +89,8 @@ class EpisodeProgress:
         estimated_error_m: ‖ē‖ of the tree's latest estimate, None before the first.
         active: name of the active leaf of ``Tasks``.
         feedback: that leaf's feedback message.
-        tree_snapshot: the tree's live ASCII snapshot when ``show_tree`` is set and the tree's
-            statuses changed this tick, else None.
+        tree_snapshot: the tree's live snapshot (:class:`app.view_tree.LiveSnapshot`) when
+            ``show_tree`` is set and the tree's statuses changed this tick, else None.
     """
 
     point: TracePoint
@@ -203,7 +205,7 @@ class EpisodeObserver:
     Args:
         run: the assembled run (its cell must offer ground truth).
         progress: called after every tick with an :class:`EpisodeProgress`.
-        show_tree: pass the tree's live ASCII snapshot to ``progress`` on every status change.
+        show_tree: pass the tree's live snapshot to ``progress`` on every status change.
         recorder: the rerun recording to log every tick to, or None.
 
     Raises:
@@ -233,8 +235,6 @@ class EpisodeObserver:
         self.results: list[EpisodeResult] = []
         self._index = -1
         self._statuses: tuple[str, ...] = ()
-        from app.view_tree import LiveSnapshot
-
         self.live_tree = LiveSnapshot(run.tree)
 
     def on_tick(self, index: int) -> None:
@@ -357,19 +357,16 @@ class TaskResult:
 
 
 def recording_name(config: RunConfig) -> str:
-    """The recording's name in the viewer: ``rtff seed 0, learned estimator, expert``."""
-    properties = recording_properties(config)
-    return (
-        f"rtff seed {properties['seed']}, {properties['estimator']} estimator, "
-        f"{properties['coarse_policy']}"
-    )
+    """The recording's name in the viewer: ``rtff seed 0, Full (learned estimator)``."""
+    return f"rtff seed {config.task.seed}, {describe(config)}"
 
 
 def recording_properties(config: RunConfig) -> dict[str, str]:
-    """What made a run, for its recording: seed, estimator, coarse policy, panel, code."""
+    """What made a run, for its recording: seed, variant, estimator, coarse policy, panel, code."""
     code = code_version()
     return {
         "seed": str(config.task.seed),
+        "variant": describe(config),
         "estimator": config.estimator.get_choice_name(type(config.estimator)),
         "coarse_policy": config.coarse.get_choice_name(type(config.coarse)),
         "panel": str(config.panel.template or "shipped T-shirt front panel"),
@@ -399,7 +396,7 @@ def run_task(
     Args:
         config: the resolved run config (``cell.type`` must offer ground truth).
         progress: called after every tick with an :class:`EpisodeProgress`.
-        show_tree: pass the tree's live ASCII snapshot to ``progress`` on every status change.
+        show_tree: pass the tree's live snapshot to ``progress`` on every status change.
 
     Raises:
         ValueError: the config cannot be built (e.g. a target off the camera's view).

@@ -69,6 +69,18 @@ def test_the_recording_carries_its_blueprint_with_every_view(recording):
     assert views(recording) >= EXPECTED_VIEWS
 
 
+def test_the_recording_is_named_for_its_seed_and_variant(recording):
+    import rerun.dataframe
+
+    found = columns(recording)
+    for name in ("seed", "variant", "estimator", "coarse_policy", "commit"):
+        assert f"Column name: property:rtff:{name}" in found
+    table = rerun.dataframe.load_recording(recording).view(index=None, contents="/__properties/**")
+    row = table.select().read_all().to_pydict()
+    assert row["property:RecordingInfo:name"] == [["rtff seed 1, Full (oracle estimator)"]]
+    assert row["property:rtff:variant"] == [["Full (oracle estimator)"]]
+
+
 def test_the_camera_pinholes_sit_under_its_pose_so_depth_projects(recording):
     found = columns(recording)
     for column in (
