@@ -46,6 +46,8 @@ _RED = np.array([220, 40, 30], dtype=float)
 _TARGET_GREY = 160
 _FORCE_ARROW_M_PER_N = 0.01  # a 4 N press draws a 4 cm arrow
 _THRESHOLD_GREY = [150, 150, 150]
+# The viewer's font has no box-drawing glyphs: the tree's lines are drawn with ASCII instead.
+_BOX_TO_ASCII = str.maketrans({"│": "|", "├": "+", "└": "`", "─": "-"})
 
 
 def error_colours(vertices: np.ndarray, target: np.ndarray, max_error_m: float) -> np.ndarray:
@@ -119,8 +121,9 @@ def _legend(config: RecordingConfig) -> str:
 def episode_blueprint(end_s: float | None = None) -> rrb.Blueprint:
     """The viewer layout of an episode recording.
 
-    Left: the table in 3-D seen from above (target, true and estimated meshes, pads, forces and
-    the camera), with a second tab of the depth projected into 3-D, over the colour legend.
+    Left: the table in 3-D seen from above (target, true and estimated meshes, pads and their
+    forces), with a second tab of the camera and its depth projected into 3-D, over the colour
+    legend.
     Middle: the camera's RGB and depth over the ‖ē‖ (mm), Φ and F_z (N) time series. Right: the
     tree's live view over the phase log.
 
@@ -132,7 +135,7 @@ def episode_blueprint(end_s: float | None = None) -> rrb.Blueprint:
         rrb.Spatial3DView(
             name="Table (top-down)",
             origin="world",
-            contents=["/world/**", "- /world/camera/depth/**"],
+            contents=["/world/**", "- /world/camera/**"],
             line_grid=rrb.LineGrid3D(visible=False),
         ),
         rrb.Spatial3DView(
@@ -336,7 +339,7 @@ class EpisodeRecorder:
         if phase != self._phase:
             rec.log("episode/phase", rr.TextLog(f"phase: {phase}"))
             self._phase = phase
-        rec.log("tree/status", rr.TextDocument(status))
+        rec.log("tree/status", rr.TextDocument(status.translate(_BOX_TO_ASCII)))
 
     def _log_frame(self, frame: RgbdFrame) -> None:
         cfg, rec = self.config, self._stream

@@ -119,6 +119,16 @@ def test_the_plots_are_in_display_units_with_named_series_and_thresholds(recordi
     assert 5.0 < true_error[0] < 500.0  # mm, not metres
 
 
+def test_the_tree_view_uses_glyphs_the_viewers_font_has(recording):
+    import rerun.dataframe
+
+    view = rerun.dataframe.load_recording(recording).view(index="sim_time", contents="/tree/**")
+    texts = [v[0] for v in view.select().read_all().to_pydict()["/tree/status:TextDocument:text"]]
+    assert texts and all("Tasks (selector)" in text for text in texts)
+    assert not any(set(text) & set("│├└─") for text in texts)
+    assert "+-- " in texts[-1]
+
+
 def test_a_recording_needs_a_file_or_a_viewer():
     with pytest.raises(ValueError, match="recording.path, recording.viewer"):
         EpisodeRecorder(RecordingConfig(), faces=[[0, 1, 2]], target=[[0, 0, 0]] * 3)
