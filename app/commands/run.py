@@ -325,6 +325,7 @@ def format_cell_report(report: dict) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Run the task the flags describe, print its summary; the exit status."""
+    from app.evaluation.variants import describe
     from app.run_episode import run_task
 
     config = config_of(args)  # a ConfigError names the bad key and value
@@ -332,6 +333,7 @@ def run(args: argparse.Namespace) -> int:
         check_output_file("--json", args.json)
     if config.recording.path is not None:
         check_output_file("--record", config.recording.path)
+    print(f"variant         {describe(config)}")
     print(f"estimator       {describe_estimator(config)}")
     line = ProgressLine(sys.stdout, show_line=not args.no_progress)
     try:

@@ -232,11 +232,16 @@ def summary_figure(runs: list[VariantRun]) -> Figure:
         ("max_force_n", 1.0, "largest pad force (N)", force_thresholds(tree)),
     )
     for ax, (key, scale, xlabel, lines) in zip(axes, panels, strict=True):
+        shown = 0
         for k, run in enumerate(runs):
             kept = [t for t in run.trials if t[key] is not None]
             values = np.array([t[key] * scale for t in kept], dtype=float)
             failed = np.array([bool(t["failed"]) for t in kept], dtype=bool)
             _box_and_strip(ax, -k, values, failed, rng)
+            shown += len(values)
+        if not shown:  # e.g. no trial converged: say so instead of an empty axis
+            ax.text(0.5, 0.5, "no trial has one", transform=ax.transAxes, ha="center", va="center")
+            ax.set_xticks([])
         _draw_thresholds(ax, lines, vertical=True)
         ax.set_xlabel(xlabel)
         ax.use_sticky_edges = False

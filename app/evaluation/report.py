@@ -19,6 +19,7 @@ figures are :mod:`app.evaluation.plots`'.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -57,9 +58,16 @@ ROW_KEYS = (
     "mean_phase_switches",
     "max_force_n",
     "stopped_early",
+    "seeds",
+    "config_sha256",
 )
 """The keys of a variant's row (:func:`summarise`), in order."""
-CSV_COLUMNS = tuple(ROUNDED[key][0] if key in ROUNDED else key for key in ROW_KEYS)
+MADE_BY_COLUMNS = ("rtff_version", "commit", "dirty", "command", "python", "machine")
+"""What made the report (:func:`perception.provenance.made_by`), the last columns of the CSV."""
+CSV_COLUMNS = (
+    *(ROUNDED[key][0] if key in ROUNDED else key for key in ROW_KEYS),
+    *MADE_BY_COLUMNS,
+)
 
 
 def summarise(run: VariantRun) -> dict:
@@ -85,7 +93,15 @@ def summarise(run: VariantRun) -> dict:
         "mean_phase_switches": float(np.mean([t["phase_switches"] for t in trials])),
         "max_force_n": float(max(t["max_force_n"] for t in trials)),
         "stopped_early": run.stopped_early,
+        "seeds": [t["seed"] for t in trials],
+        "config_sha256": config_sha256(config),
     }
+
+
+def config_sha256(config) -> str:
+    """The SHA-256 of a resolved config's canonical JSON: names the config results.json holds."""
+    text = json.dumps(encode(config), sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def _shown(row: dict, key: str, missing: str = "–") -> str:
@@ -101,15 +117,28 @@ def _shown(row: dict, key: str, missing: str = "–") -> str:
     return missing if np.isnan(value) else f"{value * scale:.{digits}f}"
 
 
-def _csv_row(row: dict) -> dict:
-    """A variant's row keyed by :data:`CSV_COLUMNS`, the values of :data:`ROUNDED` rounded."""
-    values = (_shown(row, key, "") if key in ROUNDED else row[key] for key in ROW_KEYS)
+def _csv_row(row: dict, maker: dict) -> dict:
+    """A variant's row keyed by :data:`CSV_COLUMNS`, as results.csv shows it.
+
+    The values of :data:`ROUNDED` are rounded, the trials' task seeds space-separated, and what
+    made the report fills the last columns.
+    """
+    shown = {
+        "seeds": " ".join(str(seed) for seed in row["seeds"]),
+        **{key: _shown(row, key, "") for key in ROUNDED},
+    }
+    values = [shown.get(key, row[key]) for key in ROW_KEYS]
+    values += [maker["version"], *(maker[key] for key in MADE_BY_COLUMNS[1:])]
     return dict(zip(CSV_COLUMNS, values, strict=True))
 
 
 def _mean_std(row: dict, name: str) -> str:
     mean, std = _shown(row, f"mean_{name}"), _shown(row, f"std_{name}")
     return mean if mean == "–" else f"{mean} ± {std}"
+
+
+def _seed_text(seeds: list[int]) -> str:
+    return ", ".join(str(seed) for seed in seeds) if seeds else "none"
 
 
 def _json_value(value):
@@ -145,6 +174,12 @@ def results_markdown(rows: list[dict], title: str, maker: dict | None = None) ->
         "deviation; results.json has the exact values, plots/variants.png every trial.",
         "",
     ]
+    lines += [
+        f"- {r['variant']}: trials' task seeds {_seed_text(r['seeds'])}; resolved config in "
+        f"results.json, SHA-256 {r['config_sha256'][:16]}"
+        for r in rows
+    ]
+    lines.append("")
     if maker is not None:
         lines += [
             f"Made by rtff {maker['version']}, {describe(maker)}: `{maker['command']}` "
@@ -206,7 +241,7 @@ def write_report(out: Path, runs: list[VariantRun], title: str) -> list[dict]:
     with (out / "results.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
         writer.writeheader()
-        writer.writerows(_csv_row(r) for r in rows)
+        writer.writerows(_csv_row(r, maker) for r in rows)
     report = {
         r["variant"]: {
             **{k: _json_value(v) for k, v in r.items() if k != "variant"},

@@ -11,7 +11,13 @@ from PIL import Image
 from app.cli import main
 from app.config import RunConfig
 from app.evaluation.harness import TrialJob, VariantRun, run_variants, share_the_cores
-from app.evaluation.report import CSV_COLUMNS, clear_report, write_report, write_trial
+from app.evaluation.report import (
+    CSV_COLUMNS,
+    clear_report,
+    config_sha256,
+    write_report,
+    write_trial,
+)
 from app.evaluation.variants import Variant, describe, paper_suite
 from app.task import TargetPose, fits_in_view, protocol_trials, read_targets, sample_targets
 from control.policies.base import CoarsePolicyConfig
@@ -46,6 +52,7 @@ def fake_trial(job: TrialJob) -> dict:
         "trial": job.trial.index,
         "neckline_deg": job.trial.neckline_deg,
         "wrinkle_seed": job.trial.wrinkle_seed,
+        "seed": job.config().task.seed,
         "terminal_error_m": error,
         "iou": 0.95,
         "failed": error > 0.05,
@@ -240,8 +247,18 @@ def test_report_names_variants_rounds_for_display_and_keeps_json_exact(tmp_path,
     assert "| Full (oracle estimator) | oracle | expert | 2.0 ± 0.8 | 0.950 ± 0.000 |" in table
     assert "| w/o VS (oracle estimator) (stopped after 5 failures) |" in table
     assert "Made by rtff" in table and "commit" in table
-    for text in (table, (tmp_path / "results.csv").read_text()):
+    numbers = [line for line in table.splitlines() if line.startswith("|")]
+    numbers += [" ".join(list(r.values())[:-8]) for r in rows]  # before seeds, hash, provenance
+    for text in numbers:
         assert "00000" not in text and "99999" not in text  # no float noise
+    seeds = [t["seed"] for t in runs[0].trials]
+    assert exact["seeds"] == seeds and rows[0]["seeds"] == " ".join(map(str, seeds))
+    assert rows[0]["config_sha256"] == exact["config_sha256"] == config_sha256(ORACLE)
+    assert exact["config_sha256"] != summary["w/o VS (oracle estimator)"]["config_sha256"]
+    assert rows[0]["commit"] == (exact["made_by"]["commit"] or "")
+    assert rows[0]["command"] == exact["made_by"]["command"] and rows[0]["machine"]
+    assert f"SHA-256 {exact['config_sha256'][:16]}" in table
+    assert f"task seeds {', '.join(map(str, seeds))}" in table
     trial = json.loads(write_trial(tmp_path, runs[0].trials[0]).read_text())
     assert trial["made_by"]["commit"] == exact["made_by"]["commit"]
     assert (tmp_path / "trials" / "full_oracle_estimator_trial00.json").is_file()

@@ -173,6 +173,7 @@ def test_rtff_run_takes_faults_from_the_config_and_reports_the_stop(tmp_path, ca
     assert main([*argv, "--set", f"cell.faults=[{spike}]", "--json", str(path)]) == 0
     out = capsys.readouterr().out
     assert "ended by        safety (right pad force 30.0 N over 20.0 N)" in out
+    assert "variant         Full (oracle estimator)" in out
     result = json.loads(path.read_text())
     assert result["ended_by"] == "safety"
     assert result["safety_fault"] == "right pad force 30.0 N over 20.0 N"

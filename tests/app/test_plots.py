@@ -121,6 +121,16 @@ def test_the_summary_shows_every_trial_of_every_variant_as_box_and_strip():
     assert "servoing: $F_z$ ≥ 2.5 N" in legend and "converged: IoU ≥ 0.9" in legend
 
 
+def test_a_summary_panel_without_values_says_so():
+    failed = [trial(k, 0.2, ["coarse"], "Full (oracle estimator)") for k in range(2)]
+    fig = summary_figure(
+        [VariantRun(Variant("Full (oracle estimator)", RunConfig()), failed, False)]
+    )
+    converge_axis = fig.axes[2]
+    assert [t.get_text() for t in converge_axis.texts] == ["no trial has one"]
+    assert not fig.axes[0].texts  # the error panel has its values
+
+
 def test_figures_are_saved_as_200_dpi_png_and_pdf(tmp_path):
     fig = trial_figure(trial(0, 0.002, ["coarse", "done"]), TREE)
     png, pdf = save_figure(fig, tmp_path / "plots" / "full_trial00")
