@@ -424,8 +424,10 @@ class FaultyBus:
         message = self._affected(direction, message, now)
         if message is None:
             return []
-        if self._late_until[direction] > now + _TIME_EPSILON_S:  # a queue keeps its order
-            due = self._late_until[direction]
+        # A queue keeps its order: behind frames still held, due or not (a receiver woken late
+        # finds both the due ones and this frame).
+        if self._held[direction] or self._late_until[direction] > now + _TIME_EPSILON_S:
+            due = max(self._late_until[direction], now)
             late = _restamped(message, message.timestamp + due - now)
             heapq.heappush(self._held[direction], (due, next(self._sequence), late))
             return []

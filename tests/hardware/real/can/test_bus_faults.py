@@ -2,6 +2,7 @@
 
 import math
 import threading
+import time
 import uuid
 
 import can
@@ -233,6 +234,20 @@ def test_recv_honours_its_timeout_while_a_frame_is_held_then_returns_it_when_due
     waiting.join(timeout=10)
     assert not waiting.is_alive()
     assert [index(m) for m in result] == [1]
+
+
+def test_a_frame_arriving_while_late_ones_are_due_but_not_yet_taken_waits_behind_them(link):
+    cell = link([FrameDelay(start_s=0.0, duration_s=0.1, delay_s=5.0, direction=TO_HOST)])
+    cell.controller.send(tagged(1, TO_HOST))
+    assert cell.host.recv(timeout=0.01) is None  # held until 5 s of the cell's time
+    result = []
+    waiting = threading.Thread(target=lambda: result.append(cell.host.recv()), daemon=True)
+    waiting.start()  # it waits on the bus, the held frame not due yet
+    time.sleep(0.2)
+    cell.clock.time = 6.0  # the held frame falls due while the receiver is still waiting ...
+    cell.controller.send(tagged(2, TO_HOST))  # ... and a frame after the window arrives
+    waiting.join(timeout=10)
+    assert [index(m) for m in result + drain(cell.host.recv)] == [1, 2]
 
 
 @pytest.mark.parametrize("direction", DIRECTIONS)
