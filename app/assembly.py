@@ -89,6 +89,38 @@ def _warm_up(estimates: ThreadedEstimates, cell: Cell, target: np.ndarray) -> No
     estimates.warm_up(frame, arms, cell.now(), target)
 
 
+def estimator_error(error: ValueError, config: RunConfig) -> str:
+    """What went wrong building the estimator, and for a checkpoint of another panel what to run.
+
+    A checkpoint serves the panel (outline, piece, size and scale) it was trained for; the
+    message names the commands that train one for the config's panel, or the oracle.
+    """
+    from perception.gat import TemplateMismatchError  # torch: only on this error's path
+
+    if not isinstance(error, TemplateMismatchError):
+        return str(error)
+    panel = config.panel
+    if panel.scale != 1.0:
+        return (
+            f"{error}: a checkpoint serves the panel at the scale it was trained for, and rtff "
+            "trains checkpoints at scale 1; run --scale with --estimator oracle"
+        )
+    flags = "".join(
+        f" --{name} {value}"
+        for name, value in (
+            ("template", panel.template),
+            ("piece", panel.piece),
+            ("size", panel.size),
+        )
+        if value is not None
+    )
+    return (
+        f"{error}: train one for this panel (rtff generate-data{flags} --out data/my_panel, then "
+        "rtff train-gat --data data/my_panel --out runs/my_panel) and run with --checkpoint "
+        "runs/my_panel/best.safetensors, or run with --estimator oracle"
+    )
+
+
 def assemble(config: RunConfig) -> Assembly:
     """Build and set up everything ``config`` describes (see the module).
 
@@ -104,9 +136,12 @@ def assemble(config: RunConfig) -> Assembly:
     pad_laws = (ImpedanceController(config.impedance), ImpedanceController(config.impedance))
     cell = config.cell.build(template, pad_laws, config.control_rate_hz, seed)
     truth = None if cell.observer is None else cell.observer.vertices
-    estimator = config.estimator.build(
-        EstimatorContext(template, cell.pad_radius_m, seed=seed, truth=truth)
-    )
+    try:
+        estimator = config.estimator.build(
+            EstimatorContext(template, cell.pad_radius_m, seed=seed, truth=truth)
+        )
+    except ValueError as error:
+        raise ValueError(estimator_error(error, config)) from None
     estimates = estimate_source(cell, estimator, config.estimator_rate_hz)
     coarse = config.coarse.build(template)
     controller = DualArmController(config.controller)

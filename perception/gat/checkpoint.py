@@ -29,6 +29,29 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be read, or that was made for another model or template."""
 
 
+class TemplateMismatchError(CheckpointError):
+    """A checkpoint trained for another panel template than the one asked for.
+
+    Attributes:
+        path: the checkpoint.
+        trained: the template identity it was trained for (:func:`template_identity`).
+        wanted: that of the template asked for.
+    """
+
+    def __init__(self, path: str | Path, trained: dict, wanted: dict) -> None:
+        self.path, self.trained, self.wanted = Path(path), dict(trained), dict(wanted)
+        same_mesh = all(trained.get(k) == wanted.get(k) for k in ("name", "n_vertices", "n_edges"))
+        how = " (the same outline at another scale or vertex layout)" if same_mesh else ""
+        super().__init__(
+            f"checkpoint {self.path.name} was trained for the panel {_panel(trained)}, not for "
+            f"{_panel(wanted)}{how}"
+        )
+
+
+def _panel(identity: dict) -> str:
+    return f"'{identity.get('name')}' ({identity.get('n_vertices')} vertices)"
+
+
 def save_checkpoint(
     path: str | Path, model: MeshGAT, card: dict | None = None, half: bool = False
 ) -> Path:
@@ -109,9 +132,7 @@ def load_checkpoint(
     metadata = read_checkpoint_metadata(path)
     expected = template_identity(template)
     if metadata["template"] != expected:
-        raise CheckpointError(
-            f"checkpoint {path} was trained for template {metadata['template']}, not for {expected}"
-        )
+        raise TemplateMismatchError(path, metadata["template"], expected)
     try:
         config = MeshGATConfig(**metadata["config"])
     except (TypeError, ValueError) as error:

@@ -106,3 +106,28 @@ def test_a_config_error_names_the_flag_that_set_the_key(argv, line, capsys):
     assert main([*argv, "--no-record"] if argv[0] == "run" else argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"rtff: error: {line}") and "\n" not in err
+
+
+PATTERN = "perception/data/tshirt_pattern_astm.dxf"
+
+
+@pytest.mark.parametrize(
+    ("panel", "hint"),
+    [
+        (
+            ["--template", PATTERN, "--piece", "SLEEVE", "--size", "M"],
+            f"train one for this panel (rtff generate-data --template {PATTERN} --piece SLEEVE "
+            "--size M --out data/my_panel, then rtff train-gat",
+        ),
+        (["--scale", "0.8"], "(the same outline at another scale or vertex layout)"),
+    ],
+    ids=["another-panel", "another-scale"],
+)
+def test_a_panel_the_shipped_checkpoint_does_not_cover_says_what_to_run(panel, hint, capsys):
+    assert main(["run", *panel, "--estimator", "learned", "--no-record", "--timeout", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert (
+        "checkpoint gat_default.safetensors was trained for the panel 'tshirt_front_panel'" in err
+    )
+    assert hint in err and "--estimator oracle" in err

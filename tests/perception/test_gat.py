@@ -198,7 +198,7 @@ def test_foreign_safetensors_files_are_refused(rectangle, tmp_path):
 
 def test_a_checkpoint_for_another_template_is_refused(template, rectangle, tmp_path):
     path = save_checkpoint(tmp_path / "m.safetensors", MeshGAT(rectangle, TINY))
-    with pytest.raises(CheckpointError, match="trained for template"):
+    with pytest.raises(CheckpointError, match="trained for the panel .rectangle"):
         load_checkpoint(path, template)
 
 
