@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from perception.estimator import EstimatorConfig, EstimatorContext, FabricStateEstimator
+from perception.grasp_tracking import GraspTracker
 from perception.learned_estimator_settings import LearnedEstimatorSettings
 from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
 
@@ -43,4 +44,6 @@ class LearnedEstimatorConfig(LearnedEstimatorSettings, EstimatorConfig):
             GeometricSegmenterConfig().with_round_pads(context.pad_radius_m)
         )
         estimator = load_learned_estimator(self.checkpoint, context.template, segmenter, self)
+        if self.tracking is not None:
+            estimator = GraspTracker(estimator, self.tracking, self.flatness_tolerance_m)
         return self.with_faults(estimator, context)

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from perception.grasp_tracking import GraspTrackingConfig
 from perception.metrics import DEFAULT_FLATNESS_TOLERANCE_M
 from perception.pointcloud import CloudConfig
 from perception.refine import RefineConfig
@@ -18,6 +19,8 @@ class LearnedEstimatorSettings:
     Attributes:
         cloud: how the masked frame becomes ``Q^SEG`` (as for the training data).
         refine: the refinement (``steps=0`` skips it).
+        tracking: follow the pads' grasp between estimates
+            (:class:`~perception.grasp_tracking.GraspTracker`); None: every estimate as measured.
         pad_radius_m: vertices within this xy distance of a pad count as occluded, m.
         flatness_tolerance_m: height tolerance of the flatness ``Φ``.
         blas_threads: threads of the BLAS libraries (numpy's, scipy's) while an estimate runs
@@ -33,6 +36,7 @@ class LearnedEstimatorSettings:
 
     cloud: CloudConfig = field(default_factory=CloudConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
+    tracking: GraspTrackingConfig | None = None
     pad_radius_m: float = 0.04
     flatness_tolerance_m: float = DEFAULT_FLATNESS_TOLERANCE_M
     blas_threads: int | None = 1

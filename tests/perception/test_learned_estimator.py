@@ -146,3 +146,15 @@ def test_thread_settings_are_validated():
         LearnedEstimatorConfig(blas_threads=0)
     with pytest.raises(ValueError, match="torch_threads"):
         LearnedEstimatorConfig(torch_threads=0)
+
+
+def test_the_config_wraps_the_estimator_in_a_grasp_tracker_only_when_asked(rectangle, checkpoint):
+    from perception.estimator import EstimatorContext
+    from perception.grasp_tracking import GraspTracker, GraspTrackingConfig
+
+    context = EstimatorContext(rectangle, 0.04, seed=0)
+    plain = LearnedEstimatorConfig(checkpoint=checkpoint).build(context)
+    tracking = GraspTrackingConfig(measurement_gain=0.2)
+    tracked = LearnedEstimatorConfig(checkpoint=checkpoint, tracking=tracking).build(context)
+    assert not isinstance(plain, GraspTracker)
+    assert isinstance(tracked, GraspTracker) and tracked.config == tracking
