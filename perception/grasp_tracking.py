@@ -1,7 +1,9 @@
 """Tracking the panel through the pads' grasp: the mesh moves with both pads while they press.
 
-While both pads press the panel onto the table (``F_z`` of each at least ``grasp_force_n``),
-the fabric between them moves with them as one planar rigid body. :class:`GraspTracker` wraps a
+While both pads press a flat panel onto the table (``F_z`` of each at least ``grasp_force_n``,
+the last estimate's ``Φ`` at least ``min_flatness``) and keep their distance (within
+``max_span_change_m``: they hold the fabric rather than slide over it or stretch it), the panel
+moves with them as one planar rigid body. :class:`GraspTracker` wraps a
 fabric-state estimator: from one estimate to the next under such a grasp it predicts the mesh by
 the planar rigid motion of the two pads (the turn of the line between them and the shift of
 their midpoint) and corrects the prediction by ``measurement_gain`` of its difference to the new
@@ -32,16 +34,28 @@ class GraspTrackingConfig:
         measurement_gain: share of the difference between the measurement and the grasp's
             prediction taken into each estimate under a grasp, [0, 1] (1: the measurement alone,
             as without tracking; 0: the pads' motion alone).
+        min_flatness: the last estimate's ``Φ`` below which nothing is tracked (a wrinkled
+            panel does not move as one body).
+        max_span_change_m: the most the distance between the pads may change from one estimate
+            to the next for the panel to move with them, m.
     """
 
     grasp_force_n: float = 2.0
     measurement_gain: float = 0.05
+    min_flatness: float = 0.9
+    max_span_change_m: float = 0.005
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.grasp_force_n) and self.grasp_force_n > 0.0):
             raise ValueError(f"grasp_force_n must be finite and > 0, got {self.grasp_force_n}")
         if not 0.0 <= self.measurement_gain <= 1.0:
             raise ValueError(f"measurement_gain must lie in [0, 1], got {self.measurement_gain}")
+        if not 0.0 <= self.min_flatness <= 1.0:
+            raise ValueError(f"min_flatness must lie in [0, 1], got {self.min_flatness}")
+        if not (np.isfinite(self.max_span_change_m) and self.max_span_change_m >= 0.0):
+            raise ValueError(
+                f"max_span_change_m must be finite and >= 0, got {self.max_span_change_m}"
+            )
 
 
 def grasped_pads(arms: DualArmState, grasp_force_n: float) -> np.ndarray | None:
@@ -89,13 +103,13 @@ class GraspTracker:
         self.estimator = estimator
         self.config = config or GraspTrackingConfig()
         self.flatness_tolerance_m = flatness_tolerance_m
-        self._vertices: np.ndarray | None = None
+        self._last: FabricEstimate | None = None
         self._pads: np.ndarray | None = None
 
     def reset(self) -> None:
         """Forget the tracked mesh and reset the wrapped estimator."""
         self.estimator.reset()
-        self._vertices = self._pads = None
+        self._last = self._pads = None
 
     def estimate(
         self, frame: RgbdFrame, arms: DualArmState, time: float, target: np.ndarray
@@ -105,17 +119,31 @@ class GraspTracker:
         if measured is None:
             return None
         pads = grasped_pads(arms, self.config.grasp_force_n)
-        tracking = pads is not None and self._pads is not None and self._vertices is not None
-        if not tracking:
-            self._vertices, self._pads = measured.vertices, pads
+        last, last_pads = self._last, self._pads
+        self._pads = pads
+        if not self._holds(last, last_pads, pads):
+            self._last = measured
             return measured
-        predicted = moved_with_pads(self._vertices, self._pads, pads)
+        predicted = moved_with_pads(last.vertices, last_pads, pads)
         vertices = predicted + self.config.measurement_gain * (measured.vertices - predicted)
-        self._vertices, self._pads = vertices, pads
-        return FabricEstimate.from_vertices(
+        self._last = FabricEstimate.from_vertices(
             vertices,
             target,
             measured.timestamp,
             measured.occlusion_fraction,
             self.flatness_tolerance_m,
+        )
+        return self._last
+
+    def _holds(
+        self, last: FabricEstimate | None, before: np.ndarray | None, after: np.ndarray | None
+    ) -> bool:
+        """Whether the pads held a flat panel from the last estimate to this one."""
+        if last is None or before is None or after is None:
+            return False
+        span_change = abs(
+            np.linalg.norm(after[1] - after[0]) - np.linalg.norm(before[1] - before[0])
+        )
+        return last.flatness >= self.config.min_flatness and (
+            span_change <= self.config.max_span_change_m
         )

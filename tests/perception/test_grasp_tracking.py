@@ -104,6 +104,23 @@ def test_a_new_grasp_starts_from_the_measurement_and_reset_forgets(panel):
     np.testing.assert_array_equal(after_reset.vertices, later)
 
 
+def test_pads_that_change_their_distance_or_a_wrinkled_panel_are_not_tracked(panel):
+    shifted = panel + [0.0, 0.02, 0.0]
+    apart = GraspTracker(Measurements([panel, shifted]), GraspTrackingConfig(measurement_gain=0))
+    apart.estimate(FRAME, arms((-0.1, 0), (0.1, 0), 3.0), 0.0, panel)
+    stretched = apart.estimate(FRAME, arms((-0.1, 0), (0.106, 0), 3.0), 0.1, panel)
+    np.testing.assert_array_equal(stretched.vertices, shifted)  # 6 mm more than 5 mm apart
+
+    wrinkled = panel + [0.0, 0.0, 0.0]
+    wrinkled[::2, 2] = 0.03
+    config = GraspTrackingConfig(measurement_gain=0)
+    flat_check = GraspTracker(Measurements([wrinkled, shifted]), config)
+    first = flat_check.estimate(FRAME, arms((-0.1, 0), (0.1, 0), 3.0), 0.0, panel)
+    assert first.flatness < config.min_flatness
+    held = flat_check.estimate(FRAME, arms((-0.1, 0), (0.1, 0), 3.0), 0.1, panel)
+    np.testing.assert_array_equal(held.vertices, shifted)
+
+
 def test_no_measurement_yields_nothing(panel):
     class Nothing(Measurements):
         def estimate(self, frame, arms, time, target):
@@ -114,7 +131,13 @@ def test_no_measurement_yields_nothing(panel):
 
 @pytest.mark.parametrize(
     ("field", "value"),
-    [("grasp_force_n", 0.0), ("measurement_gain", 1.5), ("grasp_force_n", np.nan)],
+    [
+        ("grasp_force_n", 0.0),
+        ("measurement_gain", 1.5),
+        ("grasp_force_n", np.nan),
+        ("min_flatness", -0.1),
+        ("max_span_change_m", -1.0),
+    ],
 )
 def test_bad_settings_are_refused(field, value):
     with pytest.raises(ValueError, match=field):
