@@ -28,6 +28,8 @@ Images and meshes are the bulk of the file, hence their periods; the rest is sma
 
 from __future__ import annotations
 
+import os
+import sys
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -215,6 +217,8 @@ class EpisodeRecorder:
         self.faces = np.asarray(faces, dtype=np.uint32)
         self.target = np.asarray(target, dtype=float)
         self._stream = rr.RecordingStream("rtff", recording_id=str(uuid.uuid4()))
+        if config.viewer == SPAWN_VIEWER:
+            self._spawn_viewer()
         self._stream.set_sinks(*self._sinks(config))
         self._stream.send_blueprint(episode_blueprint())
         self._stream.send_recording_name(name)
@@ -234,11 +238,17 @@ class EpisodeRecorder:
             Path(config.path).parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(config.path)))
         if config.viewer == SPAWN_VIEWER:
-            rr.spawn(connect=False, hide_welcome_screen=True)
             sinks.append(rr.GrpcSink())
         elif config.viewer is not None:
             sinks.append(rr.GrpcSink(config.viewer))
         return sinks
+
+    def _spawn_viewer(self) -> None:
+        # rerun looks its viewer up on PATH: find this environment's even when not activated
+        here = str(Path(sys.executable).parent)
+        if here not in os.environ.get("PATH", "").split(os.pathsep):
+            os.environ["PATH"] = here + os.pathsep + os.environ.get("PATH", "")
+        self._stream.spawn(connect=False, hide_welcome_screen=True)
 
     def _log_static(self, thresholds: PlotThresholds) -> None:
         rec = self._stream
@@ -277,8 +287,15 @@ class EpisodeRecorder:
         """Put the time cursor on the last tick, then flush and close the file and the viewer."""
         if self._last_time_s is not None:
             self._stream.send_blueprint(episode_blueprint(end_s=self._last_time_s))
-        self._stream.flush()
-        self._stream.disconnect()
+        try:
+            self._stream.flush()
+        except RuntimeError as error:  # the viewer could not be reached
+            raise ConnectionError(
+                f"recording.viewer {self.config.viewer}: {error} (is a viewer running? start "
+                "one with `rerun`, or use --spawn)"
+            ) from None
+        finally:
+            self._stream.disconnect()
 
     def log_tick(
         self,

@@ -168,3 +168,14 @@ def test_a_run_streams_live_to_a_viewer_it_connects_to(tmp_path):
         server.wait(timeout=20)
     assert views(received) >= EXPECTED_VIEWS
     assert "Column name: /world/true:Mesh3D:vertex_positions" in columns(received)
+
+
+def test_a_viewer_that_cannot_be_reached_is_a_connection_error_and_the_file_is_written(tmp_path):
+    path = tmp_path / "kept.rrd"
+    url = f"rerun+http://127.0.0.1:{_free_port()}/proxy"
+    recorder = EpisodeRecorder(
+        RecordingConfig(path=path, viewer=url), faces=[[0, 1, 2]], target=[[0, 0, 0]] * 3
+    )
+    with pytest.raises(ConnectionError, match="is a viewer running"):
+        recorder.close()
+    assert path.read_bytes()[:3] == b"RRF"

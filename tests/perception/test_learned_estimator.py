@@ -95,7 +95,7 @@ def test_missing_corrupt_and_mismatched_checkpoints_raise_clear_errors(
     corrupt.write_bytes(b"garbage")
     with pytest.raises(CheckpointError, match="corrupt"):
         load_learned_estimator(corrupt, rectangle)
-    with pytest.raises(CheckpointError, match="trained for template"):
+    with pytest.raises(CheckpointError, match="trained for the panel .rectangle"):
         load_learned_estimator(checkpoint, template)
 
 
