@@ -545,10 +545,11 @@ class CanDualArm(ConnectionContext):
             return
         bus = self._bus  # disconnect() may let go of it meanwhile
         state = bus.state if bus is not None else None
+        # stamped when seen: the state is read after ``now``, and may have changed in between
         if state == can.BusState.ERROR:
-            self._latch("CAN controller bus-off", now)
+            self._latch("CAN controller bus-off", max(now, self.clock()))
         elif state == can.BusState.PASSIVE:
-            self._latch("CAN controller error-passive", now)
+            self._latch("CAN controller error-passive", max(now, self.clock()))
         with self._lock:
             ages = {side: now - a.oldest_part_s() for side, a in self._assemblers.items()}
             status_age = now - self._status_at
