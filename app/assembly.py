@@ -10,6 +10,7 @@ process-wide py_trees blackboard first, so a process assembles one run at a time
 from __future__ import annotations
 
 import gc
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ from app.task import TargetPose, check_targets, sample_target
 from behaviors.tree import create_root
 from control.controller import DualArmController
 from control.impedance import ImpedanceController
-from control.policies.base import CoarsePolicy
+from control.policies.base import CoarsePolicy, CoarsePolicyContext
 from control.visual_servo import VisualServo
 from hardware.cell import Cell, EpisodeStart
 from perception.estimator import EstimateSource, EstimatorContext
@@ -121,8 +122,15 @@ def estimator_error(error: ValueError, config: RunConfig) -> str:
     )
 
 
-def assemble(config: RunConfig) -> Assembly:
+def assemble(
+    config: RunConfig, wrap_coarse: Callable[[CoarsePolicy], CoarsePolicy] | None = None
+) -> Assembly:
     """Build and set up everything ``config`` describes (see the module).
+
+    Args:
+        config: the resolved config.
+        wrap_coarse: turns the config's coarse policy into the one the tree calls (a recorder of
+            demonstrations wraps it); None: the policy itself.
 
     Raises:
         ValueError: the config cannot be built (a target off the view, a bad checkpoint, an
@@ -143,7 +151,9 @@ def assemble(config: RunConfig) -> Assembly:
     except ValueError as error:
         raise ValueError(estimator_error(error, config)) from None
     estimates = estimate_source(cell, estimator, config.estimator_rate_hz)
-    coarse = config.coarse.build(template)
+    coarse = config.coarse.build(CoarsePolicyContext(template, cell.pad_radius_m))
+    if wrap_coarse is not None:
+        coarse = wrap_coarse(coarse)
     controller = DualArmController(config.controller)
     tree = py_trees.trees.BehaviourTree(create_root(config.tree))
     tree.setup(

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import enum
 import io
 import typing
 from collections.abc import Iterable, Mapping
@@ -172,6 +173,8 @@ def _plain(value: Any) -> Any:
         return str(value)
     if isinstance(value, np.generic):
         return value.item()
+    if isinstance(value, enum.Enum):
+        return value.value
     return value
 
 
@@ -312,22 +315,21 @@ def _type_name(hint: Any) -> str:
     return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
 
 
-def add_config_arguments(parser: argparse.ArgumentParser) -> None:
-    """The ``--config`` and ``--set`` flags every command that builds a run takes."""
-    parser.add_argument(
-        "--config",
-        type=Path,
-        metavar="PATH",
-        help="YAML config file (default: the packaged app/configs/default.yaml)",
-    )
+def add_config_arguments(
+    parser: argparse.ArgumentParser,
+    config_help: str = "YAML config file (default: the packaged app/configs/default.yaml)",
+    set_help: str = "override one key of the config, e.g. --set "
+    "tree.thresholds.flatness.enter=0.96 (repeatable; applied after the shortcut flags)",
+) -> None:
+    """The ``--config`` and ``--set`` flags every command that builds a config takes."""
+    parser.add_argument("--config", type=Path, metavar="PATH", help=config_help)
     parser.add_argument(
         "--set",
         dest="overrides",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override one key of the config, e.g. --set tree.thresholds.flatness.enter=0.96 "
-        "(repeatable; applied after the shortcut flags)",
+        help=set_help,
     )
 
 

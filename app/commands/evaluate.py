@@ -38,6 +38,8 @@ rtff evaluate --out runs/eval                       # the full method, 20 trials
 rtff evaluate --no-vs --trials 5 --out runs/no_vs   # the ablation without visual servoing
 rtff evaluate --estimator oracle --out runs/oracle  # the simulator's true mesh as the estimate
 rtff evaluate --suite paper --workers 2 --out runs/paper
+rtff evaluate --suite mact --workers 2 --out runs/mact   # the expert's Full row beside MACT's
+rtff evaluate --coarse mact --set coarse.checkpoint=runs/mact/best/pretrained_model
 rtff evaluate --trials 5 --record --out runs/eval   # and a rerun recording of every trial
 rtff evaluate --fabric my_fabric.yaml --template my_panel.dxf --targets targets.json
 rtff evaluate --config my_cell.yaml --set tree.thresholds.flatness.enter=0.96
@@ -59,9 +61,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--suite",
-        choices=["paper"],
-        help="evaluate the paper's Table I variants that run in simulation: Full, w/o VS, five "
-        "fabrics, 80 %% scale",
+        choices=["paper", "mact"],
+        help="paper: the paper's Table I variants that run in simulation (Full, w/o VS, five "
+        "fabrics, 80 %% scale); mact: the expert's Full row beside MACT's Full and w/o VS rows "
+        "and, with --ablation-checkpoints, MACT's ablations (ii) and (iii)",
+    )
+    parser.add_argument(
+        "--ablation-checkpoints",
+        type=Path,
+        nargs=2,
+        metavar=("NO_MESH", "SEGMENTED_DEPTH"),
+        help="--suite mact: MACT checkpoints of rtff train-mact --ablation no-mesh and "
+        "--ablation segmented-depth (their best/pretrained_model folders)",
     )
     parser.add_argument("--no-vs", action="store_true", help="coarse policy only (90 s)")
     add_estimator_arguments(parser)
@@ -133,13 +144,20 @@ def run(args: argparse.Namespace) -> int:
     """Run the evaluation described by ``args`` and write its report; returns the exit code."""
     from app.evaluation.harness import run_variants
     from app.evaluation.report import clear_report, write_report, write_trial
-    from app.evaluation.variants import Variant, describe, paper_suite
+    from app.evaluation.variants import Variant, describe, mact_suite, paper_suite
     from app.task import check_targets, protocol_trials, read_targets, sample_targets
 
     base = config_of(args)
     check_output_folder("--out", args.out)
     clear_report(args.out, overwrite=args.overwrite)
-    variants = paper_suite(base) if args.suite == "paper" else [Variant(describe(base), base)]
+    if args.ablation_checkpoints and args.suite != "mact":
+        raise ValueError("--ablation-checkpoints belongs to --suite mact")
+    if args.suite == "paper":
+        variants = paper_suite(base)
+    elif args.suite == "mact":
+        variants = mact_suite(base, *(args.ablation_checkpoints or (None, None)))
+    else:
+        variants = [Variant(describe(base), base)]
     template = base.panel.load()
     margin = base.task.target_margin_m
     if args.targets is not None:
@@ -159,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
         on_result=lambda result: write_trial(out, result),
         show_progress=not args.no_progress,
     )
-    title = "RTFF evaluation" + (" (suite: paper)" if args.suite else "")
+    title = "RTFF evaluation" + (f" (suite: {args.suite})" if args.suite else "")
     rows = write_report(out, runs, title)
     wall = time.perf_counter() - started
     print((out / "results.md").read_text())

@@ -105,3 +105,32 @@ def paper_suite(base: RunConfig) -> list[Variant]:
         Variant(_label("80 % scale", setup), replace(full, panel=replace(full.panel, scale=0.8)))
     )
     return rows
+
+
+def mact_suite(
+    base: RunConfig, no_mesh: Path | None = None, segmented_depth: Path | None = None
+) -> list[Variant]:
+    """MACT's rows of Table I beside the expert's Full row, all with ``base``'s estimator.
+
+    The rows: the expert's Full row, MACT's Full row (MACT ▸ handoff ▸ VS) and w/o VS row (MACT
+    alone), and, where their checkpoints are given (``rtff train-mact --ablation``), ablation (ii)
+    without ``V̂`` and ``E_t`` and (iii) with ``D^SEG`` instead. MACT's checkpoint is ``base``'s
+    when its coarse policy is MACT, else the shipped one.
+    """
+    from control.policies.expert import ExpertConfig
+    from control.policies.mact.coarse import MACTCoarseConfig
+
+    coarse = base.coarse if isinstance(base.coarse, MACTCoarseConfig) else MACTCoarseConfig()
+    full = replace(base, tree=replace(base.tree, visual_servo=True), coarse=coarse)
+    expert = replace(full, coarse=ExpertConfig())
+    no_vs = replace(full, tree=replace(full.tree, visual_servo=False))
+    rows = [Variant(describe(c), c) for c in (expert, full, no_vs)]
+    setup = _setup(full)
+    for label, checkpoint in (
+        ("(ii) w/o V̂ and E_t", no_mesh),
+        ("(iii) with D^SEG", segmented_depth),
+    ):
+        if checkpoint is not None:
+            ablation = replace(full, coarse=replace(coarse, checkpoint=Path(checkpoint)))
+            rows.append(Variant(_label(label, setup), ablation))
+    return rows

@@ -51,6 +51,20 @@ class CoarsePolicy(Protocol):
 
 
 @dataclass(frozen=True)
+class CoarsePolicyContext:
+    """What a coarse policy is built for.
+
+    Attributes:
+        template: the panel's template mesh.
+        pad_radius_m: radius of the cell's pads seen from above, m (a policy that segments the
+            camera's frames masks them out).
+    """
+
+    template: TemplateMesh
+    pad_radius_m: float
+
+
+@dataclass(frozen=True)
 class CoarsePolicyConfig(draccus.ChoiceRegistry):
     """Base of the coarse-policy choices; ``type`` in the config names the registered kind."""
 
@@ -65,6 +79,6 @@ class CoarsePolicyConfig(draccus.ChoiceRegistry):
         """
         return self
 
-    def build(self, template: TemplateMesh) -> CoarsePolicy:
-        """The policy this config describes, for ``template``'s panel."""
+    def build(self, context: CoarsePolicyContext) -> CoarsePolicy:
+        """The policy this config describes, for the context's panel and cell."""
         raise NotImplementedError(f"{type(self).__name__} does not implement build()")

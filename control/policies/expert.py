@@ -25,6 +25,9 @@ The two-pad pulls lengthen the pad distance up to the grasped fabric's rest leng
 passes :func:`control.grasp_span.grasp_span` to the controller so the safety filter allows
 that. A drag the fabric holds back ends early (see :class:`PadMotionConfig`).
 
+For demonstrations, ``grasp_displacement`` can displace a primitive's grasp from the chosen
+point (one pad, a seeded random offset; off by default, and then no draw is made).
+
 A wrinkle that survives a pull (recognised by its location on the template, which does not move
 with the panel) is tried again with a different grasp pair, at most ``max_attempts`` times, then
 set aside until a different primitive has run, so the expert never loops on one wrinkle.
@@ -38,7 +41,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from control.grasp_span import grasped_vertex
-from control.policies.base import CoarseObservation, CoarsePolicyConfig
+from control.policies.base import CoarseObservation, CoarsePolicyConfig, CoarsePolicyContext
 from control.policies.pad_script import (
     PadMotionConfig,
     PadScript,
@@ -56,6 +59,53 @@ from control.policies.wrinkles import (
 from hardware.interfaces import ArmCommand, DualArmCommand, DualArmState
 from perception.metrics import flatness, planar_pose_error
 from perception.template import TemplateMesh
+
+
+@dataclass(frozen=True)
+class GraspDisplacementConfig:
+    """Grasps displaced from the chosen point, a perturbation of demonstrations (off by default).
+
+    Each time the expert starts a primitive, with probability ``probability`` one pad (drawn)
+    lands a random planar offset (uniform direction, length uniform in ``distance_m``) off its
+    planned grasp point and drags along the planned path shifted with it; the expert plans its
+    next primitive from the state that leaves, as an operator recovers from a slipped grasp.
+
+    Attributes:
+        probability: chance that a primitive's grasp is displaced, in [0, 1] (0: never).
+        distance_m: (min, max) length of the displacement, m.
+        seed: seed of the draws.
+    """
+
+    probability: float = 0.0
+    distance_m: tuple[float, float] = (0.01, 0.03)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.probability <= 1.0:
+            raise ValueError(f"probability must lie in [0, 1], got {self.probability}")
+        low, high = (float(v) for v in self.distance_m)
+        if not (np.isfinite(high) and 0.0 <= low <= high):
+            raise ValueError(f"distance_m must be (min, max) with 0 <= min <= max, got {low, high}")
+        object.__setattr__(self, "distance_m", (low, high))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+
+
+@dataclass(frozen=True)
+class GraspDisplacement:
+    """One displaced grasp the expert made.
+
+    Attributes:
+        time: when the primitive started, s.
+        arm: ``"left"`` or ``"right"``.
+        offset: (x, y) offset from the planned grasp point, m.
+        primitive: the primitive's label.
+    """
+
+    time: float
+    arm: str
+    offset: tuple[float, float]
+    primitive: str
 
 
 @CoarsePolicyConfig.register_subclass("expert")
@@ -97,6 +147,7 @@ class ExpertConfig(CoarsePolicyConfig):
         workspace: (x_min, x_max, y_min, y_max) where the pads may go, m (the safety filter's
             workspace: table and camera view less its margin).
         control_period: tick length used until two observations give one, s.
+        grasp_displacement: displaced grasps for demonstrations (off by default).
     """
 
     motion: PadMotionConfig = field(default_factory=PadMotionConfig)
@@ -127,6 +178,7 @@ class ExpertConfig(CoarsePolicyConfig):
         metadata={"derived_from": "controller.safety (table ∩ camera_view less workspace_margin)"},
     )
     control_period: float = field(default=0.05, metadata={"derived_from": "control_rate_hz"})
+    grasp_displacement: GraspDisplacementConfig = field(default_factory=GraspDisplacementConfig)
 
     def __post_init__(self) -> None:
         positive = (
@@ -176,8 +228,8 @@ class ExpertConfig(CoarsePolicyConfig):
     ) -> ExpertConfig:
         return replace(self, control_period=control_period_s, workspace=tuple(workspace))
 
-    def build(self, template: TemplateMesh) -> ScriptedExpert:  # noqa: D102
-        return ScriptedExpert(template, self)
+    def build(self, context: CoarsePolicyContext) -> ScriptedExpert:  # noqa: D102
+        return ScriptedExpert(context.template, self)
 
 
 @dataclass
@@ -203,8 +255,10 @@ class ScriptedExpert:
         self.config = config or ExpertConfig()
         self.geometry = PanelGeometry(template)
         self.script: PadScript | None = None
+        self.displacements: list[GraspDisplacement] = []
         self._records: list[_WrinkleRecord] = []
         self._last_time: float | None = None
+        self._displacement_rng = np.random.default_rng(self.config.grasp_displacement.seed)
 
     @property
     def activity(self) -> str:
@@ -214,7 +268,7 @@ class ScriptedExpert:
         return f"{self.script.label}: {self.script.stage.value}"
 
     def reset(self) -> None:
-        """Drop the running primitive and the wrinkle history."""
+        """Drop the running primitive and the wrinkle history (not the displacements' log)."""
         self.script = None
         self._records = []
         self._last_time = None
@@ -226,9 +280,30 @@ class ScriptedExpert:
             self.script = self.plan(
                 observation.estimate.vertices, observation.target, observation.arms
             )
+            if self.script is not None:
+                self.script = self._displace(self.script, observation.time)
         if self.script is None:
             return DualArmCommand(ArmCommand(), ArmCommand())
         return self.script.step(observation.arms, dt)
+
+    def _displace(self, script: PadScript, now: float) -> PadScript:
+        """``script``, or with probability ``grasp_displacement.probability`` one pad displaced."""
+        cfg = self.config.grasp_displacement
+        if cfg.probability == 0.0:
+            return script
+        rng = self._displacement_rng
+        if rng.uniform() >= cfg.probability:
+            return script
+        side = int(rng.integers(2))
+        heading = rng.uniform(0.0, 2.0 * np.pi)
+        offset = rng.uniform(*cfg.distance_m) * np.array([np.cos(heading), np.sin(heading)])
+        offsets = np.zeros((2, 2))
+        offsets[side] = offset
+        arm = ("left", "right")[side]
+        self.displacements.append(
+            GraspDisplacement(now, arm, (float(offset[0]), float(offset[1])), script.label)
+        )
+        return script.displaced(offsets)
 
     def _tick(self, now: float) -> float:
         dt = self.config.control_period if self._last_time is None else now - self._last_time

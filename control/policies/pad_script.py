@@ -112,6 +112,24 @@ class PadScript:
         self._stage_time = 0.0
         self._progress = 0.0
 
+    def displaced(self, offsets: np.ndarray) -> PadScript:
+        """This script with each pad's grasp point and drag path moved by its planar offset.
+
+        A grasp displaced from the chosen point: the pads land ``offsets`` off the planned grasp
+        points and drag along the planned path shifted with them. Call it before the first step.
+
+        Args:
+            offsets: (2, 2) xy offsets of the left and right pad, m.
+        """
+        shift = np.asarray(offsets, dtype=float).reshape(2, 2)
+        path = self.path
+
+        def shifted(s: float) -> tuple[np.ndarray, float]:
+            points, yaw = path(s)
+            return points + shift, yaw
+
+        return PadScript(self.grasps + shift, shifted, self.drag_duration, self.config, self.label)
+
     @property
     def finished(self) -> bool:
         """Whether the script is done or has given up."""

@@ -10,7 +10,10 @@ are the manipulations that make them, on top of those of :mod:`hardware.sim.init
   towards each other, lowered and released (privileged pins, as in the initial states);
 * :func:`drag_with_pads` (``pad_drag``, ``two_pad_drag``): one or both pads press on the fabric
   and drag it through the :class:`~hardware.interfaces.DualArm` interface, as on the robot, then
-  lift off or keep pressing.
+  lift off or keep pressing;
+* :class:`PatchSqueeze`: two pinched patches slid towards each other while the world runs, one
+  control period at a time, so the panel buckles between them mid-episode (the demonstrations'
+  re-wrinkling of a flattened region).
 
 Each draws from the generator it is given, in a fixed order, so a seed gives the same state.
 """
@@ -322,3 +325,68 @@ def drag_with_pads(
     run(rng.uniform(*config.drag_s), moving=True, pressing=True)
     if rng.uniform() < config.release_probability:
         run(config.release_s, moving=False, pressing=False)
+
+
+class PatchSqueeze:
+    """Two patches slid towards each other while the world runs: a wrinkle made mid-episode.
+
+    The patches are the vertices within ``radius_m`` of two vertices of the panel. Each call of
+    :meth:`advance`, made once per control period before the world steps, pins both patches
+    (privileged, as in :mod:`hardware.sim.initial_states`) to where they are to be at the end of
+    that step, each moving ``squeeze_m`` along their join over ``duration_s`` in all, so the
+    fabric between them buckles; the call after the last step releases them. Anything else
+    (the pads, the policy) goes on acting meanwhile.
+
+    Args:
+        world: the world whose panel is squeezed.
+        first: vertex index of the first patch's centre.
+        second: vertex index of the second patch's centre.
+        squeeze_m: distance each patch travels towards the other, m.
+        duration_s: time the squeeze takes (whole control periods, at least one), s.
+        radius_m: radius of each patch, m.
+
+    Raises:
+        ValueError: the two centres coincide, or ``squeeze_m`` is not in [0, half their distance).
+    """
+
+    def __init__(
+        self,
+        world: SimWorld,
+        first: int,
+        second: int,
+        squeeze_m: float,
+        duration_s: float,
+        radius_m: float,
+    ) -> None:
+        self._physics = world.truth.physics
+        x = self._physics.vertices
+        join = x[second, :2] - x[first, :2]
+        distance = float(np.linalg.norm(join))
+        if not (distance > 0.0 and 0.0 <= squeeze_m < 0.5 * distance):
+            raise ValueError(
+                f"squeeze_m must lie in [0, half the patches' distance {distance:.3f} m), "
+                f"got {squeeze_m}"
+            )
+        a = np.flatnonzero(np.linalg.norm(x[:, :2] - x[first, :2], axis=1) <= radius_m)
+        b = np.flatnonzero(np.linalg.norm(x[:, :2] - x[second, :2], axis=1) <= radius_m)
+        self._a, self._b = a, b[~np.isin(b, a)]
+        self.steps = max(1, round(duration_s / world.control_period_s))
+        self._step = np.append(join / distance, 0.0) * squeeze_m / self.steps
+        self._done = 0
+
+    @property
+    def active(self) -> bool:
+        """Whether the squeeze still has steps to make or patches to release."""
+        return self._done <= self.steps
+
+    def advance(self) -> None:
+        """Pin the patches for the next control step, or release them after the last."""
+        if not self.active:
+            return
+        if self._done == self.steps:
+            self._physics.release(np.concatenate([self._a, self._b]))
+        else:
+            x = self._physics.vertices
+            targets = np.vstack([x[self._a] + self._step, x[self._b] - self._step])
+            self._physics.pin(np.concatenate([self._a, self._b]), targets)
+        self._done += 1

@@ -65,8 +65,10 @@ COMMANDS = [
     "view-tree",
     "config",
     "generate-data",
+    "collect-demos",
     "show-data",
     "train-gat",
+    "train-mact",
     "eval-perception",
     "expert-trials",
 ]

@@ -91,10 +91,13 @@ def test_a_writable_output_is_left_as_it_was(tmp_path):
 @pytest.mark.parametrize(
     ("argv", "line"),
     [
-        (["run", "--coarse", "mact"], "--coarse (coarse.type): unknown kind 'mact'; known: expert"),
-        (["evaluate", "--coarse", "mact"], "--coarse (coarse.type): unknown kind 'mact'"),
+        (
+            ["run", "--coarse", "dagger"],
+            "--coarse (coarse.type): unknown kind 'dagger'; known: expert, mact",
+        ),
+        (["evaluate", "--coarse", "dagger"], "--coarse (coarse.type): unknown kind 'dagger'"),
         (["run", "--fabric", "silk"], "--fabric (cell.fabric): unknown material 'silk'"),
-        (["run", "--set", "coarse.type=mact"], "coarse.type: unknown kind 'mact'"),
+        (["run", "--set", "coarse.type=dagger"], "coarse.type: unknown kind 'dagger'"),
         (["run", "--timeout", "5", "--set", "task.timeout_s=-1"], "task: timeout_s must be"),
         (
             ["generate-data", "--out", "d", "--manipulations", "foo"],

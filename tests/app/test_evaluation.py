@@ -18,7 +18,7 @@ from app.evaluation.report import (
     write_report,
     write_trial,
 )
-from app.evaluation.variants import Variant, describe, paper_suite
+from app.evaluation.variants import Variant, describe, mact_suite, paper_suite
 from app.task import TargetPose, fits_in_view, protocol_trials, read_targets, sample_targets
 from control.policies.base import CoarsePolicyConfig
 from perception.estimator import OracleConfig
@@ -152,6 +152,31 @@ def test_paper_suite_rows_say_what_they_are():
     fabrics = {n.split(": ")[1].split(" (")[0] for n in names[2:7]}
     assert {v.config.cell.fabric for v in rows[2:7]} == fabrics
     assert paper_suite(RunConfig())[0].name == "Full (learned estimator)"
+
+
+def test_mact_suite_puts_the_expert_beside_mact_and_its_ablations(tmp_path):
+    from control.policies.expert import ExpertConfig
+    from control.policies.mact.coarse import SHIPPED_MACT_CHECKPOINT, MACTCoarseConfig
+
+    rows = mact_suite(RunConfig())
+    assert [v.name for v in rows] == [
+        "Full (learned estimator)",
+        "Full (learned estimator, mact coarse policy)",
+        "w/o VS (learned estimator, mact coarse policy)",
+    ]
+    assert isinstance(rows[0].config.coarse, ExpertConfig)
+    assert rows[1].config.coarse.checkpoint == SHIPPED_MACT_CHECKPOINT
+    assert rows[1].config.tree.visual_servo and not rows[2].config.tree.visual_servo
+    mine = replace(RunConfig(), coarse=MACTCoarseConfig(checkpoint=tmp_path / "full"))
+    rows = mact_suite(mine, tmp_path / "ii", tmp_path / "iii")
+    assert [v.config.coarse.checkpoint for v in rows[1:]] == [
+        tmp_path / "full",
+        tmp_path / "full",
+        tmp_path / "ii",
+        tmp_path / "iii",
+    ]
+    assert rows[3].name == "(ii) w/o V̂ and E_t (learned estimator, mact coarse policy)"
+    assert rows[4].name == "(iii) with D^SEG (learned estimator, mact coarse policy)"
 
 
 @dataclass(frozen=True)

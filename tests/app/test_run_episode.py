@@ -184,5 +184,8 @@ def test_unavailable_components_are_refused_with_exit_status_2(capsys, tmp_path)
     learned = ["run", "--estimator", "learned", "--no-record", "--timeout", "0.1"]
     assert main([*learned, "--checkpoint", str(tmp_path / "missing.safetensors")]) == 2
     assert "missing.safetensors" in capsys.readouterr().err
-    assert main(["run", "--coarse", "mact", "--no-record", "--timeout", "0.1"]) == 2
-    assert "--coarse (coarse.type): unknown kind 'mact'; known: expert" in capsys.readouterr().err
+    mact = ["run", "--estimator", "oracle", "--coarse", "mact", "--no-record", "--timeout", "0.1"]
+    assert main([*mact, "--set", f"coarse.checkpoint={tmp_path / 'no_mact'}"]) == 2
+    error = capsys.readouterr().err
+    assert f"no MACT checkpoint at {tmp_path / 'no_mact'}" in error
+    assert "rtff collect-demos" in error and "rtff train-mact" in error

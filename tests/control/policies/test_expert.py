@@ -3,7 +3,7 @@ import pytest
 from fabric_shapes import folded_flap, ridge
 from kinematic_arms import KinematicArms
 
-from control.policies.base import CoarsePolicyConfig
+from control.policies.base import CoarsePolicyConfig, CoarsePolicyContext
 from control.policies.expert import (
     ExpertConfig,
     ScriptedExpert,
@@ -171,7 +171,7 @@ def test_the_expert_is_the_coarse_policy_choice_expert_and_takes_the_cells_value
     np.testing.assert_array_equal(config.workspace_lower, [-0.3, -0.2])
     np.testing.assert_array_equal(config.workspace_upper, [0.3, 0.25])
     assert config.max_attempts == default.max_attempts
-    expert = config.build(template)
+    expert = config.build(CoarsePolicyContext(template, 0.025))
     assert isinstance(expert, ScriptedExpert) and expert.config is config
 
 

@@ -1,0 +1,139 @@
+"""``rtff collect-demos``: demonstrations of the coarse phase as a LeRobot dataset.
+
+The recorder is :mod:`app.demonstrations` (imported when the command runs, so that the ``rtff``
+command starts fast). ``--config`` is a run config file, as for ``rtff run``: it becomes the
+``run`` section of the collection's config tree (:class:`app.demonstrations.
+DemoCollectionConfig`), whose keys ``--set`` changes (``--set run.cell.fabric=cotton_light``,
+``--set perturbations.rewrinkle.probability=0``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from app.commands._arguments import (
+    add_no_progress,
+    add_timeout,
+    check_output_folder,
+    count,
+    index,
+)
+
+NAME = "collect-demos"
+ORDER = 75
+HELP = "record scripted-expert demonstrations of the coarse phase as a LeRobot dataset"
+DESCRIPTION = (
+    "The scripted expert demonstrates the coarse phase in simulation at 20 Hz (random start, "
+    "neckline and target, re-wrinkled regions and displaced grasps), seen through the learned "
+    "estimator; each frame stores depth, segmented depth, the arm states, the estimated mesh, "
+    "the target with its errors and the 8-D action. Deterministic per episode, resumable, "
+    "stored locally as a LeRobot dataset."
+)
+EXAMPLES = """\
+rtff collect-demos --episodes 50 --out data/demos
+rtff collect-demos --episodes 50 --out data/demos --workers 2      # the same dataset, faster
+rtff collect-demos --episodes 10 --out data/demos_oracle --estimator oracle
+rtff collect-demos --episodes 20 --out data/demos_mixed --materials cotton_light cotton_heavy
+rtff collect-demos --episodes 5 --out data/demos_calm --set perturbations.grasp_probability=0 \\
+    --set perturbations.rewrinkle.probability=0
+"""
+
+SHORTCUTS = {
+    "episodes": "episodes",
+    "seed": "seed",
+    "workers": "workers",
+    "timeout": "timeout_s",
+    "estimator": "run.estimator.type",
+    "checkpoint": "run.estimator.checkpoint",
+    "materials": "materials",
+    "repo_id": "repo_id",
+}
+"""Flag -> key of :class:`app.demonstrations.DemoCollectionConfig` it stands for."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``rtff collect-demos``."""
+    from app.config_files import add_config_arguments
+
+    add_config_arguments(
+        parser,
+        config_help="run config YAML file, the run section (default: the packaged "
+        "app/configs/default.yaml)",
+        set_help="override one key of the collection's config, e.g. --set "
+        "run.cell.fabric=cotton_light or --set perturbations.rewrinkle.probability=0 "
+        "(repeatable; after the flags)",
+    )
+    parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset folder")
+    parser.add_argument("--episodes", type=count, help="episodes: episodes (default: 50)")
+    parser.add_argument("--seed", type=index, help="seed: collection seed (default: 0)")
+    parser.add_argument("--workers", type=count, help="workers: worker processes (default: 1)")
+    add_timeout(parser, "timeout_s: sim time an episode may take, s (default: 90)")
+    parser.add_argument(
+        "--estimator",
+        choices=("learned", "oracle"),
+        help="run.estimator.type: learned sees the camera as at run time (default: the run "
+        "config's, learned in the packaged one); oracle takes the simulator's true mesh",
+    )
+    parser.add_argument(
+        "--checkpoint",
+        type=Path,
+        metavar="PATH",
+        help="run.estimator.checkpoint: MeshGAT .safetensors of the learned estimator (default: "
+        "the shipped one)",
+    )
+    parser.add_argument(
+        "--materials",
+        nargs="+",
+        metavar="MATERIAL",
+        help="materials: presets or YAML files each episode's fabric is drawn from (default: the "
+        "run's cell.fabric)",
+    )
+    parser.add_argument(
+        "--repo-id", help="repo_id: the dataset's LeRobot repo id (default: local/rtff_demos)"
+    )
+    add_no_progress(parser, "the progress bar")
+
+
+def config_from_arguments(args: argparse.Namespace):
+    """The collection config of parsed ``rtff collect-demos`` arguments.
+
+    The run section is ``--config`` (or the packaged config); then the flags, then ``--set``.
+
+    Returns:
+        The :class:`app.demonstrations.DemoCollectionConfig`.
+    """
+    from app.config_files import config_from_arguments as resolve
+    from app.config_files import flag_names, given_flags, load_config
+    from app.demonstrations import DemoCollectionConfig
+
+    base = DemoCollectionConfig(run=load_config(args.config))
+    shortcuts = given_flags(args, SHORTCUTS)
+    without_file = argparse.Namespace(**{**vars(args), "config": None})
+    return resolve(
+        without_file,
+        shortcuts,
+        root=DemoCollectionConfig,
+        packaged=None,
+        base=base,
+        flags=flag_names(SHORTCUTS),
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``rtff collect-demos`` from parsed arguments; prints a summary line."""
+    from app.demonstrations import collect_demos
+
+    config = config_from_arguments(args)
+    check_output_folder("--out", args.out)
+    summary = collect_demos(args.out, config, progress=not args.no_progress)
+    written = summary.recorded
+    per_episode = f", {summary.seconds / written:.1f} s per episode" if written else ""
+    size = summary.bytes / 1e6
+    print(
+        f"{summary.episodes} episodes in {summary.root} ({written} recorded in "
+        f"{summary.seconds:.1f} s{per_episode}; {summary.frames} frames written, "
+        f"{summary.successes} reached the handoff; data {size:.1f} MB, "
+        f"{size / max(summary.episodes, 1):.1f} MB per episode)"
+    )
+    return 0

@@ -1,0 +1,602 @@
+"""Demonstrations of the coarse phase as a LeRobot dataset (made by ``rtff collect-demos``).
+
+MACT learns from demonstrations of the coarse phase (section V-A); in simulation the scripted
+expert is the demonstrator. Each episode runs the real stack on the runtime loop
+(:func:`app.runtime.run_targets`) with the tree in its coarse-only form (Safety ▸ Done after the
+time limit ▸ CoarsePhase, as :func:`app.evaluation.expert_trials.coarse_only` builds it) and the
+learned estimator by default (``run.estimator``; the oracle for comparison), because MACT must be
+trained on the estimate it sees at run time, not on the simulator's truth. A thin wrapper around
+the coarse policy (:class:`RecordingPolicy`) stores a frame each time the tree's coarse leaf
+acts, once per 20 Hz tick: the observation from the leaf's own
+:class:`~control.policies.base.CoarseObservation` through
+:func:`~control.policies.mact.observation.observation_arrays` (features:
+:mod:`control.policies.mact.features`; ``D^SEG`` through the learned estimator's segmenter) and
+the action the expert returned. An episode ends when the handoff condition (the tree's enter
+thresholds of ``Φ`` and ``‖ē‖``) holds on the true mesh, recorded as success, or at
+``timeout_s`` of sim time.
+
+Episode ``i`` is a pure function of ``(seed, i)`` (:func:`plan_episode`): a material (the run's
+fabric, or one of ``materials``), the neckline rotated uniformly on [0°, 360°) before the
+wrinkles are made, a random translation of the start within ``start_range_m`` (the flat panel
+inside the camera's view), a wrinkle seed, a random target in view (:func:`app.task.
+sample_target`) and the seeds of the online perturbations (:mod:`app.demo_perturbations`).
+
+Storage. Episodes are made in ``workers`` processes and staged in the parent, in episode order,
+as one compressed ``.npz`` each under ``OUT/.staging/`` (written atomically; a staged episode
+is never made again). When every episode is staged they are written to the LeRobot dataset in
+``OUT`` in one session (``LeRobotDataset.create``, or the existing dataset reopened, as
+``lerobot-record --resume`` does), finalised, and the staged files removed; so the dataset is the
+same for any ``workers``, an interrupted run resumes after the last staged episode, and a larger
+``episodes`` extends a finished dataset. ``OUT/meta/rtff_config.json`` holds the resolved
+config; ``OUT/meta/rtff_episodes.jsonl`` one line per episode (index, seed, material, start,
+target, perturbations, success, handoff time, frames). A resume with other settings is refused.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import multiprocessing
+import os
+import shutil
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from app.assembly import assemble
+from app.config import RunConfig, TargetConfig
+from app.demo_perturbations import PerturbationConfig, Rewrinkler
+from app.evaluation.expert_trials import handoff_reached
+from app.runtime import run_targets
+from app.task import TargetPose, fits_in_view, sample_target
+from control.policies.base import CoarseObservation, CoarsePolicy
+from control.policies.expert import ExpertConfig, GraspDisplacementConfig
+from control.policies.mact.features import ACTION, DepthEncoding, dataset_features
+from control.policies.mact.observation import action_array, observation_arrays
+from hardware.interfaces import DualArmCommand
+from hardware.sim.cell import SimCellConfig
+from hardware.sim.materials import load_material
+from perception.estimator import EstimatorConfig
+from perception.metrics import flatness, mean_alignment_error_norm
+from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
+from perception.template import TemplateMesh
+
+STAGING = ".staging"
+CONFIG_FILE = "meta/rtff_config.json"
+EPISODES_FILE = "meta/rtff_episodes.jsonl"
+ROBOT_TYPE = "rtff_sim_dual_arm"
+_START_DRAWS = 100
+_UNCHECKED = ("episodes", "workers")
+"""Keys a resume may change: how many episodes, and how many processes make them."""
+
+
+@dataclass(frozen=True)
+class DemoCollectionConfig:
+    """What ``rtff collect-demos`` records.
+
+    Attributes:
+        run: the run every episode is built from (cell, panel, estimator, expert, tree,
+            controller); its task, recording and visual servoing are set per episode.
+        episodes: number of episodes.
+        seed: seed of the collection; episode ``i`` depends on ``(seed, i)`` only.
+        workers: worker processes.
+        timeout_s: sim time an episode may take, s.
+        materials: presets or YAML files an episode's fabric is drawn from; empty: the run's.
+        start_range_m: the start's centroid is uniform in ``[-a, a] x [-b, b]``, m.
+        depth: how depth images are stored.
+        perturbations: the online perturbations.
+        repo_id: the dataset's LeRobot repo id (stored locally, never pushed).
+        task: the frames' language task.
+    """
+
+    run: RunConfig = field(default_factory=RunConfig)
+    episodes: int = 50
+    seed: int = 0
+    workers: int = 1
+    timeout_s: float = 90.0
+    materials: tuple[str, ...] = ()
+    start_range_m: tuple[float, float] = (0.1, 0.08)
+    depth: DepthEncoding = field(default_factory=DepthEncoding)
+    perturbations: PerturbationConfig = field(default_factory=PerturbationConfig)
+    repo_id: str = "local/rtff_demos"
+    task: str = "flatten the panel onto the target pose"
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "workers"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {self.seed!r}")
+        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
+            raise ValueError(f"timeout_s must be finite and > 0, got {self.timeout_s}")
+        if not isinstance(self.run.cell, SimCellConfig):
+            raise ValueError("run.cell.type: demonstrations are collected in simulation (sim)")
+        if not isinstance(self.run.coarse, ExpertConfig):
+            raise ValueError("run.coarse.type: the demonstrator is the scripted expert (expert)")
+        object.__setattr__(self, "materials", tuple(str(m) for m in self.materials))
+        for material in self.materials:
+            try:
+                load_material(material)
+            except ValueError as error:
+                raise ValueError(f"materials: {error}") from None
+        start = tuple(float(v) for v in self.start_range_m)
+        if len(start) != 2 or not all(math.isfinite(v) and v >= 0 for v in start):
+            raise ValueError(f"start_range_m must be two values >= 0, got {self.start_range_m}")
+        object.__setattr__(self, "start_range_m", start)
+        try:
+            self.depth.shape(*self.depth_size)
+        except ValueError as error:
+            raise ValueError(f"depth.factor: {error}") from None
+        owner, sep, name = self.repo_id.partition("/")
+        if not (sep and owner and name) or "/" in name:
+            raise ValueError(f"repo_id must be OWNER/NAME, got {self.repo_id!r}")
+
+    @property
+    def depth_size(self) -> tuple[int, int]:
+        """The camera's ``(height, width)``."""
+        camera = self.run.cell.camera
+        return camera.height, camera.width
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """Everything episode ``index`` draws from the collection's seed.
+
+    Attributes:
+        index: the episode's index.
+        seed: the run's task seed (wrinkles, the cell's and estimator's noise).
+        material: the fabric (preset name or YAML path).
+        start: the start's centroid and neckline (``yaw_deg``: the neckline's orientation).
+        target: the target pose.
+        grasp_seed: seed of the displaced grasps.
+        rewrinkle_seed: seed of the re-wrinkles.
+    """
+
+    index: int
+    seed: int
+    material: str
+    start: TargetPose
+    target: TargetPose
+    grasp_seed: int
+    rewrinkle_seed: int
+
+
+def plan_episode(config: DemoCollectionConfig, template: TemplateMesh, index: int) -> EpisodePlan:
+    """Episode ``index``'s draws (see the module); deterministic in ``(config.seed, index)``.
+
+    Raises:
+        ValueError: the flat panel fits the camera's view at none of the drawn starts.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([config.seed, index]))
+    run = config.run
+    materials = config.materials or (run.cell.fabric,)
+    material = materials[int(rng.integers(len(materials)))]
+    neckline = float(rng.uniform(0.0, 360.0))
+    a, b = config.start_range_m
+    for _ in range(_START_DRAWS):
+        start = TargetPose(float(rng.uniform(-a, a)), float(rng.uniform(-b, b)), neckline)
+        if fits_in_view(template, start, run.view, run.task.target_margin_m):
+            break
+    else:
+        raise ValueError(
+            f"start_range_m: the flat panel at neckline {neckline:.0f}° fits the camera's view "
+            f"at none of {_START_DRAWS} starts drawn within {config.start_range_m}"
+        )
+    seed, target_seed, grasp_seed, rewrinkle_seed = (int(s) for s in rng.integers(2**31, size=4))
+    target = sample_target(template, target_seed, run.view, run.task.target_margin_m)
+    return EpisodePlan(index, seed, material, start, target, grasp_seed, rewrinkle_seed)
+
+
+def episode_config(config: DemoCollectionConfig, plan: EpisodePlan) -> RunConfig:
+    """The run config of one episode: its fabric, start, target, displaced grasps, coarse only."""
+    run = config.run
+    perturbations = config.perturbations
+    displacement = GraspDisplacementConfig(
+        perturbations.grasp_probability, perturbations.grasp_distance_m, plan.grasp_seed
+    )
+    return replace(
+        run,
+        cell=replace(run.cell, fabric=plan.material),
+        coarse=replace(run.coarse, grasp_displacement=displacement),
+        tree=replace(run.tree, visual_servo=False, coarse_only_duration_s=config.timeout_s),
+        task=replace(
+            run.task,
+            seed=plan.seed,
+            orientation_deg=plan.start.yaw_deg,
+            targets=[TargetConfig(*plan.target.as_tuple())],
+            timeout_s=config.timeout_s,
+        ),
+        recording=replace(run.recording, path=None, viewer=None),
+    )
+
+
+class RecordingPolicy:
+    """A coarse policy that records a frame of every action the policy it wraps returns.
+
+    Implements :class:`~control.policies.base.CoarsePolicy`: the tree calls it as it would the
+    wrapped policy, and each call appends the observation's arrays and the returned action.
+
+    Args:
+        policy: the demonstrator.
+        encoding: how depth is stored.
+        depth_size: the camera's ``(height, width)``.
+        segmenter: masks the fabric for ``D^SEG``.
+    """
+
+    def __init__(
+        self,
+        policy: CoarsePolicy,
+        encoding: DepthEncoding,
+        depth_size: tuple[int, int],
+        segmenter: GeometricSegmenter,
+    ) -> None:
+        self.policy = policy
+        self.encoding = encoding
+        self.depth_size = depth_size
+        self.segmenter = segmenter
+        self.frames: list[dict[str, np.ndarray]] = []
+        self.times: list[float] = []
+
+    def reset(self) -> None:  # noqa: D102
+        self.policy.reset()
+
+    def act(self, observation: CoarseObservation) -> DualArmCommand:  # noqa: D102
+        command = self.policy.act(observation)
+        arrays = observation_arrays(observation, self.encoding, self.depth_size, self.segmenter)
+        arrays[ACTION] = action_array(command)
+        self.frames.append(arrays)
+        self.times.append(float(observation.time))
+        return command
+
+
+@dataclass
+class Episode:
+    """One recorded episode.
+
+    Attributes:
+        index: the episode's index.
+        frames: each feature's (T, ...) float32 array, in time order.
+        metadata: what made it and how it went (a line of ``rtff_episodes.jsonl``).
+    """
+
+    index: int
+    frames: dict[str, np.ndarray]
+    metadata: dict
+
+    @property
+    def length(self) -> int:
+        """Frames in the episode."""
+        return len(self.frames[ACTION])
+
+
+def _pose(pose: TargetPose) -> dict[str, float]:
+    return {"x": pose.x, "y": pose.y, "yaw_deg": pose.yaw_deg}
+
+
+def record_episode(config: DemoCollectionConfig, index: int) -> Episode:
+    """Run and record episode ``index`` (deterministic; see the module).
+
+    Raises:
+        RuntimeError: the coarse leaf never acted (no frame to record).
+    """
+    template = config.run.panel.load()
+    plan = plan_episode(config, template, index)
+    run_config = episode_config(config, plan)
+    segmenter_config = GeometricSegmenterConfig().with_round_pads(
+        run_config.cell.physics.pad_radius_m
+    )
+
+    def recorder(policy: CoarsePolicy) -> RecordingPolicy:
+        return RecordingPolicy(
+            policy, config.depth, config.depth_size, GeometricSegmenter(segmenter_config)
+        )
+
+    run = assemble(run_config, wrap_coarse=recorder)
+    world = run.cell.world
+    start = plan.start
+    world.reset(seed=plan.seed, position=(start.x, start.y), neckline_deg=start.yaw_deg)
+    truth, target = run.cell.observer, run.target_meshes[0]
+    thresholds = run_config.tree.thresholds
+    rewrinkler = Rewrinkler(
+        config.perturbations.rewrinkle, world, np.random.default_rng(plan.rewrinkle_seed)
+    )
+    initial = truth.vertices()
+    handoff: list[float] = []
+    ticks = [0]
+
+    def until() -> bool:
+        if rewrinkler.busy or not handoff_reached(truth.vertices(), target, thresholds):
+            return False
+        handoff.append(run.cell.now())
+        return True
+
+    def on_tick(_: int) -> None:
+        ticks[0] += 1
+        rewrinkler.tick(run.cell.now())
+
+    try:
+        result = run_targets(
+            run.cell,
+            run.tree,
+            run.target_meshes,
+            run_config.control_period_s,
+            config.timeout_s,
+            on_tick=on_tick,
+            until=until,
+        )
+    finally:
+        run.close()
+    recording: RecordingPolicy = run.coarse
+    if not recording.frames:
+        raise RuntimeError(f"episode {index}: the coarse policy never acted")
+    final = truth.vertices()
+    fault = result.targets[0].fault
+    ended_by = "handoff" if handoff else (f"safety: {fault}" if fault else "timeout")
+    frames = {
+        key: np.stack([frame[key] for frame in recording.frames]) for key in recording.frames[0]
+    }
+    displacements = [dataclasses.asdict(d) for d in recording.policy.displacements]
+    metadata = {
+        "episode_index": index,
+        "seed": plan.seed,
+        "material": plan.material,
+        "estimator": EstimatorConfig.get_choice_name(type(run_config.estimator)),
+        "start": {"x": start.x, "y": start.y, "neckline_deg": start.yaw_deg},
+        "target": _pose(plan.target),
+        "frames": len(recording.frames),
+        "first_frame_time_s": recording.times[0],
+        "ticks_without_frame": ticks[0] - len(recording.frames),
+        "sim_time_s": run.cell.now(),
+        "success": bool(handoff),
+        "handoff_time_s": handoff[0] if handoff else None,
+        "ended_by": ended_by,
+        "initial_flatness": flatness(initial),
+        "initial_error_m": mean_alignment_error_norm(initial, target),
+        "final_flatness": flatness(final),
+        "final_error_m": mean_alignment_error_norm(final, target),
+        "perturbations": {
+            "rewrinkles_planned": rewrinkler.planned,
+            "rewrinkles": rewrinkler.applied,
+            "grasp_displacements": displacements,
+        },
+    }
+    return Episode(index, frames, metadata)
+
+
+# ---------------------------------------------------------------------------- storage
+
+
+def resolved(config: DemoCollectionConfig) -> dict:
+    """The config as plain values, as ``rtff_config.json`` holds it."""
+    from app.config_files import encode
+
+    return encode(config)
+
+
+def check_resume(stored: dict, config: DemoCollectionConfig, where: Path) -> None:
+    """Refuse to go on with a collection whose stored config differs from ``config``.
+
+    Raises:
+        ValueError: one line naming the first key that differs (``episodes`` and ``workers``
+            may change).
+    """
+    given = resolved(config)
+    for key in _UNCHECKED:
+        stored.pop(key, None)
+        given.pop(key, None)
+    difference = _first_difference(stored, given, "")
+    if difference is not None:
+        key, old, new = difference
+        raise ValueError(
+            f"{where} holds demonstrations collected with {key}={old!r}, not {new!r}; "
+            "collect into another --out or run with the same settings"
+        )
+
+
+def _first_difference(old, new, path: str):
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new)):
+            found = _first_difference(old.get(key), new.get(key), f"{path}.{key}" if path else key)
+            if found is not None:
+                return found
+        return None
+    return None if old == new else (path or "config", old, new)
+
+
+def _staged_path(out: Path, index: int) -> Path:
+    return out / STAGING / f"episode-{index:06d}.npz"
+
+
+def stage(out: Path, episode: Episode) -> None:
+    """Write ``episode`` to the staging folder, atomically."""
+    path = _staged_path(out, episode.index)
+    partial = path.with_name(path.stem + ".partial.npz")
+    np.savez_compressed(
+        partial, metadata=np.array(json.dumps(episode.metadata)), **_npz_keys(episode.frames)
+    )
+    os.replace(partial, path)
+
+
+def _npz_keys(frames: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {key.replace(".", "__"): value for key, value in frames.items()}
+
+
+def load_staged(out: Path, index: int) -> Episode:
+    """A staged episode."""
+    with np.load(_staged_path(out, index)) as data:
+        metadata = json.loads(str(data["metadata"]))
+        frames = {key.replace("__", "."): data[key] for key in data.files if key != "metadata"}
+    return Episode(index, frames, metadata)
+
+
+def dataset_episodes(out: Path) -> int:
+    """Episodes in the LeRobot dataset at ``out`` (0 if there is none yet).
+
+    Raises:
+        ValueError: the dataset and ``rtff_episodes.jsonl`` disagree (a write was interrupted).
+    """
+    info = out / "meta" / "info.json"
+    if not info.is_file():
+        return 0
+    total = int(json.loads(info.read_text())["total_episodes"])
+    listed = out / EPISODES_FILE
+    lines = listed.read_text().splitlines() if listed.is_file() else []
+    if len(lines) != total:
+        raise ValueError(
+            f"{out} holds {total} episodes but {EPISODES_FILE} lists {len(lines)}: its last "
+            "write was interrupted; collect into another --out"
+        )
+    return total
+
+
+def write_dataset(out: Path, config: DemoCollectionConfig, indices: list[int]) -> list[dict]:
+    """Append the staged episodes ``indices`` (in order) to the LeRobot dataset at ``out``.
+
+    One session: ``LeRobotDataset.create`` (made in the staging folder and moved into ``out``,
+    which LeRobot wants new) or the dataset reopened, ``add_frame`` per frame, ``save_episode``
+    per episode, ``finalize``; then the episodes' lines and the config go beside LeRobot's meta.
+    The staged episodes are read one at a time.
+
+    Returns:
+        The episodes' metadata, in order.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.datasets.utils import SuppressProgressBars
+
+    vertices = config.run.panel.load().n_vertices
+    features = dataset_features(vertices, config.depth.shape(*config.depth_size))
+    fresh = dataset_episodes(out) == 0
+    if fresh:
+        made = out / STAGING / "dataset"
+        shutil.rmtree(made, ignore_errors=True)
+        dataset = LeRobotDataset.create(
+            config.repo_id,
+            fps=round(config.run.control_rate_hz),
+            features=features,
+            root=made,
+            robot_type=ROBOT_TYPE,
+            use_videos=False,
+        )
+    else:
+        dataset = LeRobotDataset(config.repo_id, root=out)
+    metadata = []
+    with SuppressProgressBars():
+        for index in indices:
+            episode = load_staged(out, index)
+            for t in range(episode.length):
+                frame = {key: value[t] for key, value in episode.frames.items()}
+                frame["task"] = config.task
+                dataset.add_frame(frame)
+            dataset.save_episode()
+            metadata.append(episode.metadata)
+        dataset.finalize()
+    if fresh:
+        for part in ("meta", "data"):
+            shutil.rmtree(out / part, ignore_errors=True)
+            os.replace(made / part, out / part)
+        shutil.rmtree(made)
+        (out / CONFIG_FILE).write_text(json.dumps(resolved(config), indent=1) + "\n")
+    with (out / EPISODES_FILE).open("a") as lines:
+        for line in metadata:
+            lines.write(json.dumps(line) + "\n")
+    return metadata
+
+
+@dataclass(frozen=True)
+class CollectionSummary:
+    """What a collection run did.
+
+    Attributes:
+        root: the dataset's folder.
+        episodes: episodes in the dataset.
+        recorded: episodes recorded by this run.
+        frames: frames of the episodes this run wrote to the dataset.
+        successes: of those, episodes that reached the handoff condition.
+        seconds: wall time of this run.
+        bytes: size of the dataset's data files.
+    """
+
+    root: Path
+    episodes: int
+    recorded: int
+    frames: int
+    successes: int
+    seconds: float
+    bytes: int
+
+
+_WORKER: dict = {}
+
+
+def _init_worker(config: DemoCollectionConfig) -> None:
+    from app.evaluation.harness import share_the_cores
+
+    share_the_cores(config.workers)
+    _WORKER["config"] = config
+
+
+def _work(index: int) -> Episode:
+    return record_episode(_WORKER["config"], index)
+
+
+def _recorded(indices: list[int], config: DemoCollectionConfig) -> Iterator[Episode]:
+    if config.workers == 1 or len(indices) <= 1:
+        for index in indices:
+            yield record_episode(config, index)
+        return
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(config.workers, _init_worker, (config,)) as pool:
+        yield from pool.imap(_work, indices, chunksize=1)
+
+
+def collect_demos(
+    out: str | Path, config: DemoCollectionConfig, progress: bool = True
+) -> CollectionSummary:
+    """Record, resume or extend the demonstration dataset in ``out``; see the module.
+
+    Raises:
+        ValueError: ``out`` holds demonstrations of other settings, or an interrupted write.
+    """
+    from tqdm import tqdm
+
+    out = Path(out)
+    staging = out / STAGING
+    stored_path = out / CONFIG_FILE if (out / CONFIG_FILE).is_file() else staging / "config.json"
+    if stored_path.is_file():
+        check_resume(json.loads(stored_path.read_text()), config, out)
+    written = dataset_episodes(out)
+    staging.mkdir(parents=True, exist_ok=True)
+    (staging / "config.json").write_text(json.dumps(resolved(config), indent=1) + "\n")
+    todo = [i for i in range(written, config.episodes) if not _staged_path(out, i).is_file()]
+    started = time.perf_counter()
+    with tqdm(
+        total=max(config.episodes - written, 0),
+        initial=max(config.episodes - written - len(todo), 0),
+        desc="collect-demos",
+        unit="episode",
+        disable=not progress,
+    ) as bar:
+        successes = 0
+        for made, episode in enumerate(_recorded(todo, config), start=1):
+            stage(out, episode)
+            successes += episode.metadata["success"]
+            bar.update(1)
+            bar.set_postfix(handoff=f"{successes}/{made}")
+    pending = list(range(written, config.episodes))
+    metadata = write_dataset(out, config, pending) if pending else []
+    shutil.rmtree(staging)
+    size = sum(p.stat().st_size for p in (out / "data").rglob("*.parquet"))
+    return CollectionSummary(
+        root=out,
+        episodes=max(written, config.episodes),
+        recorded=len(todo),
+        frames=sum(m["frames"] for m in metadata),
+        successes=sum(bool(m["success"]) for m in metadata),
+        seconds=time.perf_counter() - started,
+        bytes=size,
+    )
