@@ -153,6 +153,9 @@ class RecordingConfig:
         depth_stride: keep every n-th depth pixel in both directions.
         jpeg_quality: JPEG quality of the RGB images, 1-100.
         error_colour_max_m: per-vertex error drawn fully red, m.
+        frames: also log every call of the estimator losslessly (its full-resolution RGB-D
+            frame, arm states, time, target and the estimate it returned;
+            :mod:`hardware.recorded.schema`), so ``rtff estimate --frames`` can replay it.
     """
 
     path: Path | None = None
@@ -162,6 +165,7 @@ class RecordingConfig:
     depth_stride: int = 4
     jpeg_quality: int = 80
     error_colour_max_m: float = 0.05
+    frames: bool = False
 
     def __post_init__(self) -> None:
         for name in ("image_period_s", "mesh_period_s", "error_colour_max_m"):

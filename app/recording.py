@@ -20,16 +20,23 @@ entity path:
   ``plots/flatness/*`` (true Φ with the handoff threshold) and ``plots/force_n/*`` (each pad's
   F_z with the grasp threshold), every tick;
 * ``episode/phase`` (a log line on every phase switch) and ``tree/status`` (the tree's live
-  snapshot), every tick.
+  snapshot), every tick;
+* with ``recording.frames``, ``estimator/**``: every call of the estimator, losslessly (the
+  full-resolution RGB and float32 depth, intrinsics, camera pose, arm states, time, target and
+  the estimate it returned), on the ``estimator_call`` timeline as well, in the layout of
+  :mod:`hardware.recorded.schema`; :class:`RecordingEstimator` logs them. ``rtff estimate
+  --frames`` replays them (:mod:`hardware.recorded`).
 
 The triangles are logged once (static) and the meshes' vertex positions and colours over time.
-Images and meshes are the bulk of the file, hence their periods; the rest is small.
+Images and meshes are the bulk of the file, hence their periods; the rest is small, except the
+estimator's lossless frames, which outweigh everything else by far.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import threading
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,8 +48,10 @@ import yaml
 
 from app.config import SPAWN_VIEWER, RecordingConfig
 from hardware.interfaces import DualArmState, RgbdFrame
+from hardware.recorded import schema
+from perception.estimator import FabricEstimate, FabricStateEstimator
 
-TIMELINE = "sim_time"
+TIMELINE = schema.TIME_TIMELINE
 _GREEN = np.array([40, 180, 70], dtype=float)
 _RED = np.array([220, 40, 30], dtype=float)
 _TARGET_GREY = 160
@@ -216,7 +225,7 @@ class EpisodeRecorder:
         self.config = config
         self.faces = np.asarray(faces, dtype=np.uint32)
         self.target = np.asarray(target, dtype=float)
-        self._stream = rr.RecordingStream("rtff", recording_id=str(uuid.uuid4()))
+        self._stream = rr.RecordingStream(schema.APPLICATION_ID, recording_id=str(uuid.uuid4()))
         if config.viewer == SPAWN_VIEWER:
             self._spawn_viewer()
         self._stream.set_sinks(*self._sinks(config))
@@ -229,6 +238,9 @@ class EpisodeRecorder:
         self._camera_logged = False
         self._phase = ""
         self._last_time_s: float | None = None
+        self._calls = 0
+        self._call_target: np.ndarray | None = None
+        self._calls_lock = threading.Lock()
         self._log_static(thresholds or PlotThresholds())
 
     @staticmethod
@@ -281,7 +293,85 @@ class EpisodeRecorder:
     def log_config(self, config: dict) -> None:
         """Store the resolved run config (as YAML text) in the recording, under ``config``."""
         text = yaml.safe_dump(config, sort_keys=False, allow_unicode=True)
-        self._stream.log("config", rr.TextDocument(text), static=True)
+        self._stream.log(schema.CONFIG, rr.TextDocument(text), static=True)
+
+    def log_estimator_context(self, pad_radius_m: float, seed: int) -> None:
+        """Store what building the estimator took besides the config (``estimator/context``).
+
+        Args:
+            pad_radius_m: the cell's pad radius, m.
+            seed: the run's seed.
+        """
+        self._stream.log(
+            schema.CONTEXT,
+            rr.AnyValues(
+                **{
+                    schema.CONTEXT_VERSION: schema.SCHEMA_VERSION,
+                    schema.CONTEXT_PAD_RADIUS: float(pad_radius_m),
+                    schema.CONTEXT_SEED: int(seed),
+                }
+            ),
+            static=True,
+        )
+
+    def log_estimator_call(
+        self,
+        frame: RgbdFrame,
+        arms: DualArmState,
+        time_s: float,
+        target: np.ndarray,
+        estimate: FabricEstimate | None,
+    ) -> None:
+        """Log one call of the estimator, losslessly (see :mod:`hardware.recorded.schema`).
+
+        Safe to call from the estimator's own thread: it sets the times of that thread only.
+
+        Args:
+            frame: the frame the estimator was given.
+            arms: the arm states it was given.
+            time_s: the time it was called at, s.
+            target: (N, 3) the target it was given.
+            estimate: what it returned (None: no estimate).
+        """
+        rec = self._stream
+        with self._calls_lock:
+            index = self._calls
+            self._calls += 1
+            changed = self._call_target is None or not np.array_equal(self._call_target, target)
+            if changed:
+                self._call_target = np.array(target, dtype=float)
+        rec.set_time(TIMELINE, duration=time_s)
+        rec.set_time(schema.CALL_TIMELINE, sequence=index)
+        k = frame.intrinsics
+        rec.log(
+            schema.INPUT,
+            rr.AnyValues(
+                **{
+                    schema.INPUT_CALL_TIME: float(time_s),
+                    schema.INPUT_FRAME_TIMESTAMP: float(frame.timestamp),
+                    schema.INPUT_INTRINSICS: np.array(
+                        [k.width, k.height, k.fx, k.fy, k.cx, k.cy], dtype=float
+                    ),
+                    schema.INPUT_CAMERA_TO_WORLD: np.asarray(
+                        frame.camera_to_world, dtype=float
+                    ).ravel(),
+                    schema.INPUT_ARMS: arms.as_vector(),
+                    schema.INPUT_ARMS_TIMESTAMPS: np.array(
+                        [arms.left.timestamp, arms.right.timestamp], dtype=float
+                    ),
+                }
+            ),
+        )
+        rec.log(schema.RGB, rr.Image(frame.rgb))
+        rec.log(schema.DEPTH, rr.DepthImage(frame.depth, meter=1.0, colormap="turbo"))
+        if changed:
+            vertices = np.asarray(target, dtype=float).ravel()
+            rec.log(schema.TARGET, rr.AnyValues(**{schema.TARGET_VERTICES: vertices}))
+        output = {schema.OUTPUT_YIELDED: estimate is not None}
+        if estimate is not None:
+            output[schema.OUTPUT_VERTICES] = np.asarray(estimate.vertices, dtype=float).ravel()
+        rec.log(schema.OUTPUT, rr.AnyValues(**output))
+        rec.disable_timeline(schema.CALL_TIMELINE)  # the tick's entities are not calls
 
     def close(self) -> None:
         """Put the time cursor on the last tick, then flush and close the file and the viewer."""
@@ -397,3 +487,33 @@ class EpisodeRecorder:
             vertex_positions=np.asarray(vertices, dtype=np.float32), vertex_colors=colours
         )
         self._stream.log(entity, mesh, static=static)
+
+
+class RecordingEstimator:
+    """An estimator whose every call is logged to a recording; a ``FabricStateEstimator``.
+
+    It returns what the wrapped estimator returns and logs the call's inputs and result with
+    :meth:`EpisodeRecorder.log_estimator_call`; a call that raises is logged as yielding no
+    estimate, and the error goes on to the caller.
+
+    Args:
+        estimator: the estimator the run uses.
+        recorder: the recording to log to.
+    """
+
+    def __init__(self, estimator: FabricStateEstimator, recorder: EpisodeRecorder) -> None:
+        self.estimator = estimator
+        self.recorder = recorder
+
+    def reset(self) -> None:  # noqa: D102
+        self.estimator.reset()
+
+    def estimate(  # noqa: D102
+        self, frame: RgbdFrame, arms: DualArmState, time: float, target: np.ndarray
+    ) -> FabricEstimate | None:
+        estimate = None
+        try:
+            estimate = self.estimator.estimate(frame, arms, time, target)
+        finally:
+            self.recorder.log_estimator_call(frame, arms, time, target, estimate)
+        return estimate

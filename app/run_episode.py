@@ -24,7 +24,7 @@ from app.assembly import Assembly, assemble
 from app.config import RunConfig
 from app.config_files import encode
 from app.evaluation.variants import describe
-from app.recording import EpisodeRecorder, PlotThresholds
+from app.recording import EpisodeRecorder, PlotThresholds, RecordingEstimator
 from app.runtime import OverrunReport, TargetRun, run_targets
 from app.view_tree import LiveSnapshot
 from behaviors import keys
@@ -414,6 +414,10 @@ def run_task(
                 thresholds=plot_thresholds(config),
             )
             recorder.log_config(encode(config))
+            if config.recording.frames:
+                recorder.log_estimator_context(run.cell.pad_radius_m, config.task.seed)
+                # both estimate sources call their ``estimator``: record what it is given
+                run.estimates.estimator = RecordingEstimator(run.estimates.estimator, recorder)
         observer = EpisodeObserver(run, progress, show_tree, recorder)
         runtime = run_targets(
             run.cell,
