@@ -25,7 +25,9 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
+from hardware.charuco_board import CharucoBoardConfig
 from hardware.interfaces import CameraIntrinsics, ConnectionContext, RgbdFrame
+from hardware.sim.board_texture import board_texture
 from hardware.sim.render import Renderer, RenderResult, Shading
 from hardware.sim.shapes import SurfaceMesh
 
@@ -191,6 +193,8 @@ class CameraConfig:
         near: near plane of the renderer, metres.
         noise: the sensor model.
         shading: colours and lighting of the RGB image.
+        board: a ChArUco calibration board lying on the table where the camera sees the table
+            (None: the plain table; ``rtff calibrate-camera`` places one).
     """
 
     width: int = 640
@@ -203,6 +207,7 @@ class CameraConfig:
     near: float = 0.05
     noise: CameraNoise = field(default_factory=CameraNoise)
     shading: Shading = field(default_factory=Shading)
+    board: CharucoBoardConfig | None = None
 
     def __post_init__(self) -> None:
         for name in ("position", "target", "up"):
@@ -271,8 +276,9 @@ class SimCamera(ConnectionContext):
         self.camera_to_world = config.camera_to_world
         self._scene = scene
         self._seed = int(seed)
+        texture = None if config.board is None else board_texture(config.board, config.shading)
         self._renderer = Renderer(
-            self.intrinsics, self.camera_to_world, config.shading, config.near
+            self.intrinsics, self.camera_to_world, config.shading, config.near, texture
         )
         self._noise = _NoiseModel(config.noise, config.height, config.width, self._seed)
         self._connected = False

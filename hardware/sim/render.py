@@ -14,7 +14,11 @@ the same image as drawing them last, without redrawing most of the image every f
 intensity and texture coordinates are interpolated perspective-correctly.
 Shading is per vertex (two-sided Lambert with ambient under one directional light, Gouraud
 interpolation) times the surface colour, modulated on the fabric by a weave pattern of its
-template coordinates so that the texture moves with the cloth.
+template coordinates so that the texture moves with the cloth. A :class:`TableTexture` (a printed
+calibration board) is a picture lying on the table top: where the table is seen, its albedo
+replaces the table's. The camera's pose is fixed, so what the texture looks like through each
+pixel (averaged over a grid of sub-pixel rays, as a sensor integrates its pixel) is computed
+once, when the renderer is made; a frame then only copies it onto the pixels that show the table.
 
 Pixel centres sit at integer pixel coordinates, matching
 :class:`~hardware.interfaces.CameraIntrinsics` (``u = fx x / z + cx``). Triangles are clipped
@@ -62,6 +66,8 @@ class Shading:
         fabric_rgb: albedo of the fabric, 0-255.
         pad_rgb: albedo of the pressing pads, 0-255.
         robot_rgb: albedo of the arm links, 0-255.
+        paper_rgb: albedo of white paper on the table (a printed board), 0-255.
+        ink_rgb: albedo of black ink on that paper, 0-255.
         light_direction: (3,) direction towards the light in Σw (normalised here).
         ambient: ambient fraction of the light in [0, 1].
         weave_period: period of the fabric's weave pattern in template coordinates, metres.
@@ -72,13 +78,15 @@ class Shading:
     fabric_rgb: tuple[int, int, int] = (52, 96, 168)
     pad_rgb: tuple[int, int, int] = (38, 38, 42)
     robot_rgb: tuple[int, int, int] = (150, 152, 158)
+    paper_rgb: tuple[int, int, int] = (235, 235, 232)
+    ink_rgb: tuple[int, int, int] = (22, 22, 24)
     light_direction: tuple[float, float, float] = (0.3, -0.2, 1.0)
     ambient: float = 0.35
     weave_period: float = 0.012
     weave_contrast: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("table_rgb", "fabric_rgb", "pad_rgb", "robot_rgb"):
+        for name in ("table_rgb", "fabric_rgb", "pad_rgb", "robot_rgb", "paper_rgb", "ink_rgb"):
             object.__setattr__(self, name, _rgb(getattr(self, name), name))
         light = np.asarray(self.light_direction, dtype=float)
         if light.shape != (3,) or not np.isfinite(light).all() or np.linalg.norm(light) == 0:
@@ -101,6 +109,46 @@ class Shading:
             Surface.ROBOT: self.robot_rgb,
         }
         return np.array([colours[s] for s in Surface], dtype=float)
+
+
+@dataclass(frozen=True)
+class TableTexture:
+    """A picture lying on the table top (z = 0), e.g. a printed calibration board.
+
+    Attributes:
+        albedo: (H, W, 3) uint8 albedo of the picture's pixels.
+        world_to_texture: (2, 3) affine map from Σw ``(x, y, 1)`` on the table to continuous
+            texture coordinates ``(column, row)``; texture pixel ``(r, c)`` covers
+            ``[c, c + 1) x [r, r + 1)``.
+    """
+
+    albedo: np.ndarray
+    world_to_texture: np.ndarray
+
+    def __post_init__(self) -> None:
+        albedo = np.ascontiguousarray(self.albedo)
+        if albedo.ndim != 3 or albedo.shape[2] != 3 or albedo.dtype != np.uint8 or not albedo.size:
+            raise ValueError(
+                f"albedo must be a non-empty (H, W, 3) uint8 image, got {albedo.shape}"
+            )
+        transform = np.asarray(self.world_to_texture, dtype=float)
+        if transform.shape != (2, 3) or not np.isfinite(transform).all():
+            raise ValueError(f"world_to_texture must be a finite (2, 3) map, got {transform.shape}")
+        if abs(np.linalg.det(transform[:, :2])) < 1e-12:
+            raise ValueError("world_to_texture must be invertible")
+        object.__setattr__(self, "albedo", albedo)
+        object.__setattr__(self, "world_to_texture", transform)
+
+    def corners_world(self) -> np.ndarray:
+        """(4, 3) the picture's corners on the table in Σw."""
+        height, width = self.albedo.shape[:2]
+        texture = np.array([[0.0, 0.0], [width, 0.0], [width, height], [0.0, height]])
+        linear, shift = self.world_to_texture[:, :2], self.world_to_texture[:, 2]
+        xy = np.linalg.solve(linear, (texture - shift).T).T
+        return np.column_stack([xy, np.zeros(4)])
+
+
+_TEXTURE_SUBSAMPLES = 4  # sub-pixel rays per axis averaged into a textured pixel
 
 
 @dataclass(frozen=True)
@@ -340,6 +388,8 @@ class Renderer:
             axis) in Σw.
         shading: colours and lighting.
         near: near plane, metres; triangles with a vertex closer than this are dropped.
+        table_texture: a picture lying on the table top, shown wherever the table is seen
+            (None: the plain table).
     """
 
     def __init__(
@@ -348,6 +398,7 @@ class Renderer:
         camera_to_world: np.ndarray,
         shading: Shading | None = None,
         near: float = 0.05,
+        table_texture: TableTexture | None = None,
     ) -> None:
         if near <= 0:
             raise ValueError(f"near plane must be positive, got {near}")
@@ -363,6 +414,7 @@ class Renderer:
         self._labels = np.array([SURFACE_LABELS[s] for s in Surface], dtype=np.uint8)
         light = np.asarray(self.shading.light_direction, dtype=float)
         self._light = light / np.linalg.norm(light)
+        self._texture = None if table_texture is None else self._textured_view(table_texture)
 
     def render(
         self, meshes: Sequence[SurfaceMesh], static: Sequence[SurfaceMesh] = ()
@@ -392,7 +444,67 @@ class Renderer:
                 result.rgb,
                 result.labels,
             )
+        if self._texture is not None:
+            shown, colours = self._texture
+            on_table = shown & (result.labels == LABEL_TABLE)
+            result.rgb[on_table] = colours[on_table]
         return result
+
+    def _textured_view(self, texture: TableTexture) -> tuple[np.ndarray, np.ndarray]:
+        """(H, W) pixels whose rays meet the picture, and (H, W, 3) their shaded colours.
+
+        Each pixel averages the albedo under a grid of sub-pixel rays (those that miss the
+        picture see the table), lit as the table top is lit.
+        """
+        k = self.intrinsics
+        shape = (k.height, k.width)
+        shown = np.zeros(shape, dtype=bool)
+        colours = np.zeros((*shape, 3), dtype=np.uint8)
+        rows, columns = self._texture_window(texture)
+        if rows.start >= rows.stop or columns.start >= columns.stop:
+            return shown, colours
+        n = _TEXTURE_SUBSAMPLES
+        offsets = (np.arange(n) + 0.5) / n - 0.5
+        v, u = np.mgrid[rows, columns].astype(float)
+        u = u[..., None, None] + offsets[None, None, None, :]
+        v = v[..., None, None] + offsets[None, None, :, None]
+        rotation, origin = self.camera_to_world[:3, :3], self.camera_to_world[:3, 3]
+        rays = np.stack(np.broadcast_arrays((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0), -1)
+        rays = rays @ rotation.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            along = -origin[2] / rays[..., 2]
+        hits = (along > 0) & np.isfinite(along)
+        xy = origin[:2] + np.where(hits, along, 0.0)[..., None] * rays[..., :2]
+        t = texture.world_to_texture
+        column = np.floor(xy @ t[0, :2] + t[0, 2]).astype(np.int64)
+        row = np.floor(xy @ t[1, :2] + t[1, 2]).astype(np.int64)
+        height, width = texture.albedo.shape[:2]
+        inside = hits & (column >= 0) & (column < width) & (row >= 0) & (row < height)
+        albedo = np.where(
+            inside[..., None],
+            texture.albedo[np.clip(row, 0, height - 1), np.clip(column, 0, width - 1)],
+            self._colours[Surface.TABLE],
+        )
+        mean = albedo.reshape(*albedo.shape[:2], n * n, 3).mean(axis=2)
+        ambient = self.shading.ambient
+        shade = ambient + (1.0 - ambient) * min(abs(self._light[2]), 1.0)  # the table faces +z
+        shown[rows, columns] = inside.any(axis=(2, 3))
+        colours[rows, columns] = np.minimum(255.0, mean * shade + 0.5).astype(np.uint8)
+        return shown, colours
+
+    def _texture_window(self, texture: TableTexture) -> tuple[slice, slice]:
+        """Rows and columns of the image that can see the picture (all when it is behind)."""
+        k = self.intrinsics
+        corners = texture.corners_world()
+        camera = (corners - self.camera_to_world[:3, 3]) @ self.camera_to_world[:3, :3]
+        if (camera[:, 2] <= self.near).any():
+            return slice(0, k.height), slice(0, k.width)
+        u = k.fx * camera[:, 0] / camera[:, 2] + k.cx
+        v = k.fy * camera[:, 1] / camera[:, 2] + k.cy
+        return (
+            slice(max(int(np.floor(v.min())) - 1, 0), min(int(np.ceil(v.max())) + 2, k.height)),
+            slice(max(int(np.floor(u.min())) - 1, 0), min(int(np.ceil(u.max())) + 2, k.width)),
+        )
 
     def _draw(self, meshes: Sequence[SurfaceMesh], inv_depth: np.ndarray) -> RenderResult:
         """Draw ``meshes`` into fresh images and ``inv_depth`` (zero where nothing was drawn)."""
