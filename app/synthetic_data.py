@@ -35,15 +35,15 @@ from __future__ import annotations
 
 import dataclasses
 import gc
-import multiprocessing
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
 import numpy as np
 
+from app.executors import Executor, ExecutorConfig, LocalExecutorConfig
 from control.impedance import ImpedanceController
 from hardware.sim import initial_states, manipulations
 from hardware.sim.camera import CameraConfig
@@ -403,15 +403,9 @@ class GenerationSummary:
         return 1000.0 * self.bytes / self.count
 
 
-_WORKER: dict = {}
-
-
-def _init_worker(config: GenerateDataConfig, template: TemplateMesh) -> None:
-    _WORKER["config"], _WORKER["template"] = config, template
-
-
-def _work(index: int) -> Sample:
-    return make_sample(index, _WORKER["config"], _WORKER["template"])
+def _sample_task(shared: tuple[Callable, GenerateDataConfig, TemplateMesh], index: int) -> Sample:
+    make, config, template = shared
+    return make(index, config, template)
 
 
 def generate_data(
@@ -419,30 +413,50 @@ def generate_data(
     config: GenerateDataConfig,
     template: TemplateMesh | None = None,
     progress: bool = True,
+    executor: ExecutorConfig | None = None,
+    make: Callable[[int, GenerateDataConfig, TemplateMesh], Sample] = make_sample,
 ) -> GenerationSummary:
     """Generate, resume or extend a dataset in ``out``; see the module docstring.
 
     Complete shards already in ``out`` are kept when the configuration is the same (a larger
-    ``count`` extends the dataset); a shard is written when all its samples are made, so an
-    interrupted run loses at most the shards in progress.
+    ``count`` extends the dataset); a shard is written, atomically, when all its samples are
+    made, so an interrupted run leaves complete shards only and loses at most those in
+    progress. One task per sample; this process writes every file, whichever executor made
+    the samples.
 
     Args:
         out: the dataset directory.
         config: what to generate.
         template: the panel (default: the shipped panel with ``config.template_vertices``).
-        progress: show a tqdm progress bar.
+        progress: show a tqdm progress bar (samples made, over the whole dataset).
+        executor: where the samples are made (default: ``config.workers`` local processes).
+        make: makes one sample (a module-level function, so workers can import it).
 
     Raises:
         perception.datasets.DatasetFormatError: ``out`` holds a dataset of another configuration.
     """
+    template = template or default_template(n_vertices=config.template_vertices)
+    executor = executor or LocalExecutorConfig(config.workers)
+    with executor.build(start_method="fork") as pool:
+        return _generate(Path(out), config, template, progress, pool, make)
+
+
+def _generate(
+    out: Path,
+    config: GenerateDataConfig,
+    template: TemplateMesh,
+    progress: bool,
+    pool: Executor,
+    make: Callable[[int, GenerateDataConfig, TemplateMesh], Sample],
+) -> GenerationSummary:
     from tqdm import tqdm
 
-    template = template or default_template(n_vertices=config.template_vertices)
     provenance = {
         "code": code_version(),
         "started_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "count": config.count,
         "workers": config.workers,
+        "executor": pool.describe(),
     }
     writer = DatasetWriter(
         out, config.header(template), config.count, config.shard_size, template, provenance
@@ -458,7 +472,7 @@ def generate_data(
         disable=not progress,
     ) as bar:
         buffer: dict[int, list[Sample]] = {}
-        for sample in _samples(todo, config, template):
+        for _, sample in pool.map_unordered(_sample_task, (make, config, template), todo):
             shard = sample.index // config.shard_size
             buffer.setdefault(shard, []).append(sample)
             if len(buffer[shard]) == len(writer.shard_range(shard)):
@@ -468,16 +482,3 @@ def generate_data(
     writer.finish()
     size = sum(p.stat().st_size for p in Path(out).glob("shard-*.npz"))
     return GenerationSummary(Path(out), config.count, len(todo), seconds, size)
-
-
-def _samples(
-    indices: list[int], config: GenerateDataConfig, template: TemplateMesh
-) -> Iterator[Sample]:
-    if config.workers == 1 or len(indices) <= 1:
-        for index in indices:
-            yield make_sample(index, config, template)
-        return
-    methods = multiprocessing.get_all_start_methods()
-    context = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    with context.Pool(config.workers, _init_worker, (config, template)) as pool:
-        yield from pool.imap(_work, indices, chunksize=1)

@@ -8,6 +8,7 @@ themselves.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -38,6 +39,7 @@ rtff evaluate --out runs/eval                       # the full method, 20 trials
 rtff evaluate --no-vs --trials 5 --out runs/no_vs   # the ablation without visual servoing
 rtff evaluate --estimator oracle --out runs/oracle  # the simulator's true mesh as the estimate
 rtff evaluate --suite paper --workers 2 --out runs/paper
+rtff evaluate --suite paper --executor ray --ray-address auto --out /shared/runs/paper
 rtff evaluate --suite mact --workers 2 --out runs/mact   # the expert's Full row beside MACT's
 rtff evaluate --coarse mact --set coarse.checkpoint=runs/mact/best/pretrained_model
 rtff evaluate --trials 5 --record --out runs/eval   # and a rerun recording of every trial
@@ -49,6 +51,7 @@ rtff evaluate --config my_cell.yaml --set tree.thresholds.flatness.enter=0.96
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags of ``rtff evaluate``."""
     from app.config_files import add_config_arguments
+    from app.executors import add_executor_arguments
 
     add_config_arguments(parser)
     parser.add_argument(
@@ -85,7 +88,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--trials", type=count, default=20, help="trials per variant")
     parser.add_argument("--seed", type=index, default=0, help="protocol seed (targets, wrinkles)")
-    parser.add_argument("--workers", type=count, default=1, help="worker processes")
+    parser.add_argument(
+        "--workers",
+        type=count,
+        help="worker processes (default: 1; --executor ray: CPUs of its local instance, "
+        "default every core)",
+    )
+    add_executor_arguments(parser)
     add_timeout(
         parser,
         "task.timeout_s: time limit of each trial, in seconds of sim time (--no-vs trials run "
@@ -141,13 +150,19 @@ def config_of(args: argparse.Namespace) -> RunConfig:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the evaluation described by ``args`` and write its report; returns the exit code."""
+    """Run the evaluation described by ``args`` and write its report; returns the exit code.
+
+    An interrupt (Ctrl-C) cancels the outstanding trials; the finished ones stay in
+    ``--out/trials``.
+    """
     from app.evaluation.harness import run_variants
     from app.evaluation.report import clear_report, write_report, write_trial
     from app.evaluation.variants import Variant, describe, mact_suite, paper_suite
+    from app.executors import executor_config_of
     from app.task import check_targets, protocol_trials, read_targets, sample_targets
 
     base = config_of(args)
+    executor = executor_config_of(args.executor, args.workers, args.ray_address)
     check_output_folder("--out", args.out)
     clear_report(args.out, overwrite=args.overwrite)
     if args.ablation_checkpoints and args.suite != "mact":
@@ -168,15 +183,23 @@ def run(args: argparse.Namespace) -> int:
     trials = protocol_trials(targets, min(args.trials, len(targets)))
     out: Path = args.out
     started = time.perf_counter()
-    runs = run_variants(
-        variants,
-        trials,
-        args.seed,
-        workers=args.workers,
-        record_dir=out / "recordings" if args.record else None,
-        on_result=lambda result: write_trial(out, result),
-        show_progress=not args.no_progress,
-    )
+    try:
+        runs = run_variants(
+            variants,
+            trials,
+            args.seed,
+            executor=executor,
+            record_dir=out / "recordings" if args.record else None,
+            on_result=lambda result: write_trial(out, result),
+            show_progress=not args.no_progress,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"rtff: interrupted; the outstanding trials were cancelled, the finished ones are in "
+            f"{out / 'trials'}",
+            file=sys.stderr,
+        )
+        return 130
     title = "RTFF evaluation" + (f" (suite: {args.suite})" if args.suite else "")
     rows = write_report(out, runs, title)
     wall = time.perf_counter() - started

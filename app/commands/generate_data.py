@@ -7,6 +7,7 @@ The generator itself is :mod:`app.synthetic_data` (imported when the command run
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from app.commands._arguments import (
@@ -31,12 +32,14 @@ rtff generate-data --out data/gat_default --samples 1000 --seed 0
 rtff generate-data --out data/big --samples 20000 --workers 8 --resolution 256 \\
     --materials cotton_light cotton_heavy --material-widen 0.1 --scale-range 0.9 1.1
 rtff generate-data --out data/tiny --samples 50 --test-size   # the tests' cheap configuration
+rtff generate-data --out /shared/data/big --samples 60000 --executor ray --ray-address auto
 """
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``rtff generate-data``."""
     from app.config_files import add_config_arguments
+    from app.executors import add_executor_arguments
     from perception.rasterize import DATASET_RESOLUTION
     from perception.template import DEFAULT_VERTEX_COUNT
 
@@ -46,7 +49,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--samples", "--count", dest="count", type=count, help="count: samples (default: 1000)"
     )
     parser.add_argument("--seed", type=index, help="seed: dataset seed (default: 0)")
-    parser.add_argument("--workers", type=count, help="workers: worker processes (default: 1)")
+    parser.add_argument(
+        "--workers",
+        type=count,
+        help="workers: worker processes (default: 1; --executor ray: CPUs of its local "
+        "instance, default every core)",
+    )
+    add_executor_arguments(parser)
     parser.add_argument(
         "--shard-size",
         type=count,
@@ -145,11 +154,19 @@ def config_from_arguments(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``rtff generate-data`` from parsed arguments; prints a summary line."""
+    """Run ``rtff generate-data`` from parsed arguments; prints a summary line.
+
+    An interrupt (Ctrl-C) cancels the outstanding samples and keeps the complete shards: the
+    same command resumes.
+    """
+    from app.executors import executor_config_of
     from app.synthetic_data import generate_data
     from perception.template import TemplateMesh
 
     config = config_from_arguments(args)
+    # A local run's workers may come from --config or --set too; Ray's default is every core.
+    workers = config.workers if args.executor == "local" else args.workers
+    executor = executor_config_of(args.executor, workers, args.ray_address)
     check_output_folder("--out", args.out)
     template = None
     if args.template is not None:
@@ -158,7 +175,17 @@ def run(args: argparse.Namespace) -> int:
         )
     elif args.piece is not None or args.size is not None:
         raise ValueError("--piece and --size choose a piece of a pattern file: pass --template")
-    summary = generate_data(args.out, config, template, progress=not args.no_progress)
+    try:
+        summary = generate_data(
+            args.out, config, template, progress=not args.no_progress, executor=executor
+        )
+    except KeyboardInterrupt:
+        print(
+            f"rtff: interrupted; the complete shards stay in {args.out}: run the same command "
+            "to resume",
+            file=sys.stderr,
+        )
+        return 130
     print(
         f"{summary.count} samples in {summary.root} ({summary.generated} made in "
         f"{summary.seconds:.1f} s, {summary.samples_per_second:.2f} samples/s; "

@@ -1,17 +1,16 @@
-"""Run the protocol for a list of variants, in worker processes, reproducibly.
+"""Run the protocol for a list of variants, in worker processes or on a cluster, reproducibly.
 
 Every trial is a pure function of (variant, trial, seed): the episode runner seeds the world, the
 wrinkles and the sensor noise from them, so the results are bit-identical whatever the number of
-worker processes. Like the method, a variant stops early when its first five trials all fail
-(checked after those five have run, so the rule does not depend on scheduling either).
+worker processes or the executor (:mod:`app.executors`). Like the method, a variant stops early
+when its first five trials all fail (checked after those five have run, so the rule does not
+depend on scheduling either).
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from tqdm import tqdm
 from app.config import RunConfig, TargetConfig
 from app.config_files import encode
 from app.evaluation.variants import Variant
+from app.executors import ExecutorConfig, LocalExecutorConfig
 from app.task import Trial
 
 EARLY_STOP_TRIALS = 5
@@ -107,26 +107,38 @@ def share_the_cores(workers: int) -> None:
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // workers))
 
 
+def _trial_task(trial_runner: Callable[[TrialJob], dict], job: TrialJob) -> dict:
+    return trial_runner(job)
+
+
 def run_variants(
     variants: Iterable[Variant],
     trials: list[Trial],
     seed: int,
     *,
     workers: int = 1,
+    executor: ExecutorConfig | None = None,
     record_dir: Path | None = None,
     on_result: Callable[[dict], None] | None = None,
     show_progress: bool = True,
     trial_runner: Callable[[TrialJob], dict] = run_trial,
 ) -> list[VariantRun]:
-    """Run every trial of every variant.
+    """Run every trial of every variant, one task per trial.
+
+    The first five trials of every variant run first, then the rest of the variants that did
+    not stop early, so that the early-stop rule never depends on which trials finished first.
 
     Args:
         variants: the rows to evaluate.
         trials: the protocol's trials (shared by all variants).
         seed: the evaluation seed.
-        workers: worker processes (1 runs in this process).
+        workers: local worker processes (1 runs in this process) when ``executor`` is None.
+        executor: where the trials run (default: ``workers`` local processes). A recording is
+            written by the worker that ran the trial, so on a cluster ``record_dir`` must be on
+            a filesystem every node shares.
         record_dir: write a rerun recording per trial there, or None.
-        on_result: called with each trial's result as soon as it is known (e.g. to save it).
+        on_result: called in this process with each trial's result as soon as it is known
+            (e.g. to save it).
         show_progress: show a progress bar with the running mean terminal error.
         trial_runner: runs one trial (a module-level function, so workers can import it).
 
@@ -136,58 +148,73 @@ def run_variants(
     variants = list(variants)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    total = len(variants) * len(trials)
-    bar = tqdm(total=total, desc="trials", unit="trial", disable=not show_progress)
-    errors: list[float] = []
-    pool = (
-        ProcessPoolExecutor(
-            workers,
-            mp_context=multiprocessing.get_context("spawn"),
-            initializer=share_the_cores,
-            initargs=(workers,),
+    executor = executor or LocalExecutorConfig(workers)
+    with (
+        executor.build(start_method="spawn", worker_setup=share_the_cores) as pool,
+        tqdm(
+            total=len(variants) * len(trials),
+            desc="trials",
+            unit="trial",
+            disable=not show_progress,
+        ) as bar,
+    ):
+        errors: list[float] = []
+
+        def run_batch(jobs: list[TrialJob]) -> list[dict]:
+            results: list[dict] = [{}] * len(jobs)
+            for position, result in pool.map_unordered(_trial_task, trial_runner, jobs):
+                results[position] = result
+                errors.append(result["terminal_error_m"])
+                bar.update(1)
+                mean_mm = 1e3 * sum(errors) / len(errors)
+                bar.set_postfix(variant=result["variant"], mean_error=f"{mean_mm:.1f} mm")
+                if on_result is not None:
+                    on_result(result)
+            return results
+
+        jobs = [_jobs(variant, trials, seed, record_dir) for variant in variants]
+        first = _split(
+            run_batch([j for js in jobs for j in js[:EARLY_STOP_TRIALS]]), jobs, EARLY_STOP_TRIALS
         )
-        if workers > 1
-        else None
-    )
+        stopped = [
+            len(js) > EARLY_STOP_TRIALS and all(_failed(r) for r in results)
+            for js, results in zip(jobs, first, strict=True)
+        ]
+        rest_jobs = [
+            [] if stop else js[EARLY_STOP_TRIALS:] for js, stop in zip(jobs, stopped, strict=True)
+        ]
+        rest = _split(run_batch([j for js in rest_jobs for j in js]), rest_jobs, None)
+        skipped = [
+            len(js) - EARLY_STOP_TRIALS for js, stop in zip(jobs, stopped, strict=True) if stop
+        ]
+        bar.update(sum(skipped))
+    return [
+        VariantRun(variant, head + tail, stop)
+        for variant, head, tail, stop in zip(variants, first, rest, stopped, strict=True)
+    ]
 
-    def run_batch(jobs: list[TrialJob]) -> list[dict]:
-        results = pool.map(trial_runner, jobs) if pool is not None else map(trial_runner, jobs)
-        batch = []
-        for result in results:
-            batch.append(result)
-            errors.append(result["terminal_error_m"])
-            bar.update(1)
-            mean_mm = 1e3 * sum(errors) / len(errors)
-            bar.set_postfix(variant=result["variant"], mean_error=f"{mean_mm:.1f} mm")
-            if on_result is not None:
-                on_result(result)
-        return batch
 
-    runs = []
-    try:
-        for variant in variants:
-            jobs = [
-                TrialJob(
-                    variant,
-                    trial,
-                    seed,
-                    None
-                    if record_dir is None
-                    else str(record_dir / f"{slug(variant.name)}_trial{trial.index:02d}.rrd"),
-                )
-                for trial in trials
-            ]
-            first = run_batch(jobs[:EARLY_STOP_TRIALS])
-            stopped = len(jobs) > EARLY_STOP_TRIALS and all(_failed(r) for r in first)
-            rest = [] if stopped else run_batch(jobs[EARLY_STOP_TRIALS:])
-            if stopped:
-                bar.update(len(jobs) - len(first))
-            runs.append(VariantRun(variant, first + rest, stopped))
-    finally:
-        bar.close()
-        if pool is not None:
-            pool.shutdown()
-    return runs
+def _jobs(
+    variant: Variant, trials: list[Trial], seed: int, record_dir: Path | None
+) -> list[TrialJob]:
+    return [
+        TrialJob(
+            variant,
+            trial,
+            seed,
+            None
+            if record_dir is None
+            else str(record_dir / f"{slug(variant.name)}_trial{trial.index:02d}.rrd"),
+        )
+        for trial in trials
+    ]
+
+
+def _split(results: list[dict], jobs: list[list[TrialJob]], head: int | None) -> list[list[dict]]:
+    """Cut a batch's results back into the variants' lists (their first ``head`` jobs, or all)."""
+    sizes = [len(js if head is None else js[:head]) for js in jobs]
+    starts = [sum(sizes[:k]) for k in range(len(sizes))]
+    return [results[start : start + size] for start, size in zip(starts, sizes, strict=True)]
 
 
 def slug(name: str) -> str:
