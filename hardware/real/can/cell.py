@@ -28,7 +28,10 @@ class CanCellConfig(CellConfig):
 
     Attributes:
         can: the CAN link (interface, channel, bitrate, watchdog limits).
-        camera: the top-down RGB-D camera's driver (``type`` names a registered kind).
+        camera: the top-down RGB-D camera's driver (``type`` names a registered kind); it must
+            be given, and calibrated (``camera.pose``), before the cell is built. Neither is
+            demanded of the config itself, so that ``rtff calibrate-camera`` can read and
+            write the file of a camera that has no pose yet.
         pad_radius_m: radius of the pads seen from above, m (perception masks them out).
     """
 
@@ -39,20 +42,30 @@ class CanCellConfig(CellConfig):
     def __post_init__(self) -> None:
         if not (math.isfinite(self.pad_radius_m) and self.pad_radius_m > 0):
             raise ValueError(f"pad_radius_m must be finite and > 0, got {self.pad_radius_m}")
-        if self.camera is None:
-            known = sorted(CameraDriverConfig.get_known_choices())
-            raise ValueError(
-                "camera: a real CAN cell needs a camera driver (camera.type); registered: "
-                + (", ".join(known) if known else "none (no camera driver is installed)")
-            )
 
-    def build(  # noqa: D102
+    def build(
         self,
         panel: PanelGeometry,
         pad_controllers: tuple[PadController, PadController],
         control_rate_hz: float,
         seed: int,
     ) -> CanCell:
+        """The cell, its camera not yet connected (see :meth:`CellConfig.build`).
+
+        Raises:
+            ValueError: no camera driver is configured, or the camera is not calibrated.
+        """
+        if self.camera is None:
+            known = sorted(CameraDriverConfig.get_known_choices())
+            raise ValueError(
+                "camera: a real CAN cell needs a camera driver (camera.type); registered: "
+                + (", ".join(known) if known else "none (no camera driver is installed)")
+            )
+        if self.camera.pose is None:
+            raise ValueError(
+                "camera.pose: the camera is not calibrated; run `rtff calibrate-camera`, which "
+                "writes its pose into the cell's config"
+            )
         return CanCell(self, self.camera.build())
 
 

@@ -9,7 +9,7 @@ import can
 import pytest
 from conftest import CONTROL_PERIOD_S, PRESS, pad_laws
 
-from hardware.cell import CameraDriverConfig, Cell, EpisodeStart
+from hardware.cell import CameraDriverConfig, CameraPose, Cell, EpisodeStart
 from hardware.interfaces import RgbdCamera
 from hardware.real.can.bridge import CanLinkConfig
 from hardware.real.can.cell import CanCell, CanCellConfig
@@ -28,11 +28,15 @@ class TableCameraConfig(CameraDriverConfig):
         return SimCamera(CameraConfig(), StaticScene((shapes.table((1.6, 1.2)),)))
 
 
-def test_a_can_cell_needs_a_camera_driver_and_says_which_exist():
+def test_a_can_cell_needs_a_calibrated_camera_driver_and_says_which_exist(template):
     with pytest.raises(ValueError, match="needs a camera driver .camera.type.; registered: "):
-        CanCellConfig()
+        CanCellConfig().build(template, pad_laws(), 1.0 / CONTROL_PERIOD_S, seed=0)
+    with pytest.raises(ValueError, match="camera.pose: the camera is not calibrated; run `rtff"):
+        CanCellConfig(camera=TableCameraConfig()).build(
+            template, pad_laws(), 1.0 / CONTROL_PERIOD_S, seed=0
+        )
     with pytest.raises(ValueError, match="pad_radius_m must be finite and > 0"):
-        CanCellConfig(camera=TableCameraConfig(), pad_radius_m=0.0)
+        CanCellConfig(camera=TableCameraConfig(pose=CameraPose()), pad_radius_m=0.0)
 
 
 def test_a_can_cell_drives_a_controller_on_its_bus_and_lifts_the_pads_when_closed(template):
@@ -44,7 +48,8 @@ def test_a_can_cell_drives_a_controller_on_its_bus_and_lifts_the_pads_when_close
     controller_bus = can.Bus(interface="virtual", channel=channel)
     emulator = ControllerEmulator(world, controller_bus, lambda: time.monotonic() - started)
     config = CanCellConfig(
-        can=CanLinkConfig(interface="virtual", channel=channel), camera=TableCameraConfig()
+        can=CanLinkConfig(interface="virtual", channel=channel),
+        camera=TableCameraConfig(pose=CameraPose()),
     )
     cell = config.build(template, pad_laws(), 1.0 / CONTROL_PERIOD_S, seed=0)
     assert isinstance(cell, CanCell) and isinstance(cell, Cell)
