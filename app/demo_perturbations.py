@@ -7,8 +7,10 @@ point. In simulation:
 * **re-wrinkling** (:class:`Rewrinkler`): once the panel is flat again (the true ``Φ`` at least
   ``trigger_flatness``), two patches of a flat region clear of both pads are slid towards each
   other (:class:`hardware.sim.manipulations.PatchSqueeze`), so the fabric between them buckles
-  while the expert goes on; an episode gets each of ``max_count`` re-wrinkles with probability
-  ``probability``;
+  while the demonstrator goes on; an episode gets each of ``max_count`` re-wrinkles with
+  probability ``probability``; in a teleoperated demonstration the operator can also ask for
+  one at any time (:meth:`Rewrinkler.request`), which needs a flat region but not the
+  schedule;
 * **displaced grasps**: the expert's own ``grasp_displacement``
   (:class:`control.policies.expert.GraspDisplacementConfig`), with this config's probability and
   distances and a seed of the episode.
@@ -109,7 +111,10 @@ class Rewrinkler:
 
     Call :meth:`tick` once per control period, after the tree's tick and before the world steps.
     Every draw comes from ``rng`` in a fixed order, so an episode's re-wrinkles are a pure
-    function of its seed and its trajectory.
+    function of its seed and its trajectory (and, teleoperated, of the operator's requests).
+    Each applied re-wrinkle is listed in :attr:`applied` with its ``trigger``: ``scheduled``
+    or ``operator``; a request that finds no flat region clear of the pads is counted in
+    :attr:`declined`.
 
     Args:
         config: when and how.
@@ -123,13 +128,20 @@ class Rewrinkler:
         self.rng = rng
         self.planned = int(np.sum(rng.uniform(size=config.max_count) < config.probability))
         self.applied: list[dict] = []
+        self.declined = 0
+        self._scheduled = 0
+        self._requested = False
         self._squeeze: PatchSqueeze | None = None
         self._ready_at = config.earliest_s
 
     @property
     def busy(self) -> bool:
-        """Whether a re-wrinkle is under way or still to come."""
-        return self._squeeze is not None or len(self.applied) < self.planned
+        """Whether a re-wrinkle is under way or still to come (scheduled or requested)."""
+        return self._squeeze is not None or self._scheduled < self.planned or self._requested
+
+    def request(self) -> None:
+        """Re-wrinkle at the next tick that is not busy with a squeeze, whatever the schedule."""
+        self._requested = True
 
     def tick(self, now: float) -> None:
         """Go on with the squeeze under way, or start the next one when it is due."""
@@ -139,18 +151,34 @@ class Rewrinkler:
                 self._squeeze = None
                 self._ready_at = now + self.config.min_interval_s
             return
-        if len(self.applied) >= self.planned or now < self._ready_at - 1e-9:
+        if self._requested:
+            self._requested = False
+            vertices = self.world.truth.vertices()
+            phi = flatness(vertices, self.config.height_tolerance_m)
+            if not self._begin(vertices, now, phi, "operator"):
+                self.declined += 1
+            return
+        if self._scheduled >= self.planned or now < self._ready_at - 1e-9:
             return
         vertices = self.world.truth.vertices()
         phi = flatness(vertices, self.config.height_tolerance_m)
         if phi < self.config.trigger_flatness:
             return
-        squeeze = self._start(vertices, now, phi)
-        if squeeze is not None:
-            self._squeeze = squeeze
-            squeeze.advance()
+        if self._begin(vertices, now, phi, "scheduled"):
+            self._scheduled += 1
 
-    def _start(self, vertices: np.ndarray, now: float, phi: float) -> PatchSqueeze | None:
+    def _begin(self, vertices: np.ndarray, now: float, phi: float, trigger: str) -> bool:
+        """Start a squeeze now; whether the panel had a region for one."""
+        squeeze = self._start(vertices, now, phi, trigger)
+        if squeeze is None:
+            return False
+        self._squeeze = squeeze
+        squeeze.advance()
+        return True
+
+    def _start(
+        self, vertices: np.ndarray, now: float, phi: float, trigger: str
+    ) -> PatchSqueeze | None:
         """A squeeze of two flat patches clear of the pads, or None where the panel has none."""
         cfg = self.config
         xy = vertices[:, :2]
@@ -175,6 +203,7 @@ class Rewrinkler:
         squeeze = PatchSqueeze(self.world, first, second, squeeze_m, duration, cfg.patch_radius_m)
         self.applied.append(
             {
+                "trigger": trigger,
                 "time_s": round(now, 6),
                 "flatness_before": phi,
                 "centres_xy_m": [xy[first].tolist(), xy[second].tolist()],

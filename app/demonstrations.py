@@ -21,6 +21,16 @@ wrinkles are made, a random translation of the start within ``start_range_m`` (t
 inside the camera's view), a wrinkle seed, a random target in view (:func:`app.task.
 sample_target`) and the seeds of the online perturbations (:mod:`app.demo_perturbations`).
 
+Teleoperation. With ``teleop`` set (``rtff collect-demos --teleop keyboard|spacemouse``) an
+operator demonstrates instead of the expert: the same episodes (plan, tree, estimator, frames
+and features), with the cell on the wall clock and the operator's command as the coarse
+policy's action (:class:`app.teleop.Operator`). The scheduled re-wrinkles apply as for the
+expert, and the operator can ask for one at any time (``r``); each is listed with its trigger.
+The operator ends an episode as a success (``enter``) or a failure (``backspace``); it also ends
+at the handoff condition (a success) and at ``timeout_s``. ``esc`` ends the collection: the
+episode in progress is dropped and those before it are written, so a later run goes on from
+there. Displaced grasps are the expert's perturbation; an operator's grasps are their own.
+
 Storage. Episodes are made in ``workers`` processes and staged in the parent, in episode order,
 as one compressed ``.npz`` each under ``OUT/.staging/`` (written atomically; a staged episode
 is never made again). When every episode is staged they are written to the LeRobot dataset in
@@ -29,7 +39,8 @@ is never made again). When every episode is staged they are written to the LeRob
 same for any ``workers``, an interrupted run resumes after the last staged episode, and a larger
 ``episodes`` extends a finished dataset. ``OUT/meta/rtff_config.json`` holds the resolved
 config; ``OUT/meta/rtff_episodes.jsonl`` one line per episode (index, seed, material, start,
-target, perturbations, success, handoff time, frames). A resume with other settings is refused.
+target, demonstrator, perturbations, success, handoff time, frames). A resume with other
+settings is refused.
 """
 
 from __future__ import annotations
@@ -51,8 +62,9 @@ from app.assembly import assemble
 from app.config import RunConfig, TargetConfig
 from app.demo_perturbations import PerturbationConfig, Rewrinkler
 from app.evaluation.expert_trials import handoff_reached
-from app.runtime import run_targets
+from app.runtime import WallClock, run_targets
 from app.task import TargetPose, fits_in_view, sample_target
+from app.teleop import Operator, TeleopConfig, lift_pads, teleop_run_config
 from control.policies.base import CoarseObservation, CoarsePolicy
 from control.policies.expert import ExpertConfig, GraspDisplacementConfig
 from control.policies.mact.features import ACTION, DepthEncoding, dataset_features
@@ -60,6 +72,7 @@ from control.policies.mact.observation import action_array, observation_arrays
 from hardware.interfaces import DualArmCommand
 from hardware.sim.cell import SimCellConfig
 from hardware.sim.materials import load_material
+from hardware.teleop.device import TeleopDevice, TeleopEvent
 from perception.estimator import EstimatorConfig
 from perception.metrics import flatness, mean_alignment_error_norm
 from perception.segmentation import GeometricSegmenter, GeometricSegmenterConfig
@@ -90,6 +103,8 @@ class DemoCollectionConfig:
         depth: how depth images are stored.
         perturbations: the online perturbations.
         repo_id: the dataset's LeRobot repo id (stored locally, never pushed).
+        teleop: the operator's device and mapping of teleoperated demonstrations (see the
+            module); None: the scripted expert demonstrates.
         task: the frames' language task.
     """
 
@@ -104,6 +119,7 @@ class DemoCollectionConfig:
     perturbations: PerturbationConfig = field(default_factory=PerturbationConfig)
     repo_id: str = "local/rtff_demos"
     task: str = "flatten the panel onto the target pose"
+    teleop: TeleopConfig | None = None
 
     def __post_init__(self) -> None:
         for name in ("episodes", "workers"):
@@ -116,6 +132,12 @@ class DemoCollectionConfig:
             raise ValueError(f"timeout_s must be finite and > 0, got {self.timeout_s}")
         if not isinstance(self.run.cell, SimCellConfig):
             raise ValueError("run.cell.type: demonstrations are collected in simulation (sim)")
+        if self.teleop is not None:
+            if self.workers != 1:
+                raise ValueError(
+                    f"workers: one operator demonstrates; must be 1, got {self.workers}"
+                )
+            self.teleop.check_within(self.run)
         if not isinstance(self.run.coarse, ExpertConfig):
             raise ValueError("run.coarse.type: the demonstrator is the scripted expert (expert)")
         object.__setattr__(self, "materials", tuple(str(m) for m in self.materials))
@@ -135,6 +157,11 @@ class DemoCollectionConfig:
         owner, sep, name = self.repo_id.partition("/")
         if not (sep and owner and name) or "/" in name:
             raise ValueError(f"repo_id must be OWNER/NAME, got {self.repo_id!r}")
+
+    @property
+    def demonstrator(self) -> str:
+        """``expert``, or ``teleop-<device>`` (an episode's ``demonstrator``)."""
+        return "expert" if self.teleop is None else self.teleop.demonstrator
 
     @property
     def depth_size(self) -> tuple[int, int]:
@@ -278,22 +305,42 @@ def _pose(pose: TargetPose) -> dict[str, float]:
     return {"x": pose.x, "y": pose.y, "yaw_deg": pose.yaw_deg}
 
 
-def record_episode(config: DemoCollectionConfig, index: int) -> Episode:
-    """Run and record episode ``index`` (deterministic; see the module).
+def record_episode(
+    config: DemoCollectionConfig,
+    index: int,
+    operator: Operator | None = None,
+    wall_clock: WallClock | None = None,
+) -> Episode | None:
+    """Run and record episode ``index`` (deterministic for the expert; see the module).
+
+    Args:
+        config: the collection.
+        index: the episode's index.
+        operator: the operator of a teleoperated episode (its device connected); None: the
+            scripted expert, in sim time.
+        wall_clock: paces a teleoperated episode (default: one of the control period).
+
+    Returns:
+        The episode; None when the operator ended the collection (``esc``) during it.
 
     Raises:
-        RuntimeError: the coarse leaf never acted (no frame to record).
+        RuntimeError: the coarse leaf never acted (no frame to record) in an expert episode.
+        ValueError: a teleoperated episode ended before its first frame.
     """
     template = config.run.panel.load()
     plan = plan_episode(config, template, index)
     run_config = episode_config(config, plan)
+    if operator is not None:
+        run_config = teleop_run_config(run_config, config.timeout_s)
+        operator.start()
     segmenter_config = GeometricSegmenterConfig().with_round_pads(
         run_config.cell.physics.pad_radius_m
     )
 
     def recorder(policy: CoarsePolicy) -> RecordingPolicy:
+        demonstrator = policy if operator is None else operator.policy
         return RecordingPolicy(
-            policy, config.depth, config.depth_size, GeometricSegmenter(segmenter_config)
+            demonstrator, config.depth, config.depth_size, GeometricSegmenter(segmenter_config)
         )
 
     run = assemble(run_config, wrap_coarse=recorder)
@@ -307,9 +354,26 @@ def record_episode(config: DemoCollectionConfig, index: int) -> Episode:
     )
     initial = truth.vertices()
     handoff: list[float] = []
+    ended: list[str] = []
     ticks = [0]
 
+    def operator_ends() -> bool:
+        events = operator.poll()
+        for event, reason in (
+            (TeleopEvent.QUIT, "quit"),
+            (TeleopEvent.SUCCESS, "operator: success"),
+            (TeleopEvent.FAILURE, "operator: failure"),
+        ):
+            if event in events:
+                ended.append(reason)
+                return True
+        if TeleopEvent.REWRINKLE in events:
+            rewrinkler.request()
+        return False
+
     def until() -> bool:
+        if operator is not None and operator_ends():
+            return True
         if rewrinkler.busy or not handoff_reached(truth.vertices(), target, thresholds):
             return False
         handoff.append(run.cell.now())
@@ -319,6 +383,8 @@ def record_episode(config: DemoCollectionConfig, index: int) -> Episode:
         ticks[0] += 1
         rewrinkler.tick(run.cell.now())
 
+    if operator is not None and wall_clock is None:
+        wall_clock = WallClock(run_config.control_period_s)
     try:
         result = run_targets(
             run.cell,
@@ -327,22 +393,45 @@ def record_episode(config: DemoCollectionConfig, index: int) -> Episode:
             run_config.control_period_s,
             config.timeout_s,
             on_tick=on_tick,
+            clock=wall_clock,
             until=until,
         )
     finally:
+        if operator is not None:
+            lift_pads(
+                run.cell,
+                run.controller,
+                run_config.tree.safety.lifted_force_n,
+                run_config.control_period_s,
+                wall_clock,
+            )
         run.close()
+    if ended == ["quit"]:
+        return None
     recording: RecordingPolicy = run.coarse
     if not recording.frames:
+        if operator is not None:
+            raise ValueError(
+                f"episode {index} ended before its first frame (the fabric estimate had not "
+                "arrived): nothing to record; end an episode once the status shows the coarse "
+                "phase acting"
+            )
         raise RuntimeError(f"episode {index}: the coarse policy never acted")
     final = truth.vertices()
     fault = result.targets[0].fault
-    ended_by = "handoff" if handoff else (f"safety: {fault}" if fault else "timeout")
+    if handoff:
+        ended_by = "handoff"
+    elif ended:
+        ended_by = ended[0]
+    else:
+        ended_by = f"safety: {fault}" if fault else "timeout"
     frames = {
         key: np.stack([frame[key] for frame in recording.frames]) for key in recording.frames[0]
     }
-    displacements = [dataclasses.asdict(d) for d in recording.policy.displacements]
+    displacements = [dataclasses.asdict(d) for d in getattr(recording.policy, "displacements", ())]
     metadata = {
         "episode_index": index,
+        "demonstrator": config.demonstrator,
         "seed": plan.seed,
         "material": plan.material,
         "estimator": EstimatorConfig.get_choice_name(type(run_config.estimator)),
@@ -352,7 +441,7 @@ def record_episode(config: DemoCollectionConfig, index: int) -> Episode:
         "first_frame_time_s": recording.times[0],
         "ticks_without_frame": ticks[0] - len(recording.frames),
         "sim_time_s": run.cell.now(),
-        "success": bool(handoff),
+        "success": bool(handoff) or ended_by == "operator: success",
         "handoff_time_s": handoff[0] if handoff else None,
         "ended_by": ended_by,
         "initial_flatness": flatness(initial),
@@ -365,6 +454,9 @@ def record_episode(config: DemoCollectionConfig, index: int) -> Episode:
             "grasp_displacements": displacements,
         },
     }
+    if operator is not None:
+        metadata["perturbations"]["rewrinkle_requests_declined"] = rewrinkler.declined
+        metadata["timing"] = dataclasses.asdict(result.timing)
     return Episode(index, frames, metadata)
 
 
@@ -554,15 +646,60 @@ def _recorded(indices: list[int], config: DemoCollectionConfig) -> Iterator[Epis
         yield from pool.imap(_work, indices, chunksize=1)
 
 
+def _operated(
+    indices: list[int],
+    config: DemoCollectionConfig,
+    operator: Operator,
+    wall_clock: WallClock | None,
+    announce,
+) -> Iterator[Episode]:
+    """The teleoperated episodes ``indices`` in turn, until the operator ends the collection."""
+    template = config.run.panel.load()
+    for index in indices:
+        plan = plan_episode(config, template, index)
+        announce(
+            f"episode {index}: target x={plan.target.x:+.3f} m, y={plan.target.y:+.3f} m, "
+            f"yaw={plan.target.yaw_deg:.0f}°; enter = success, backspace = failure, "
+            "r = re-wrinkle, esc = stop collecting"
+        )
+        episode = record_episode(config, index, operator, wall_clock)
+        if episode is None:
+            announce(f"episode {index}: dropped; the collection ends here")
+            return
+        announce(f"episode {index}: {episode.metadata['ended_by']}, {episode.length} frames")
+        yield episode
+
+
 def collect_demos(
-    out: str | Path, config: DemoCollectionConfig, progress: bool = True
+    out: str | Path,
+    config: DemoCollectionConfig,
+    progress: bool = True,
+    device: TeleopDevice | None = None,
+    wall_clock: WallClock | None = None,
+    announce=None,
 ) -> CollectionSummary:
     """Record, resume or extend the demonstration dataset in ``out``; see the module.
 
+    Args:
+        out: the dataset's folder.
+        config: the collection.
+        progress: show a progress bar.
+        device: the teleoperation device of a teleoperated collection (default: built from
+            ``config.teleop.device`` on the wall clock's time); connected and disconnected here.
+        wall_clock: paces teleoperated episodes (default: one of the control period).
+        announce: called with what the operator needs to know (the controls, each episode's
+            target and end); default: nothing is said.
+
     Raises:
         ValueError: ``out`` holds demonstrations of other settings, or an interrupted write.
+        TeleopDeviceError: the teleoperation device cannot be opened (one line).
     """
+    from contextlib import nullcontext
+
     from tqdm import tqdm
+
+    from app.teleop import build_device
+    from control.teleop import TeleopMapping
 
     out = Path(out)
     staging = out / STAGING
@@ -570,31 +707,50 @@ def collect_demos(
     if stored_path.is_file():
         check_resume(json.loads(stored_path.read_text()), config, out)
     written = dataset_episodes(out)
+    todo = [i for i in range(written, config.episodes) if not _staged_path(out, i).is_file()]
+    operator = None
+    if config.teleop is not None and todo:
+        if device is None:
+            clock = wall_clock.clock if wall_clock is not None else time.monotonic
+            device = build_device(config.teleop, clock)
+        operator = Operator(device, TeleopMapping(config.teleop.mapping))
+    announce = announce or (lambda text: None)
     staging.mkdir(parents=True, exist_ok=True)
     (staging / "config.json").write_text(json.dumps(resolved(config), indent=1) + "\n")
-    todo = [i for i in range(written, config.episodes) if not _staged_path(out, i).is_file()]
     started = time.perf_counter()
-    with tqdm(
-        total=max(config.episodes - written, 0),
-        initial=max(config.episodes - written - len(todo), 0),
-        desc="collect-demos",
-        unit="episode",
-        disable=not progress,
-    ) as bar:
+    with (
+        device if operator is not None else nullcontext(),
+        tqdm(
+            total=max(config.episodes - written, 0),
+            initial=max(config.episodes - written - len(todo), 0),
+            desc="collect-demos",
+            unit="episode",
+            disable=not progress,
+        ) as bar,
+    ):
+        if operator is not None:
+            announce(device.describe())
+            episodes = _operated(todo, config, operator, wall_clock, announce)
+        else:
+            episodes = _recorded(todo, config)
         successes = 0
-        for made, episode in enumerate(_recorded(todo, config), start=1):
+        for made, episode in enumerate(episodes, start=1):
             stage(out, episode)
             successes += episode.metadata["success"]
             bar.update(1)
             bar.set_postfix(handoff=f"{successes}/{made}")
-    pending = list(range(written, config.episodes))
+    pending = []
+    for index in range(written, config.episodes):
+        if not _staged_path(out, index).is_file():
+            break
+        pending.append(index)
     metadata = write_dataset(out, config, pending) if pending else []
     shutil.rmtree(staging)
     size = sum(p.stat().st_size for p in (out / "data").rglob("*.parquet"))
     return CollectionSummary(
         root=out,
-        episodes=max(written, config.episodes),
-        recorded=len(todo),
+        episodes=written + len(pending),
+        recorded=len(set(todo) & set(pending)),
         frames=sum(m["frames"] for m in metadata),
         successes=sum(bool(m["success"]) for m in metadata),
         seconds=time.perf_counter() - started,

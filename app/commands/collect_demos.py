@@ -5,6 +5,11 @@ command starts fast). ``--config`` is a run config file, as for ``rtff run``: it
 ``run`` section of the collection's config tree (:class:`app.demonstrations.
 DemoCollectionConfig`), whose keys ``--set`` changes (``--set run.cell.fabric=cotton_light``,
 ``--set perturbations.rewrinkle.probability=0``).
+
+``--teleop keyboard|spacemouse`` records an operator's demonstrations instead of the expert's,
+in the same dataset format, on the wall clock (see :mod:`app.demonstrations` and
+:mod:`app.teleop`; the controls: ``rtff teleop --help``); ``--keys FILE`` replays a key script
+instead of the terminal.
 """
 
 from __future__ import annotations
@@ -22,13 +27,14 @@ from app.commands._arguments import (
 
 NAME = "collect-demos"
 ORDER = 75
-HELP = "record scripted-expert demonstrations of the coarse phase as a LeRobot dataset"
+HELP = "record coarse-phase demonstrations (scripted expert or teleoperated) as a LeRobot dataset"
 DESCRIPTION = (
     "The scripted expert demonstrates the coarse phase in simulation at 20 Hz (random start, "
     "neckline and target, re-wrinkled regions and displaced grasps), seen through the learned "
     "estimator; each frame stores depth, segmented depth, the arm states, the estimated mesh, "
     "the target with its errors and the 8-D action. Deterministic per episode, resumable, "
-    "stored locally as a LeRobot dataset."
+    "stored locally as a LeRobot dataset. With --teleop an operator demonstrates on the wall "
+    "clock, with the same frames and the re-wrinkles (scheduled, or on the operator's key)."
 )
 EXAMPLES = """\
 rtff collect-demos --episodes 50 --out data/demos
@@ -37,6 +43,8 @@ rtff collect-demos --episodes 10 --out data/demos_oracle --estimator oracle
 rtff collect-demos --episodes 20 --out data/demos_mixed --materials cotton_light cotton_heavy
 rtff collect-demos --episodes 5 --out data/demos_calm --set perturbations.grasp_probability=0 \\
     --set perturbations.rewrinkle.probability=0
+rtff collect-demos --teleop keyboard --episodes 5 --out data/demos_teleop --timeout 180
+rtff collect-demos --teleop spacemouse --episodes 20 --out data/demos_spacemouse
 """
 
 SHORTCUTS = {
@@ -48,6 +56,8 @@ SHORTCUTS = {
     "checkpoint": "run.estimator.checkpoint",
     "materials": "materials",
     "repo_id": "repo_id",
+    "teleop": "teleop.device.type",
+    "keys": "teleop.device.script",
 }
 """Flag -> key of :class:`app.demonstrations.DemoCollectionConfig` it stands for."""
 
@@ -92,6 +102,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--repo-id", help="repo_id: the dataset's LeRobot repo id (default: local/rtff_demos)"
     )
+    parser.add_argument(
+        "--teleop",
+        choices=("keyboard", "spacemouse"),
+        help="teleop.device.type: an operator demonstrates with this device instead of the "
+        "scripted expert (default: the expert)",
+    )
+    parser.add_argument(
+        "--keys",
+        type=Path,
+        metavar="FILE",
+        help="teleop.device.script: with --teleop keyboard, replay this key script instead of "
+        "the terminal (lines TIME KEY [HOLD])",
+    )
     add_no_progress(parser, "the progress bar")
 
 
@@ -124,9 +147,12 @@ def run(args: argparse.Namespace) -> int:
     """Run ``rtff collect-demos`` from parsed arguments; prints a summary line."""
     from app.demonstrations import collect_demos
 
+    if args.keys is not None and args.teleop != "keyboard":
+        raise ValueError("--keys replays keys of the keyboard: give it with --teleop keyboard")
     config = config_from_arguments(args)
     check_output_folder("--out", args.out)
-    summary = collect_demos(args.out, config, progress=not args.no_progress)
+    announce = (lambda text: print(text, flush=True)) if config.teleop is not None else None
+    summary = collect_demos(args.out, config, progress=not args.no_progress, announce=announce)
     written = summary.recorded
     per_episode = f", {summary.seconds / written:.1f} s per episode" if written else ""
     size = summary.bytes / 1e6
