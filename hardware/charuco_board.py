@@ -37,7 +37,8 @@ class CharucoBoardConfig:
         marker_m: side of one ArUco marker as printed, metres (smaller than a square).
         dictionary: the ArUco dictionary's OpenCV name, e.g. ``DICT_5X5_100``.
         margin_m: white paper around the squares, metres.
-        center_m: (x, y) of the centre of the squares in Σw, metres.
+        center_m: (x, y) of the centre of the squares in Σw, metres (the default lies beside
+            the simulated panel's start, clear of the arms).
         yaw_deg: angle from Σw's x axis to the board's x axis (along its top row), degrees.
     """
 
@@ -46,7 +47,7 @@ class CharucoBoardConfig:
     marker_m: float = 0.041
     dictionary: str = "DICT_5X5_100"
     margin_m: float = 0.01
-    center_m: tuple[float, float] = (0.0, 0.0)
+    center_m: tuple[float, float] = (0.35, 0.3)
     yaw_deg: float = 0.0
 
     def __post_init__(self) -> None:
