@@ -25,8 +25,6 @@ from lerobot.cameras.realsense import RealSenseCamera
 from lerobot.cameras.realsense import RealSenseCameraConfig as LeRobotRealSenseConfig
 from lerobot.utils.errors import DeviceNotConnectedError
 
-from hardware.real.realsense.config import RealSenseCameraConfig
-
 POLL_MS = 100
 """How long the read thread waits for a frameset before it checks whether it is stopped, ms."""
 
@@ -35,25 +33,36 @@ class AlignedRealSenseCamera(RealSenseCamera):
     """A LeRobot RealSense camera streaming colour and depth, depth aligned to colour.
 
     Args:
-        config: the rtff camera config (resolutions, rate, warm-up).
-        serial_number: the device to open (resolved beforehand from the config).
+        serial_number: the device to open.
         rs: the ``pyrealsense2`` module.
+        color_size: colour stream ``(width, height)``, pixels.
+        depth_size: depth stream ``(width, height)``, pixels.
+        fps: the rate of both streams, Hz.
+        warmup_s: how long :meth:`connect` streams before it returns, s.
     """
 
-    def __init__(self, config: RealSenseCameraConfig, serial_number: str, rs: ModuleType) -> None:
+    def __init__(
+        self,
+        serial_number: str,
+        rs: ModuleType,
+        color_size: tuple[int, int],
+        depth_size: tuple[int, int],
+        fps: int,
+        warmup_s: float,
+    ) -> None:
         self._rs = rs
-        self._depth_size = (config.depth_width, config.depth_height)
+        self._depth_size = depth_size
         self._align: Any = None
         self._last_delivered: float | None = None
         super().__init__(
             LeRobotRealSenseConfig(
                 serial_number_or_name=serial_number,
-                fps=config.fps,
-                width=config.color_width,
-                height=config.color_height,
+                fps=fps,
+                width=color_size[0],
+                height=color_size[1],
                 color_mode=ColorMode.RGB,
                 use_depth=True,
-                warmup_s=config.warmup_s,
+                warmup_s=warmup_s,
             )
         )
 
