@@ -147,6 +147,7 @@ class TeleopStatus:
     Attributes:
         time_s: the cell's time, s.
         enabled: the deadman of (left, right).
+        pad_xy_m: measured ``(x, y)`` of the (left, right) pad in Σw, m.
         force_n: measured ``F_z`` of (left, right), N.
         desired_force_n: the operator's desired ``F_z^d`` of (left, right), N.
         error_m: ``‖ē‖`` against the target (the true mesh in simulation, else the estimate), m;
@@ -159,6 +160,7 @@ class TeleopStatus:
 
     time_s: float
     enabled: tuple[bool, bool]
+    pad_xy_m: tuple[tuple[float, float], tuple[float, float]]
     force_n: tuple[float, float]
     desired_force_n: tuple[float, float]
     error_m: float
@@ -169,9 +171,7 @@ class TeleopStatus:
 
     def line(self) -> str:
         """The status as one line."""
-        deadman = "".join("L" if on else "-" for on in self.enabled[:1]) + "".join(
-            "R" if on else "-" for on in self.enabled[1:]
-        )
+        deadman = ("L" if self.enabled[0] else "-") + ("R" if self.enabled[1] else "-")
         text = (
             f"t={self.time_s:6.1f} s  deadman {deadman}  F_z L {self.force_n[0]:4.1f}/"
             f"{self.desired_force_n[0]:4.1f} N  R {self.force_n[1]:4.1f}/"
@@ -200,6 +200,9 @@ def tick_status(
     return TeleopStatus(
         time_s=cell.now(),
         enabled=(reading.left.enabled, reading.right.enabled),
+        pad_xy_m=tuple(
+            (float(arm.position[0]), float(arm.position[1])) for arm in (arms.left, arms.right)
+        ),
         force_n=(arms.left.fz, arms.right.fz),
         desired_force_n=(command.left.fz, command.right.fz),
         error_m=error,
