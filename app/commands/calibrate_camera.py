@@ -210,7 +210,7 @@ def _simulated_frames(
 
 
 def _real_frames(config: RunConfig, frames: int) -> list[RgbdFrame]:
-    """Frames of a real cell's camera, built with a placeholder pose when it has none."""
+    """Frames of a real cell's camera, uncalibrated (see the module)."""
     from dataclasses import replace
 
     from hardware.cell import CameraDriverConfig, CameraPose
@@ -221,9 +221,10 @@ def _real_frames(config: RunConfig, frames: int) -> list[RgbdFrame]:
         raise ValueError(f"cell: {kind} has no camera driver (cell.camera) to calibrate")
     # the calibration reads pixels, depth and intrinsics only, never the frame's pose
     camera = replace(camera_config, pose=camera_config.pose or CameraPose()).build()
+    read = getattr(camera, "read_uncalibrated", camera.read)
     camera.connect()
     try:
-        return [camera.read() for _ in range(frames)]
+        return [read() for _ in range(frames)]
     finally:
         camera.disconnect()
 
