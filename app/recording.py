@@ -483,10 +483,7 @@ class EpisodeRecorder:
     def _log_mesh(
         self, entity: str, vertices: np.ndarray, colours: np.ndarray, static: bool = False
     ) -> None:
-        mesh = rr.Mesh3D.from_fields(
-            vertex_positions=np.asarray(vertices, dtype=np.float32), vertex_colors=colours
-        )
-        self._stream.log(entity, mesh, static=static)
+        _log_mesh(self._stream, entity, vertices, colours, static)
 
 
 class RecordingEstimator:
@@ -517,3 +514,161 @@ class RecordingEstimator:
         finally:
             self.recorder.log_estimator_call(frame, arms, time, target, estimate)
         return estimate
+
+
+def replay_blueprint() -> rrb.Blueprint:
+    """The viewer layout of a replay's estimates (``rtff estimate --frames --record``).
+
+    Left: the table in 3-D (the target, the replayed estimate, the recorded run's estimate and
+    the frame's depth). Right: the frame's depth over ‖ē‖ of the replayed estimate and its
+    largest vertex distance from the run's (mm).
+    """
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(
+                name="Replayed estimate", origin="world", line_grid=rrb.LineGrid3D(visible=False)
+            ),
+            rrb.Vertical(
+                rrb.Spatial2DView(name="Frame depth", origin="world/camera/depth"),
+                rrb.TimeSeriesView(name="‖ē‖ (mm)", origin="plots/error_mm"),
+                rrb.TimeSeriesView(
+                    name="From the run's estimate (mm)", origin="plots/difference_mm"
+                ),
+                row_shares=[2, 1, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+        collapse_panels=True,
+    )
+
+
+class ReplayRecorder:
+    """Records the estimates of a replay to a ``.rrd`` file, one estimator call at a time.
+
+    What it logs, on the ``sim_time`` timeline (the calls' times): ``world/target`` (grey,
+    whenever the target changes), ``world/estimate`` (the replayed estimate, coloured by its
+    per-vertex alignment error as in an episode recording), ``world/run_estimate`` (the
+    recorded run's estimate, blue, where the recording holds one), ``world/camera/depth`` (the
+    frame's depth, in millimetres, under the camera's pose), ``plots/error_mm/estimate`` and
+    ``plots/difference_mm/max`` (the largest vertex distance between the two estimates).
+    Use as a context manager or call :meth:`close`.
+
+    Args:
+        path: the ``.rrd`` file to write.
+        faces: (F, 3) the template's triangles.
+        config: the resolved config the replay ran with (stored as YAML text).
+        error_colour_max_m: per-vertex error drawn fully red, m.
+    """
+
+    def __init__(
+        self, path: Path, faces: np.ndarray, config: dict, error_colour_max_m: float = 0.05
+    ) -> None:
+        self.error_colour_max_m = error_colour_max_m
+        self._stream = rr.RecordingStream(schema.APPLICATION_ID, recording_id=str(uuid.uuid4()))
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        self._stream.set_sinks(rr.FileSink(str(path)))
+        self._stream.send_blueprint(replay_blueprint())
+        self._stream.send_recording_name("rtff estimate --frames")
+        rec = self._stream
+        rec.log("world", rr.ViewCoordinates.RUB, static=True)
+        text = yaml.safe_dump(config, sort_keys=False, allow_unicode=True)
+        rec.log(schema.CONFIG, rr.TextDocument(text), static=True)
+        triangles = rr.Mesh3D.from_fields(triangle_indices=np.asarray(faces, dtype=np.uint32))
+        for entity in ("world/target", "world/estimate", "world/run_estimate"):
+            rec.log(entity, triangles, static=True)
+        rec.log(
+            "plots/error_mm/estimate",
+            rr.SeriesLines(names="replayed ‖ē‖", colors=[240, 140, 20], widths=2),
+            static=True,
+        )
+        rec.log(
+            "plots/difference_mm/max",
+            rr.SeriesLines(names="max vertex distance", colors=[200, 60, 160], widths=2),
+            static=True,
+        )
+        self._target: np.ndarray | None = None
+        self._camera: np.ndarray | None = None
+
+    def __enter__(self) -> ReplayRecorder:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    def log_call(
+        self,
+        time_s: float,
+        frame: RgbdFrame,
+        target: np.ndarray,
+        estimate: FabricEstimate | None,
+        run_vertices: np.ndarray | None,
+    ) -> None:
+        """Log one replayed call.
+
+        Args:
+            time_s: the call's time, s.
+            frame: its frame.
+            target: (N, 3) its target.
+            estimate: the replayed estimate, None when the call yielded none.
+            run_vertices: (N, 3) the recorded run's estimate, if any.
+        """
+        rec = self._stream
+        rec.set_time(TIMELINE, duration=time_s)
+        if self._target is None or not np.array_equal(self._target, target):
+            self._target = np.array(target, dtype=float)
+            grey = np.full((len(target), 3), _TARGET_GREY, np.uint8)
+            _log_mesh(rec, "world/target", target, grey)
+        self._log_depth(frame)
+        if run_vertices is not None:
+            blue = np.tile(np.array([30, 110, 220], np.uint8), (len(run_vertices), 1))
+            _log_mesh(rec, "world/run_estimate", run_vertices, blue)
+        if estimate is None:
+            return
+        colours = error_colours(estimate.vertices, target, self.error_colour_max_m)
+        _log_mesh(rec, "world/estimate", estimate.vertices, colours)
+        rec.log("plots/error_mm/estimate", rr.Scalars(estimate.mean_error_norm * 1000))
+        if run_vertices is not None:
+            distance = np.linalg.norm(estimate.vertices - run_vertices, axis=1).max()
+            rec.log("plots/difference_mm/max", rr.Scalars(distance * 1000))
+
+    def _log_depth(self, frame: RgbdFrame) -> None:
+        rec = self._stream
+        pose = np.asarray(frame.camera_to_world, dtype=float)
+        if self._camera is None or not np.array_equal(self._camera, pose):
+            self._camera = pose
+            rec.log("world/camera", rr.Transform3D(translation=pose[:3, 3], mat3x3=pose[:3, :3]))
+            k = frame.intrinsics
+            rec.log(
+                "world/camera/depth",
+                rr.Pinhole(
+                    focal_length=[k.fx, k.fy],
+                    principal_point=[k.cx, k.cy],
+                    resolution=[k.width, k.height],
+                    image_plane_distance=0.1,
+                ),
+            )
+        millimetres = np.clip(np.round(frame.depth * 1000.0), 0, np.iinfo(np.uint16).max)
+        rec.log(
+            "world/camera/depth",
+            rr.DepthImage(millimetres.astype(np.uint16), meter=1000.0, colormap="turbo"),
+        )
+
+    def close(self) -> None:
+        """Flush and close the file."""
+        self._stream.flush()
+        self._stream.disconnect()
+
+
+def _log_mesh(
+    stream: rr.RecordingStream,
+    entity: str,
+    vertices: np.ndarray,
+    colours: np.ndarray,
+    static: bool = False,
+) -> None:
+    """Log a mesh's vertex positions and colours (its triangles are logged once, static)."""
+    mesh = rr.Mesh3D.from_fields(
+        vertex_positions=np.asarray(vertices, dtype=np.float32), vertex_colors=colours
+    )
+    stream.log(entity, mesh, static=static)

@@ -1,20 +1,23 @@
-"""The rerun recording: its blueprint, its entities and live streaming to a viewer."""
+"""The rerun recording: its blueprint, its entities, the estimator's frames and live streaming."""
 
 import re
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from app.config import RecordingConfig, RunConfig, TaskConfig
-from app.recording import EpisodeRecorder
+from app.recording import EpisodeRecorder, RecordingEstimator
 from app.run_episode import run_episode
-from perception.estimator import OracleConfig
+from hardware.interfaces import CameraIntrinsics, DualArmState, RgbdFrame
+from perception.estimator import FabricEstimate, OracleConfig
 
 SHORT = 1.0  # sim seconds
 RERUN = Path(sys.executable).with_name("rerun")
@@ -179,3 +182,105 @@ def test_a_viewer_that_cannot_be_reached_is_a_connection_error_and_the_file_is_w
     with pytest.raises(ConnectionError, match="is a viewer running"):
         recorder.close()
     assert path.read_bytes()[:3] == b"RRF"
+
+
+@pytest.fixture(scope="module")
+def recording_with_frames(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("frames") / "episode.rrd"
+    run_episode(short_run(replace(RecordingConfig(), path=path, frames=True)))
+    return path
+
+
+def test_a_recording_with_frames_keeps_the_episode_s_views_and_adds_the_estimator_calls(
+    recording_with_frames,
+):
+    assert views(recording_with_frames) >= EXPECTED_VIEWS
+    found = columns(recording_with_frames)
+    for column in (
+        "/world/camera/rgb:EncodedImage:blob",
+        "/world/true:Mesh3D:vertex_positions",
+        "/estimator/input/rgb:Image:buffer",
+        "/estimator/input/depth:DepthImage:buffer",
+        "/estimator/input:arms",
+        "/estimator/target:target_vertices",
+        "/estimator/output:estimate_vertices",
+        "/estimator/context:pad_radius_m",
+    ):
+        assert f"Column name: {column}" in found
+
+
+def test_only_the_estimator_s_entities_are_on_the_call_timeline(recording_with_frames):
+    import rerun.dataframe
+
+    recording = rerun.dataframe.load_recording(recording_with_frames)
+    table = recording.view(index="estimator_call", contents="/**").select().read_all()
+    temporal = {c.name for c in recording.schema().component_columns() if not c.is_static}
+    logged = {
+        name.split(":")[0]
+        for name in table.column_names
+        if name in temporal and table.column(name).null_count < table.num_rows
+    }
+    assert logged == {
+        "/estimator/input",
+        "/estimator/input/rgb",
+        "/estimator/input/depth",
+        "/estimator/target",
+        "/estimator/output",
+    }
+    assert table.column("estimator_call").to_pylist() == list(range(round(SHORT * 10)))
+
+
+def test_a_recording_without_frames_holds_no_estimator_calls(recording):
+    assert "/estimator/" not in columns(recording)
+
+
+class _Fixed:
+    """An estimator that returns a fixed mesh on odd calls and nothing on even ones."""
+
+    def __init__(self, target):
+        self.target, self.calls = target, 0
+
+    def reset(self):
+        self.calls = 0
+
+    def estimate(self, frame, arms, time, target):
+        self.calls += 1
+        if self.calls % 2:
+            return None
+        return FabricEstimate.from_vertices(self.target + 0.01, target, frame.timestamp)
+
+
+def test_calls_logged_from_the_estimator_s_own_thread_keep_their_times(tmp_path):
+    from hardware.recorded.rrd import RrdFrames
+
+    target = np.zeros((3, 3))
+    frame = RgbdFrame(
+        rgb=np.full((4, 6, 3), 7, np.uint8),
+        depth=np.linspace(0.5, 1.0, 24, dtype=np.float32).reshape(4, 6),
+        intrinsics=CameraIntrinsics(6, 4, 5.0, 5.0, 2.5, 1.5),
+        camera_to_world=np.eye(4),
+        timestamp=0.0,
+    )
+    arms = DualArmState.from_vector(np.arange(24.0))
+    path = tmp_path / "threaded.rrd"
+    recorder = EpisodeRecorder(RecordingConfig(path=path), faces=[[0, 1, 2]], target=target)
+    recorder.log_estimator_context(pad_radius_m=0.03, seed=4)
+    estimator = RecordingEstimator(_Fixed(target), recorder)
+
+    def work():
+        for k in range(4):
+            estimator.estimate(replace(frame, timestamp=0.25 * k), arms, 0.25 * k + 0.01, target)
+
+    worker = threading.Thread(target=work)
+    worker.start()
+    worker.join()
+    recorder.log_tick(1.0, frame, None, target, np.zeros((2, 3)), arms, "coarse", "", None, 0, 1)
+    recorder.close()
+    calls = list(RrdFrames(path).calls())
+    assert [c.time_s for c in calls] == pytest.approx([0.01, 0.26, 0.51, 0.76])
+    assert [c.frame.timestamp for c in calls] == pytest.approx([0.0, 0.25, 0.5, 0.75])
+    assert [c.run_estimate.vertices is None for c in calls] == [True, False, True, False]
+    np.testing.assert_array_equal(calls[1].run_estimate.vertices, target + 0.01)
+    np.testing.assert_array_equal(calls[3].frame.rgb, frame.rgb)
+    np.testing.assert_array_equal(calls[3].frame.depth, frame.depth)
+    np.testing.assert_array_equal(calls[0].arms.as_vector(), np.arange(24.0))
