@@ -4,7 +4,8 @@ LeRobot 0.4.4's camera streams depth at the colour resolution and hands out the 
 depth of its latest frameset through two separate calls, unaligned. This subclass keeps its
 pipeline, read thread and warm-up, and changes four things: depth streams at its own resolution
 and is aligned onto the colour grid (``rs.align``) in the read thread, a read returns the colour,
-the depth and the arrival time of one frameset together, the read thread outlives a lost link
+the depth and the arrival time of one frameset together (the newest, without waiting for the
+next), the read thread outlives a lost link
 until it is stopped, and the device's serial number is taken as given (LeRobot's name lookup
 reads a key its own device listing lacks, and takes an L515's alphanumeric serial number for a
 name).
@@ -102,30 +103,45 @@ class AlignedRealSenseCamera(RealSenseCamera):
         """Metres per depth unit of the device's depth sensor."""
         return float(self.rs_profile.get_device().first_depth_sensor().get_depth_scale())
 
-    def read_frameset(self, timeout_s: float) -> tuple[np.ndarray, np.ndarray, float]:
-        """The colour, the aligned depth and the arrival time of a frameset not read before.
+    def latest_frameset(
+        self, max_age_s: float, fresh: bool
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """The colour, the aligned depth and the arrival time of the newest frameset.
+
+        Args:
+            max_age_s: how old the newest frameset may be; also how long to wait for one when
+                none (with ``fresh``, none not returned before) has arrived.
+            fresh: only a frameset this method has not returned before.
 
         Returns:
             (H, W, 3) uint8 RGB, (H, W) uint16 depth in device units (0: no return), and the
             ``time.perf_counter()`` at which the read thread received the frameset.
 
         Raises:
-            TimeoutError: no new frameset arrived within ``timeout_s``.
-            RuntimeError: the read thread has stopped (it gives up after repeated failures).
+            TimeoutError: the newest frameset is older than ``max_age_s``, or none arrived.
+            RuntimeError: the read thread has stopped.
         """
-        deadline = time.perf_counter() + timeout_s
+        deadline = time.perf_counter() + max_age_s
         while True:
             if self.thread is None or not self.thread.is_alive():
                 raise RuntimeError(f"{self} read thread is not running")
-            remaining = deadline - time.perf_counter()
-            if remaining <= 0.0 or not self.new_frame_event.wait(timeout=remaining):
-                raise TimeoutError(f"{self} delivered no frame within {timeout_s} s")
             with self.frame_lock:
                 color = self.latest_color_frame
                 depth = self.latest_depth_frame
                 arrived = self.latest_timestamp
+                # a frameset stored after this sets the event after this clear
                 self.new_frame_event.clear()
-            # the thread stores a frameset before it sets the event, so one may be seen twice
-            if color is not None and depth is not None and arrived != self._last_delivered:
+            if (
+                color is not None
+                and depth is not None
+                and not (fresh and arrived == self._last_delivered)
+            ):
+                age_s = time.perf_counter() - arrived
+                if age_s > max_age_s:
+                    raise TimeoutError(f"{self} delivered no frame for {age_s:.2f} s")
                 self._last_delivered = arrived
                 return color, depth, arrived
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0:
+                raise TimeoutError(f"{self} delivered no frame within {max_age_s} s")
+            self.new_frame_event.wait(timeout=remaining)

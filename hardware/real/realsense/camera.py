@@ -11,13 +11,18 @@ while there is none (:class:`UncalibratedCameraError`); :meth:`read_uncalibrated
 calibration reads: the same frame in the camera's own optical frame (identity
 ``camera_to_world``).
 
+Reads do not wait for the next frame: a read returns the newest frameset, so a control tick that
+reads the camera is never held up by it (a frame's timestamp says how old it is).
+
 Timestamps: the time at which the host received the frameset, on the camera's ``clock``
 (``time.monotonic`` unless given), so frames compare with everything else on that clock.
 
-Lost link: a read that gets no new frame within ``read_timeout_s`` (a USB link dropped, the
-device reset) closes the device and reopens it, waiting ``reconnect_backoff_s`` before the first
-attempt and twice as long before each next one, up to ``reconnect_attempts``; then it raises
-:class:`CameraLinkLostError` and the camera stays disconnected.
+Lost link: when the newest frameset is older than ``read_timeout_s`` (a USB link dropped, the
+device reset), the read raises :class:`CameraLinkLostError` and a thread closes the device and
+opens it again, waiting ``reconnect_backoff_s`` before the first attempt and twice as long
+before each next one, up to ``reconnect_attempts``. Reads meanwhile raise at once (the Safety
+branch sees the last frame age); once reopened they go on; after the last attempt they raise
+that the link could not be reopened, until :meth:`RealSenseRgbdCamera.connect` is called again.
 
 pyrealsense2 is imported only by :meth:`connect`, so this module imports without it.
 """
@@ -25,17 +30,18 @@ pyrealsense2 is imported only by :meth:`connect`, so this module imports without
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
 from hardware.cell import CameraDriverConfig
 from hardware.interfaces import CameraIntrinsics, ConnectionContext, RgbdCamera, RgbdFrame
 from hardware.real.realsense.errors import CameraLinkLostError, UncalibratedCameraError
-from hardware.real.realsense.sdk import DeviceInfo, find_device, import_pyrealsense2, list_devices
+from hardware.real.realsense.sdk import DeviceInfo
+from hardware.real.realsense.stream import RealSenseStream, StreamSettings, one_line, open_stream
 
 RATES_HZ = (6, 15, 30, 60, 90)
 """Frame rates RealSense devices stream at; a device offers a subset for each resolution."""
@@ -118,6 +124,17 @@ class RealSenseCameraConfig(CameraDriverConfig):
                 f"reconnect_backoff_s must be finite and >= 0, got {self.reconnect_backoff_s}"
             )
 
+    @property
+    def stream_settings(self) -> StreamSettings:
+        """The keys that say what to open and how to stream it."""
+        return StreamSettings(
+            self.serial_number_or_name,
+            (self.color_width, self.color_height),
+            (self.depth_width, self.depth_height),
+            self.fps,
+            self.warmup_s,
+        )
+
     def build(self) -> RgbdCamera:
         """The camera (not yet connected; :meth:`RgbdCamera.connect` opens the device)."""
         return RealSenseRgbdCamera(self)
@@ -130,6 +147,10 @@ def _is_int(value: object) -> bool:
 class RealSenseRgbdCamera(ConnectionContext):
     """An Intel RealSense camera (implements :class:`~hardware.interfaces.RgbdCamera`).
 
+    Reads never wait for the next frame (they run in the control tick): :meth:`read` returns the
+    newest frameset, the same one again until a newer arrives. A link lost is reopened on a
+    thread of its own, so a read meanwhile raises at once (see the module's doc).
+
     Args:
         config: the device, streams, depth range, warm-up, reconnect policy and pose.
         clock: the clock frame timestamps are on, s (a cell passes its own).
@@ -140,15 +161,17 @@ class RealSenseRgbdCamera(ConnectionContext):
     ) -> None:
         self.config = config
         self._clock = clock
-        self._device: Any = None
-        self._info: DeviceInfo | None = None
-        self._intrinsics: CameraIntrinsics | None = None
-        self._depth_scale_m = 0.0
+        self._lock = threading.Lock()
+        self._stream: RealSenseStream | None = None
+        self._last: RealSenseStream | None = None
+        self._lost = ""  # why there is no stream while the link is lost, "" otherwise
+        self._reopener: threading.Thread | None = None
+        self._stop_reopening = threading.Event()
 
     @property
     def device(self) -> DeviceInfo | None:
         """The device this camera opened last (None before the first connect)."""
-        return self._info
+        return None if self._last is None else self._last.device
 
     @property
     def intrinsics(self) -> CameraIntrinsics:
@@ -157,137 +180,136 @@ class RealSenseRgbdCamera(ConnectionContext):
         Raises:
             RuntimeError: the camera has not been connected yet.
         """
-        if self._intrinsics is None:
+        if self._last is None:
             raise RuntimeError("RealSense camera: connect() first, the intrinsics come from it")
-        return self._intrinsics
+        return self._last.intrinsics
 
     def connect(self) -> None:
-        """Open the device and stream until warmed up; idempotent.
+        """Open the device and stream until warmed up; idempotent (also while reopening).
 
         Raises:
             RealSenseUnavailableError: pyrealsense2 is missing, or no such device is connected.
             ConnectionError: the device does not stream the configured modes.
         """
-        if self._device is None:
-            self._device = self._open()
+        with self._lock:
+            if self._stream is not None or self._reopener is not None:
+                return
+        stream = open_stream(self.config.stream_settings)
+        with self._lock:
+            self._stream = self._last = stream
+            self._lost = ""
 
-    def is_connected(self) -> bool:  # noqa: D102
-        return self._device is not None
+    def is_connected(self) -> bool:
+        """Whether frames are streaming (False while a lost link is being reopened)."""
+        return self._stream is not None
 
     def disconnect(self) -> None:
-        """Stop the streams and close the device; idempotent."""
-        device, self._device = self._device, None
-        if device is not None:
-            _close(device)
+        """Stop reopening, stop the streams and close the device; idempotent."""
+        self._stop_reopening.set()
+        with self._lock:
+            reopener = self._reopener
+        if reopener is not None:
+            reopener.join()
+        with self._lock:
+            stream, self._stream = self._stream, None
+            self._reopener, self._lost = None, ""
+            self._stop_reopening.clear()
+        if stream is not None:
+            stream.close()
 
     def read(self) -> RgbdFrame:
-        """The next frame, in Σw by the calibrated pose.
+        """The newest frame, in Σw by the calibrated pose.
 
         Raises:
             UncalibratedCameraError: ``pose`` is not set (run ``rtff calibrate-camera``).
-            CameraLinkLostError: the link was lost and could not be reopened.
+            CameraLinkLostError: no frame within ``read_timeout_s``: the link is being reopened,
+                or could not be.
         """
         if self.config.pose is None:
             raise UncalibratedCameraError(
                 "camera.pose is not set: the RealSense camera is not calibrated; run "
                 "`rtff calibrate-camera`, which writes its pose into the cell's config"
             )
-        return self._frame(self.config.pose.camera_to_world)
+        return self._frame(self.config.pose.camera_to_world, fresh=False)
 
     def read_uncalibrated(self) -> RgbdFrame:
-        """The next frame in the camera's optical frame (``camera_to_world`` the identity).
+        """The next frame not read before, in the camera's optical frame (identity pose).
 
-        For the calibration, which measures the pose; perception reads through :meth:`read`.
+        For the calibration, which measures the pose and wants distinct frames (it waits up to
+        ``read_timeout_s`` for one); perception reads through :meth:`read`.
 
         Raises:
-            CameraLinkLostError: the link was lost and could not be reopened.
+            CameraLinkLostError: as :meth:`read`.
         """
-        return self._frame(np.eye(4))
+        return self._frame(np.eye(4), fresh=True)
 
-    def _frame(self, camera_to_world: np.ndarray) -> RgbdFrame:
-        if self._device is None:
+    def _frame(self, camera_to_world: np.ndarray, fresh: bool) -> RgbdFrame:
+        with self._lock:
+            stream, lost = self._stream, self._lost
+        if stream is None:
+            if lost:
+                raise CameraLinkLostError(lost)
             raise RuntimeError("RealSense camera: connect() before reading frames")
-        color, depth_units, arrived = self._read_frameset()
+        try:
+            color, units, arrived = stream.camera.latest_frameset(self.config.read_timeout_s, fresh)
+        except (TimeoutError, RuntimeError) as error:
+            raise CameraLinkLostError(self._lose(stream, error)) from None
         age_s = max(0.0, time.perf_counter() - arrived)
-        depth = depth_units.astype(np.float32) * np.float32(self._depth_scale_m)
+        depth = units.astype(np.float32) * np.float32(stream.depth_scale_m)
         depth[(depth < self.config.depth_min_m) | (depth > self.config.depth_max_m)] = 0.0
         return RgbdFrame(
-            np.ascontiguousarray(color, dtype=np.uint8).copy(),
+            np.array(color, dtype=np.uint8),
             depth,
-            self.intrinsics,
+            stream.intrinsics,
             np.array(camera_to_world, dtype=float),
             float(self._clock() - age_s),
         )
 
-    def _read_frameset(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """A frameset, reopening the device while the link is lost (see the module's doc)."""
-        timeout_s = self.config.read_timeout_s
-        try:
-            return self._device.read_frameset(timeout_s)
-        except (TimeoutError, RuntimeError) as error:
-            cause: Exception = error
-        backoff_s = self.config.reconnect_backoff_s
+    def _lose(self, stream: RealSenseStream, cause: Exception) -> str:
+        """Drop a stream whose link is lost and start reopening it; what a read says meanwhile."""
+        attempts = self.config.reconnect_attempts
+        with self._lock:
+            if self._stream is stream:
+                self._stream = None
+                self._lost = (
+                    f"RealSense camera {stream.device}: link lost ({one_line(cause)}); reopening "
+                    f"it (up to {attempts} attempts)"
+                    if attempts
+                    else self._not_reopened(stream, cause)
+                )
+                self._reopener = threading.Thread(
+                    target=self._reopen, args=(stream, cause), name="rtff-realsense-reopen"
+                )
+                self._reopener.daemon = True
+                self._reopener.start()
+            return self._lost
+
+    def _reopen(self, lost: RealSenseStream, cause: Exception) -> None:
+        """Close the lost stream, then open the device again with doubling waits between tries."""
+        lost.close()
+        wait_s = self.config.reconnect_backoff_s
         for _ in range(self.config.reconnect_attempts):
-            self.disconnect()
-            time.sleep(backoff_s)
-            backoff_s *= 2.0
+            if self._stop_reopening.wait(wait_s):
+                return
+            wait_s *= 2.0
             try:
-                self._device = self._open()
-                return self._device.read_frameset(timeout_s)
-            except (ConnectionError, TimeoutError, RuntimeError) as error:
+                stream = open_stream(self.config.stream_settings)
+            except ConnectionError as error:
                 cause = error
-        self.disconnect()
-        raise CameraLinkLostError(
-            f"RealSense camera {self._info}: link lost and not reopened after "
-            f"{self.config.reconnect_attempts} attempts (last: {_one_line(cause)}); check its "
+                continue
+            with self._lock:
+                if not self._stop_reopening.is_set():
+                    self._stream = self._last = stream
+                    self._lost, self._reopener = "", None
+                    return
+            stream.close()  # disconnected meanwhile
+            return
+        with self._lock:
+            self._reopener, self._lost = None, self._not_reopened(lost, cause)
+
+    def _not_reopened(self, lost: RealSenseStream, cause: Exception) -> str:
+        return (
+            f"RealSense camera {lost.device}: link lost and not reopened after "
+            f"{self.config.reconnect_attempts} attempts (last: {one_line(cause)}); check its "
             "USB 3 cable and run `rs-enumerate-devices`"
         )
-
-    def _open(self) -> Any:
-        """A started :class:`AlignedRealSenseCamera` of the configured device."""
-        rs = import_pyrealsense2()
-        from hardware.real.realsense.aligned_camera import AlignedRealSenseCamera
-
-        info = find_device(list_devices(rs), self.config.serial_number_or_name)
-        self._info = info
-        config = self.config
-        device = AlignedRealSenseCamera(
-            info.serial_number,
-            rs,
-            (config.color_width, config.color_height),
-            (config.depth_width, config.depth_height),
-            config.fps,
-            config.warmup_s,
-        )
-        try:
-            device.connect()
-            intrinsics = device.color_intrinsics()
-            self._depth_scale_m = device.depth_scale_m()
-        except Exception as error:
-            _close(device)
-            raise ConnectionError(
-                f"RealSense camera {info}: did not stream colour {config.color_width}x"
-                f"{config.color_height} and depth {config.depth_width}x{config.depth_height} "
-                f"at {config.fps} Hz ({_one_line(error)}); `rs-enumerate-devices` lists the "
-                "modes it supports"
-            ) from None
-        self._intrinsics = CameraIntrinsics(
-            int(intrinsics.width),
-            int(intrinsics.height),
-            float(intrinsics.fx),
-            float(intrinsics.fy),
-            float(intrinsics.ppx),
-            float(intrinsics.ppy),
-        )
-        return device
-
-
-def _close(device: Any) -> None:
-    """Stop a LeRobot camera whatever state its connect left it in."""
-    if device.is_connected or device.thread is not None:
-        device.disconnect()
-
-
-def _one_line(error: BaseException) -> str:
-    text = " ".join(str(error).split())
-    return f"{type(error).__name__}: {text}" if text else type(error).__name__

@@ -237,7 +237,8 @@ def test_frames_are_aligned_on_the_colour_grid_in_metres_with_the_device_intrins
     camera = RealSenseRgbdCamera(QUICK, clock=lambda: time.monotonic() + offset)
     before = time.monotonic() + offset
     with camera:
-        first, second = camera.read(), camera.read()
+        first = camera.read()
+        second = camera.read_uncalibrated()  # waits for a frameset not read before
         after = time.monotonic() + offset
     assert isinstance(camera, RgbdCamera)
     assert first.rgb.shape == (720, 1280, 3) and first.rgb.dtype == np.uint8
@@ -256,7 +257,7 @@ def test_frames_are_aligned_on_the_colour_grid_in_metres_with_the_device_intrins
     )
     np.testing.assert_allclose(first.camera_to_world, POSE.camera_to_world)
     assert before <= first.timestamp < second.timestamp <= after
-    assert first.rgb[0, 0, 0] != second.rgb[0, 0, 0]  # a new frameset each read
+    assert first.rgb[0, 0, 0] != second.rgb[0, 0, 0]
 
 
 def test_depth_follows_the_device_depth_scale_and_the_configured_range(fake_sdk):
@@ -342,20 +343,38 @@ def test_a_mode_the_device_does_not_stream_is_refused_in_one_line(fake_sdk):
     assert not camera.is_connected()
 
 
-def read_past_a_drop(camera: RealSenseRgbdCamera):
-    """Two reads: the frameset that arrived last before a link dropped may come out first."""
-    camera.read()
-    return camera.read()
+def wait_for(condition, what: str) -> None:
+    """Poll ``condition`` until it holds; fail if it has not after 20 s (a hang, not a speed)."""
+    deadline = time.monotonic() + 20.0
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f"{what} did not happen")
+        time.sleep(0.05)
 
 
-def test_a_dropped_link_is_reopened_and_reading_goes_on(fake_sdk):
+def drop_and_let_the_last_frame_age(device: FakeDevice, absent_for: float) -> None:
+    device.drop_link(absent_for)
+    time.sleep(QUICK.read_timeout_s + 0.05)
+
+
+def read_error(camera: RealSenseRgbdCamera) -> str:
+    with pytest.raises(CameraLinkLostError) as error:
+        camera.read()
+    assert "\n" not in str(error.value)
+    return str(error.value)
+
+
+def test_a_dropped_link_is_reopened_on_its_own_thread_and_reading_goes_on(fake_sdk):
     device = FakeDevice()
     rs = fake_sdk(device)
     with RealSenseRgbdCamera(QUICK) as camera:
         assert camera.read().rgb[0, 0, 1] == 100
-        device.drop_link(absent_for=1)  # the first reopening finds no device, the second does
-        frame = read_past_a_drop(camera)
-        assert frame.rgb[0, 0, 1] == 101 and camera.is_connected()
+        drop_and_let_the_last_frame_age(device, absent_for=1)  # reopened at the second attempt
+        message = read_error(camera)
+        assert "link lost" in message and "reopening it (up to 2 attempts)" in message
+        wait_for(camera.is_connected, "reopening")
+        frame = camera.read()
+        assert frame.rgb[0, 0, 1] == 101  # from the reopened link
         assert len(rs.started) == 2 and rs.started[0].stopped.is_set()
         assert rs.enumerations == 3
     np.testing.assert_allclose(frame.depth[360, 640], TABLE_M, atol=1e-6)
@@ -366,25 +385,43 @@ def test_a_link_that_stays_down_gives_up_after_the_configured_attempts(fake_sdk)
     rs = fake_sdk(device)
     camera = RealSenseRgbdCamera(QUICK)
     camera.connect()
-    device.drop_link(absent_for=float("inf"))
-    with pytest.raises(CameraLinkLostError) as error:
-        read_past_a_drop(camera)
-    assert "not reopened after 2 attempts" in str(error.value)
-    assert "no RealSense device is connected" in str(error.value)
-    assert "\n" not in str(error.value)
+    drop_and_let_the_last_frame_age(device, absent_for=float("inf"))
+    assert "reopening it (up to 2 attempts)" in read_error(camera)
+    wait_for(lambda: "not reopened" in read_error(camera), "giving up")
+    message = read_error(camera)
+    assert "link lost and not reopened after 2 attempts" in message
+    assert "no RealSense device is connected" in message  # the last attempt's cause
     assert not camera.is_connected()
     assert rs.enumerations == 1 + QUICK.reconnect_attempts
     assert all(pipeline.stopped.is_set() for pipeline in rs.started)
+    device.absent_for = 0  # plugged in again: connect() opens it anew
+    camera.connect()
+    assert camera.read().rgb[0, 0, 1] == 101
+    camera.disconnect()
 
 
 def test_no_reconnect_attempts_fail_a_lost_link_at_once(fake_sdk):
     device = FakeDevice()
     rs = fake_sdk(device)
     with RealSenseRgbdCamera(replace(QUICK, reconnect_attempts=0)) as camera:
-        device.drop_link(absent_for=0)
-        with pytest.raises(CameraLinkLostError, match="after 0 attempts"):
-            read_past_a_drop(camera)
+        drop_and_let_the_last_frame_age(device, absent_for=0)
+        assert "not reopened after 0 attempts" in read_error(camera)
+        assert "not reopened after 0 attempts" in read_error(camera)
     assert len(rs.started) == 1
+
+
+def test_disconnect_stops_reopening(fake_sdk):
+    device = FakeDevice()
+    rs = fake_sdk(device)
+    camera = RealSenseRgbdCamera(replace(QUICK, reconnect_backoff_s=60.0))
+    camera.connect()
+    drop_and_let_the_last_frame_age(device, absent_for=0)
+    assert "reopening" in read_error(camera)
+    camera.connect()  # already reopening: nothing new
+    camera.disconnect()
+    assert not camera.is_connected() and len(rs.started) == 1
+    with pytest.raises(RuntimeError, match="connect"):
+        camera.read()
 
 
 def test_disconnect_is_idempotent_and_connect_reopens(fake_sdk):
