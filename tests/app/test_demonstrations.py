@@ -89,6 +89,7 @@ def test_each_episode_says_what_made_it_and_how_it_ended(collected):
     assert [line["episode_index"] for line in lines] == [0, 1]
     for line in lines:
         assert line["estimator"] == "oracle" and line["material"] == "default"
+        assert line["demonstrator"] == "expert"
         assert set(line["start"]) == {"x", "y", "neckline_deg"}
         assert set(line["target"]) == {"x", "y", "yaw_deg"}
         assert line["ended_by"] in ("handoff", "timeout")
@@ -199,6 +200,26 @@ def test_a_flattened_region_is_rewrinkled_while_the_world_runs(template):
     assert none.planned == 0 and not none.busy
 
 
+def test_an_operator_rewrinkles_on_request_whatever_the_schedule(template):
+    world = SimWorld(
+        load_config().cell.world_config(20.0, 0), template, (ImpedanceController(),) * 2
+    )
+    world.reset(place_mesh(template.vertices, 0.0, 0.0, 0.0))
+    unscheduled = RewrinkleConfig(probability=0.0, earliest_s=100.0, duration_s=(0.5, 0.5))
+    rewrinkler = Rewrinkler(unscheduled, world, np.random.default_rng(0))
+    rewrinkler.request()
+    assert rewrinkler.busy
+    rewrinkler.tick(world.time)
+    (applied,) = rewrinkler.applied
+    assert applied["trigger"] == "operator" and rewrinkler.declined == 0
+    nowhere = Rewrinkler(
+        replace(unscheduled, pad_clearance_m=5.0), world, np.random.default_rng(0)
+    )  # no region is clear of the pads
+    nowhere.request()
+    nowhere.tick(world.time)
+    assert nowhere.applied == [] and nowhere.declined == 1 and not nowhere.busy
+
+
 def test_a_displaced_script_lands_and_drags_off_the_planned_points():
     grasps = np.array([[0.0, 0.0], [0.2, 0.0]])
     script = PadScript(
@@ -250,3 +271,60 @@ def test_the_learned_estimator_is_what_the_frames_see_by_default():
     oracle = demonstrations.record_episode(replace(small_config(), timeout_s=1.0), 0)
     assert oracle.metadata["start"] == episode.metadata["start"]  # the same episode
     assert np.abs(episode.frames[MESH] - oracle.frames[MESH]).max() > 1e-3  # seen differently
+
+
+def test_a_teleoperated_episode_is_recorded_in_the_same_format_with_its_perturbation(
+    collected, tmp_path
+):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    script = tmp_path / "demo.keys"
+    # deadman on, the left pad to +y, the right pad presses, a re-wrinkle, then success
+    script.write_text("0 tab\n0.2 w 1.0\n0.2 m\n0.5 r\n1.5 enter\n")
+    out = tmp_path / "teleop"
+    argv = ["collect-demos", "--teleop", "keyboard", "--keys", str(script), "--episodes", "1"]
+    assert main([*argv, "--out", str(out), *SMALL, "--timeout", "20"]) == 0
+    (line,) = [json.loads(text) for text in (out / EPISODES_FILE).read_text().splitlines()]
+    assert line["demonstrator"] == "teleop-keyboard"
+    assert line["ended_by"] == "operator: success" and line["success"]
+    assert line["frames"] > 10 and line["timing"]["periods"] > line["frames"] // 2
+    (rewrinkle,) = line["perturbations"]["rewrinkles"]
+    assert rewrinkle["trigger"] == "operator" and rewrinkle["time_s"] > 0
+    assert line["perturbations"]["grasp_displacements"] == []
+    dataset = LeRobotDataset(REPO, root=out, delta_timestamps={ACTION: [i / 20 for i in range(5)]})
+    expert = LeRobotDataset(REPO, root=collected)
+    assert dataset.meta.features == expert.meta.features and dataset.fps == 20
+    assert dataset.num_episodes == 1 and len(dataset) == line["frames"]
+    batch = next(iter(torch.utils.data.DataLoader(dataset, batch_size=4)))
+    assert batch[DEPTH].shape == (4, 1, 24, 32) and batch[ACTION].shape == (4, 5, 8)
+    actions = np.asarray(dataset.hf_dataset.with_format("numpy")[:][ACTION])
+    assert actions[:, 1].max() > 0.0  # the left pad's v_y the operator asked for
+    assert actions[-1, 7] == pytest.approx(4.0)  # the right pad's press, 4 N
+    stored = json.loads((out / CONFIG_FILE).read_text())
+    assert stored["teleop"]["device"]["type"] == "keyboard"
+
+
+def test_esc_drops_the_episode_in_progress_and_ends_the_collection(tmp_path):
+    script = tmp_path / "quit.keys"
+    script.write_text("0 tab\n0.3 esc\n")
+    out = tmp_path / "quit"
+    argv = ["collect-demos", "--teleop", "keyboard", "--keys", str(script), "--episodes", "2"]
+    assert main([*argv, "--out", str(out), *SMALL, "--timeout", "20"]) == 0
+    assert demonstrations.dataset_episodes(out) == 0 and not (out / ".staging").exists()
+
+
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        (["--teleop", "keyboard", "--workers", "2"], "one operator demonstrates; must be 1"),
+        (["--keys", "a.keys"], "--keys replays keys of the keyboard: give it with --teleop"),
+        (
+            ["--teleop", "keyboard", "--set", "teleop.mapping.max_linear_speed=1"],
+            "max_linear_speed (1.0) must not exceed the safety filter's limit (0.1)",
+        ),
+    ],
+)
+def test_bad_teleoperated_collections_are_refused_in_one_line(flags, message, tmp_path, capsys):
+    assert main(["collect-demos", "--out", str(tmp_path / "x"), *SMALL, *flags]) == 2
+    error = capsys.readouterr().err.strip()
+    assert len(error.splitlines()) == 1 and message in error
