@@ -29,6 +29,7 @@ pyrealsense2 is imported only by :meth:`connect`, so this module imports without
 
 from __future__ import annotations
 
+import contextlib
 import math
 import threading
 import time
@@ -286,7 +287,8 @@ class RealSenseRgbdCamera(ConnectionContext):
 
     def _reopen(self, lost: RealSenseStream, cause: Exception) -> None:
         """Close the lost stream, then open the device again with doubling waits between tries."""
-        lost.close()
+        with contextlib.suppress(Exception):  # a device that is gone may not stop cleanly
+            lost.close()
         wait_s = self.config.reconnect_backoff_s
         for _ in range(self.config.reconnect_attempts):
             if self._stop_reopening.wait(wait_s):
@@ -294,7 +296,7 @@ class RealSenseRgbdCamera(ConnectionContext):
             wait_s *= 2.0
             try:
                 stream = open_stream(self.config.stream_settings)
-            except ConnectionError as error:
+            except Exception as error:  # the SDK raises its own errors while a device re-enumerates
                 cause = error
                 continue
             with self._lock:
