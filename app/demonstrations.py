@@ -52,7 +52,7 @@ import multiprocessing
 import os
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -651,7 +651,7 @@ def _operated(
     config: DemoCollectionConfig,
     operator: Operator,
     wall_clock: WallClock | None,
-    announce,
+    announce: Callable[[str], None],
 ) -> Iterator[Episode]:
     """The teleoperated episodes ``indices`` in turn, until the operator ends the collection."""
     template = config.run.panel.load()
@@ -676,7 +676,7 @@ def collect_demos(
     progress: bool = True,
     device: TeleopDevice | None = None,
     wall_clock: WallClock | None = None,
-    announce=None,
+    announce: Callable[[str], None] | None = None,
 ) -> CollectionSummary:
     """Record, resume or extend the demonstration dataset in ``out``; see the module.
 
@@ -698,7 +698,6 @@ def collect_demos(
 
     from tqdm import tqdm
 
-    from app.teleop import build_device
     from control.teleop import TeleopMapping
 
     out = Path(out)
@@ -712,7 +711,7 @@ def collect_demos(
     if config.teleop is not None and todo:
         if device is None:
             clock = wall_clock.clock if wall_clock is not None else time.monotonic
-            device = build_device(config.teleop, clock)
+            device = config.teleop.device.build(clock)
         operator = Operator(device, TeleopMapping(config.teleop.mapping))
     announce = announce or (lambda text: None)
     staging.mkdir(parents=True, exist_ok=True)

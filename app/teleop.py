@@ -18,7 +18,6 @@ by teleoperation use the same operator (:mod:`app.demonstrations`).
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
@@ -32,8 +31,8 @@ from control.controller import DualArmController
 from control.teleop import OperatorPolicy, TeleopMapping, TeleopMappingConfig
 from hardware.cell import Cell
 from hardware.interfaces import DualArmCommand, DualArmState
+from hardware.sim.cell import SimCellConfig
 from hardware.teleop.device import (
-    Clock,
     TeleopDevice,
     TeleopDeviceConfig,
     TeleopEvent,
@@ -100,7 +99,7 @@ def teleop_run_config(run: RunConfig, duration_s: float) -> RunConfig:
     A simulated cell is paced by the wall clock (``realtime``); a real cell already is.
     """
     cell = run.cell
-    if hasattr(cell, "realtime"):
+    if isinstance(cell, SimCellConfig):
         cell = replace(cell, realtime=True)
     return replace(
         run,
@@ -274,11 +273,6 @@ class TeleopSummary:
     final: TeleopStatus | None
 
 
-def build_device(config: TeleopConfig, clock: Clock = time.monotonic) -> TeleopDevice:
-    """The session's device, built from its config (not yet connected)."""
-    return config.device.build(clock)
-
-
 def run_teleop(
     config: TeleopSessionConfig,
     device: TeleopDevice | None = None,
@@ -308,7 +302,7 @@ def run_teleop(
     run_config = teleop_run_config(config.run, config.run.task.timeout_s)
     period = run_config.control_period_s
     wall_clock = wall_clock or WallClock(period)
-    device = device or build_device(config.teleop, wall_clock.clock)
+    device = device or config.teleop.device.build(wall_clock.clock)
     operator = Operator(device, TeleopMapping(config.teleop.mapping))
     with device:
         run = assemble(run_config, wrap_coarse=lambda _configured: operator.policy)

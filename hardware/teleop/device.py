@@ -94,10 +94,9 @@ class TeleopReading:
     def __post_init__(self) -> None:
         object.__setattr__(self, "events", frozenset(self.events))
         if self.fault:
-            disabled = (PadInput(p.twist, p.press, False) for p in (self.left, self.right))
-            left, right = disabled
-            object.__setattr__(self, "left", left)
-            object.__setattr__(self, "right", right)
+            for side in ("left", "right"):
+                pad = getattr(self, side)
+                object.__setattr__(self, side, PadInput(pad.twist, pad.press, False))
 
     def pad(self, side: str) -> PadInput:
         """The input of the ``"left"`` or ``"right"`` pad."""

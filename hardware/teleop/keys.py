@@ -107,8 +107,9 @@ class TerminalKeys(ConnectionContext):
         stream = self.stream or sys.stdin
         if not stream.isatty():
             raise TeleopDeviceError(
-                "keyboard teleoperation reads keys from a terminal, and standard input is not "
-                "one; run it in a terminal (or give a key script)"
+                "teleoperation reads the operator's keys from a terminal, and standard input is "
+                "not one; run it in a terminal, give the keyboard a key script (--keys FILE), or "
+                "read no keys beside the SpaceMice (--set teleop.device.event_keys=false)"
             )
         fd = stream.fileno()
         self._saved = termios.tcgetattr(fd)

@@ -51,9 +51,10 @@ LOGITECH_SPACEMICE = frozenset(
 """3Dconnexion devices sold under Logitech's vendor id (SpaceNavigator, SpaceMouse Pro, ...)."""
 INSTALL_HINT = "pip install 'rtff[spacemouse]'"
 UDEV_HINT = (
-    'add a udev rule: echo \'KERNEL=="hidraw*", ATTRS{idVendor}=="256f", MODE="0666"\' and '
-    "the same for 046d into /etc/udev/rules.d/99-spacemouse.rules, then run sudo udevadm "
-    "control --reload-rules && sudo udevadm trigger and replug (docs: teleop.md)"
+    'add the udev rules KERNEL=="hidraw*", ATTRS{idVendor}=="256f", MODE="0660", '
+    'GROUP="plugdev" (and the same for 046d) to /etc/udev/rules.d/99-spacemouse.rules, run sudo '
+    "udevadm control --reload-rules && sudo udevadm trigger, replug, and join plugdev (see "
+    "docs: teleop)"
 )
 _REPORT_BYTES = 64
 _AXES = ("x", "y", "z", "roll", "pitch", "yaw")
