@@ -30,6 +30,10 @@ entity path:
 The triangles are logged once (static) and the meshes' vertex positions and colours over time.
 Images and meshes are the bulk of the file, hence their periods; the rest is small, except the
 estimator's lossless frames, which outweigh everything else by far.
+
+:class:`ReplayRecorder` writes the recording of a replay (``rtff estimate --frames --record``):
+the replayed estimates beside the recorded run's, with its own blueprint
+(:func:`replay_blueprint`).
 """
 
 from __future__ import annotations

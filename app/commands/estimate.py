@@ -26,7 +26,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from app.commands._arguments import (
-    ESTIMATOR_CHOICES,
     add_no_progress,
     check_output_file,
     check_output_folder,
@@ -72,19 +71,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="an .rrd recorded with recording.frames, or a demonstration dataset folder",
     )
     parser.add_argument(
-        "--episode", type=index, default=0, help="the dataset's episode (a dataset only)"
+        "--episode", type=index, default=0, metavar="N", help="the dataset's episode to replay"
     )
     parser.add_argument(
         "--template",
         type=Path,
+        metavar="PATH",
         help="panel.template: the panel's outline (default: the recording's config's)",
     )
     parser.add_argument(
         "--estimator",
-        choices=ESTIMATOR_CHOICES,
+        choices=("auto", "learned"),
         default="auto",
-        help="estimator.type: auto keeps the recording's estimator (the learned one when the run "
-        "used the oracle, which needs the simulator)",
+        help="estimator.type: auto keeps the recording's estimator, or takes the learned one "
+        "when the run used the oracle (it reads the simulator's true mesh, which a recording "
+        "does not hold)",
     )
     parser.add_argument(
         "--checkpoint",
@@ -102,18 +103,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def estimator_overrides(args: argparse.Namespace, base: RunConfig) -> list[tuple[str, object]]:
-    """The overrides of ``--estimator``, ``--checkpoint`` and ``--template`` on ``base``.
-
-    Raises:
-        ValueError: ``--estimator oracle`` (a recording holds no true mesh).
-    """
+    """The overrides of ``--estimator``, ``--checkpoint`` and ``--template`` on ``base``."""
     from perception.estimator import OracleConfig
 
-    if args.estimator == "oracle":
-        raise ValueError(
-            "--estimator oracle: the oracle reads the simulator's true mesh, which a recording "
-            "does not hold; replay with --estimator learned"
-        )
     pairs: list[tuple[str, object]] = []
     if args.template is not None:
         pairs.append(("panel.template", str(args.template)))
@@ -128,7 +120,8 @@ def config_of(args: argparse.Namespace, source: ReplaySource) -> RunConfig:
     """The config to replay with: the recording's (or ``--config``'s), then the flags, ``--set``.
 
     Raises:
-        ValueError: the recording's config cannot be read by this rtff, or a flag is invalid.
+        ValueError: the recording holds no config this rtff can read (and no ``--config`` is
+            given), or a flag or ``--set`` is invalid.
     """
     import yaml
 

@@ -192,10 +192,9 @@ def test_a_dataset_episode_that_is_not_there_is_one_line(dataset, tmp_path, caps
 
 def test_an_unusable_estimator_is_one_line(recording, tmp_path, capsys):
     out = str(tmp_path / "out")
-    assert (
-        main(["estimate", "--frames", str(recording), "--out", out, "--estimator", "oracle"]) == 2
-    )
-    assert "recording does not hold; replay with --estimator learned" in one_line_error(capsys)
+    oracle = ["--set", "estimator.type=oracle"]
+    assert main(["estimate", "--frames", str(recording), "--out", out, *oracle]) == 2
+    assert "needs the ground truth of a simulated cell" in one_line_error(capsys)
     missing = str(tmp_path / "none.safetensors")
     assert (
         main(["estimate", "--frames", str(recording), "--out", out, "--checkpoint", missing]) == 2
