@@ -158,13 +158,16 @@ def build_estimator(config: RunConfig, source: ReplaySource) -> FabricStateEstim
             panel, ...), in one line.
     """
     from app.assembly import estimator_error
+    from app.config import SHIPPED_CHECKPOINT
     from perception.estimator import EstimatorContext
 
     checkpoint = getattr(config.estimator, "checkpoint", None)
     if checkpoint is not None and not Path(checkpoint).is_file():
+        # the recorded path is the recording machine's, e.g. of the checkpoint rtff ships
         raise ValueError(
             f"estimator.checkpoint {checkpoint} does not exist on this machine; give the "
-            "checkpoint the run used: --checkpoint PATH"
+            f"checkpoint the run used: --checkpoint PATH (the one this rtff ships: "
+            f"{SHIPPED_CHECKPOINT})"
         )
     context = EstimatorContext(config.panel.load(), source.pad_radius_m, seed=source.seed)
     try:

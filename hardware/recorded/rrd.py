@@ -71,7 +71,7 @@ class RrdFrames:
         self.config_text = (
             ""
             if config is None
-            else config.column(schema.image_column(schema.CONFIG, "TextDocument", "text"))[0]
+            else config.column(schema.archetype_column(schema.CONFIG, "TextDocument", "text"))[0]
             .values[0]
             .as_py()
         )
@@ -118,7 +118,7 @@ def _values(table: pa.Table, entity: str, component: str, row: int = 0) -> np.nd
 
 def _buffer(table: pa.Table, entity: str, archetype: str, row: int) -> np.ndarray | None:
     """The bytes of an image logged at ``row``, None where none was."""
-    name = schema.image_column(entity, archetype, "buffer")
+    name = schema.archetype_column(entity, archetype, "buffer")
     if name not in table.column_names:
         return None
     cell = table.column(name)[row]

@@ -69,6 +69,6 @@ def column(entity: str, component: str) -> str:
     return f"/{entity}:{component}"
 
 
-def image_column(entity: str, archetype: str, component: str) -> str:
+def archetype_column(entity: str, archetype: str, component: str) -> str:
     """The dataframe column name of an archetype's component (``Image``, ``buffer``)."""
     return f"/{entity}:{archetype}:{component}"

@@ -10,7 +10,6 @@ from app.config_files import load_config
 from app.demonstrations import DemoCollectionConfig, collect_demos
 from app.run_episode import run_episode
 from control.policies.mact import features
-from hardware import recorded
 from hardware.cell import CameraDriverConfig, CameraPose
 from hardware.interfaces import RgbdCamera
 from hardware.recorded import (
@@ -19,6 +18,7 @@ from hardware.recorded import (
     RecordedCameraConfig,
     RecordingError,
     open_recording,
+    schema,
 )
 from hardware.recorded import dataset as dataset_module
 from hardware.sim.camera import CameraConfig as SimCameraConfig
@@ -140,6 +140,32 @@ def test_what_cannot_be_replayed_raises_a_recording_error(tmp_path, dataset):
     with pytest.raises(RecordingError, match="does not exist"):
         open_recording(tmp_path / "missing.rrd")
     with pytest.raises(RecordingError, match="dataset .* does not exist"):
-        recorded.dataset.DatasetFrames(tmp_path / "missing")
+        dataset_module.DatasetFrames(tmp_path / "missing")
     with pytest.raises(RecordingError, match="has no episode 1"):
         open_recording(dataset, episode=1)
+
+
+def _rerun_file(path, application_id: str, context: dict | None = None):
+    import rerun as rr
+
+    stream = rr.RecordingStream(application_id)
+    stream.set_sinks(rr.FileSink(str(path)))
+    if context is not None:
+        stream.log(schema.CONTEXT, rr.AnyValues(**context), static=True)
+    stream.log("points", rr.Points3D([[0.0, 0.0, 0.0]]))
+    stream.flush()
+    stream.disconnect()
+    return path
+
+
+def test_a_rerun_recording_of_another_application_or_layout_is_refused(tmp_path):
+    other = _rerun_file(tmp_path / "other.rrd", "someone_else")
+    with pytest.raises(RecordingError, match="of 'someone_else', not an rtff recording"):
+        open_recording(other)
+    newer = _rerun_file(
+        tmp_path / "newer.rrd",
+        schema.APPLICATION_ID,
+        {schema.CONTEXT_VERSION: schema.SCHEMA_VERSION + 1, schema.CONTEXT_PAD_RADIUS: 0.03},
+    )
+    with pytest.raises(RecordingError, match=f"layout {schema.SCHEMA_VERSION + 1}; this rtff"):
+        open_recording(newer)
