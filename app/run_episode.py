@@ -430,9 +430,11 @@ def run_task(
         )
         return TaskResult(observer.results, runtime.timing, run.cell.report())
     finally:
-        if recorder is not None:
-            recorder.close()
-        run.close()
+        try:
+            run.close()  # stops the estimator's thread first: it logs its calls to the recording
+        finally:
+            if recorder is not None:
+                recorder.close()
 
 
 def run_episode(config: RunConfig, progress: ProgressCallback | None = None) -> EpisodeResult:
