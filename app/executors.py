@@ -227,6 +227,11 @@ class RayExecutor(Executor):
     At most twice the cluster's CPUs are in flight at once, so results do not pile up in the
     object store and an interrupt has few tasks to cancel.
 
+    Attributes:
+        cpus: the cluster's CPUs.
+        cancelled: the object refs of the tasks the last :meth:`map_unordered` cancelled
+            (empty when it ran to the end).
+
     Raises:
         ExecutorUnavailableError: Ray is not installed, or no cluster answers at the address.
     """
@@ -244,6 +249,7 @@ class RayExecutor(Executor):
         if self._started:
             self._init(ray, config)
         self.cpus = int(ray.cluster_resources().get("CPU", 1))
+        self.cancelled: list = []
 
     @staticmethod
     def _init(ray, config: RayExecutorConfig) -> None:
@@ -285,8 +291,11 @@ class RayExecutor(Executor):
                 submit()
                 yield position, result
         finally:
-            for ref in pending:
-                ray.cancel(ref)
+            self.cancelled = list(pending)
+            for ref in self.cancelled:
+                # force: a running task is ended with its worker (Ray starts another); without
+                # it, a task in native code or a sleep runs on to its end, holding its CPU.
+                ray.cancel(ref, force=True)
 
     def describe(self) -> dict:  # noqa: D102
         return {
