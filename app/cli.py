@@ -51,11 +51,19 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def examples_epilog(module: ModuleType) -> str | None:
-    """The ``examples:`` section of a command's help: its module's ``EXAMPLES``, if it has any."""
+    """The end of a command's help: its module's ``NOTES``, then ``EXAMPLES`` under ``examples:``.
+
+    Either may be missing; None when both are.
+    """
+    parts = []
+    notes = getattr(module, "NOTES", None)
+    if notes:
+        parts.append(textwrap.dedent(notes).strip("\n") + "\n")
     examples = getattr(module, "EXAMPLES", None)
-    if not examples:
-        return None
-    return "examples:\n" + textwrap.indent(textwrap.dedent(examples).strip("\n"), "  ") + "\n"
+    if examples:
+        body = textwrap.indent(textwrap.dedent(examples).strip("\n"), "  ")
+        parts.append("examples:\n" + body + "\n")
+    return "\n".join(parts) or None
 
 
 def version_line() -> str:

@@ -39,8 +39,8 @@ is never made again). When every episode is staged they are written to the LeRob
 same for any ``workers``, an interrupted run resumes after the last staged episode, and a larger
 ``episodes`` extends a finished dataset. ``OUT/meta/rtff_config.json`` holds the resolved
 config; ``OUT/meta/rtff_episodes.jsonl`` one line per episode (index, seed, material, start,
-target, demonstrator, perturbations, success, handoff time, frames). A resume with other
-settings is refused.
+target, demonstrator, camera model, perturbations, success, handoff time, frames). A resume
+with other settings is refused.
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ from control.policies.base import CoarseObservation, CoarsePolicy
 from control.policies.expert import ExpertConfig, GraspDisplacementConfig
 from control.policies.mact.features import ACTION, DepthEncoding, dataset_features
 from control.policies.mact.observation import action_array, observation_arrays
-from hardware.interfaces import DualArmCommand
+from hardware.interfaces import DualArmCommand, RgbdFrame
 from hardware.sim.cell import SimCellConfig
 from hardware.sim.materials import load_material
 from hardware.teleop.device import TeleopDevice, TeleopEvent
@@ -268,12 +268,15 @@ class RecordingPolicy:
         self.segmenter = segmenter
         self.frames: list[dict[str, np.ndarray]] = []
         self.times: list[float] = []
+        self.camera: dict | None = None
 
     def reset(self) -> None:  # noqa: D102
         self.policy.reset()
 
     def act(self, observation: CoarseObservation) -> DualArmCommand:  # noqa: D102
         command = self.policy.act(observation)
+        if self.camera is None and observation.frame is not None:
+            self.camera = camera_description(observation.frame)
         arrays = observation_arrays(observation, self.encoding, self.depth_size, self.segmenter)
         arrays[ACTION] = action_array(command)
         self.frames.append(arrays)
@@ -299,6 +302,24 @@ class Episode:
     def length(self) -> int:
         """Frames in the episode."""
         return len(self.frames[ACTION])
+
+
+def camera_description(frame: RgbdFrame) -> dict:
+    """The camera model of a frame, as an episode's ``camera`` metadata holds it.
+
+    Full-resolution pinhole intrinsics (pixels) and the (4, 4) camera-to-world pose, row by row:
+    what a replay of the stored depth needs, whether the camera is simulated or calibrated.
+    """
+    k = frame.intrinsics
+    return {
+        "width": k.width,
+        "height": k.height,
+        "fx": k.fx,
+        "fy": k.fy,
+        "cx": k.cx,
+        "cy": k.cy,
+        "camera_to_world": np.asarray(frame.camera_to_world, dtype=float).tolist(),
+    }
 
 
 def _pose(pose: TargetPose) -> dict[str, float]:
@@ -439,6 +460,7 @@ def record_episode(
         "target": _pose(plan.target),
         "frames": len(recording.frames),
         "first_frame_time_s": recording.times[0],
+        "camera": recording.camera,
         "ticks_without_frame": ticks[0] - len(recording.frames),
         "sim_time_s": run.cell.now(),
         "success": bool(handoff) or ended_by == "operator: success",

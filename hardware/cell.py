@@ -14,6 +14,8 @@ configs): ``@CellConfig.register_subclass("sim")``. The config tree selects one 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -196,6 +198,10 @@ class CameraDriverConfig(draccus.ChoiceRegistry):
 
     pose: CameraPose | None = None
 
-    def build(self) -> RgbdCamera:
-        """The camera this config describes (not yet connected)."""
+    def build(self, clock: Callable[[], float] = time.monotonic) -> RgbdCamera:
+        """The camera this config describes (not yet connected).
+
+        Args:
+            clock: the clock its frames' timestamps are on, s (a cell passes its ``now``).
+        """
         raise NotImplementedError(f"{type(self).__name__} does not implement build()")

@@ -10,6 +10,7 @@ their ``ORDER``. A command module defines, at module level:
 - ``DESCRIPTION``: the paragraph at the top of ``rtff NAME --help``;
 - ``EXAMPLES``: command lines (one per line, ``#`` comments beside them), shown under
   ``examples:`` at the end of ``rtff NAME --help``;
+- ``NOTES`` (optional): text kept as written, shown before the examples (a key layout);
 - ``add_arguments(parser: argparse.ArgumentParser) -> None``: its flags (a command with
   sub-actions, such as ``rtff config show``, builds its own sub-parsers here);
 - ``run(args: argparse.Namespace) -> int``: what it does; the exit status.

@@ -41,12 +41,12 @@ NAME = "estimate"
 ORDER = 102
 HELP = "run the estimator over recorded frames (an rtff recording or a demonstration dataset)"
 DESCRIPTION = (
-    "Replays the frames of a recording made with `rtff run --record --set recording.frames=true`"
+    "Replays the frames of a recording made with `rtff run --record --record-frames`"
     " (or a demonstration dataset's depth) through the fabric-state estimator, in order; writes "
     "the estimates and a summary, and compares them with the run's own estimates."
 )
 EXAMPLES = """\
-rtff run --seed 3 --record runs/ep3.rrd --set recording.frames=true  # record the estimator's input
+rtff run --seed 3 --record runs/ep3.rrd --record-frames  # record the estimator's input
 rtff estimate --frames runs/ep3.rrd --out runs/ep3_replay           # estimates.npz, summary.json
 rtff estimate --frames runs/ep3.rrd --out runs/ep3_replay --record runs/ep3_replay/estimates.rrd
 rtff estimate --frames runs/ep3.rrd --out runs/other --checkpoint runs/gat/best.safetensors

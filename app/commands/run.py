@@ -45,6 +45,7 @@ rtff run --no-vs --fabric cotton_light --scale 0.8 --json runs/no_vs.json --no-r
 rtff run --show-tree --timeout 20           # print the live tree on every status change
 rtff run --estimator oracle                 # the simulator's true mesh instead of the camera
 rtff run --spawn                            # also watch it live in a rerun viewer
+rtff run --record-frames                    # also what the estimator saw: rtff estimate --frames
 rtff run --cell can-emulated                # the simulator behind the CAN bus, in real time
 rtff run --set tree.thresholds.flatness.enter=0.96
 """
@@ -121,6 +122,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "runs/episode_seed<SEED>.rrd (rtff run records unless --no-record)",
     )
     record.add_argument("--no-record", action="store_true", help="recording.path=null: no file")
+    parser.add_argument(
+        "--record-frames",
+        action="store_true",
+        help="recording.frames=true: also record every estimator call losslessly (full-resolution "
+        "RGB-D, arm states, target), for rtff estimate --frames (about 14 MB per second)",
+    )
     viewer = parser.add_mutually_exclusive_group()
     viewer.add_argument(
         "--spawn",
@@ -170,6 +177,7 @@ FLAGS = {
     "estimator.checkpoint": "--checkpoint",
     "recording.path": "--record",
     "recording.viewer": "--spawn/--connect",
+    "recording.frames": "--record-frames",
 }
 """Key of the config tree -> the flag that sets it, for error messages."""
 
@@ -195,6 +203,8 @@ def shortcut_overrides(args: argparse.Namespace) -> list[tuple[str, object]]:
         pairs.append(("recording.path", str(args.record)))
     if args.no_record:
         pairs.append(("recording.path", None))
+    if args.record_frames:
+        pairs.append(("recording.frames", True))
     return pairs + estimator_overrides(args.estimator, args.checkpoint)
 
 

@@ -26,9 +26,8 @@ DESCRIPTION = (
     "at the control rate (20 Hz) on the wall clock, with a live status line (pad forces, ‖ē‖ and "
     "Φ, from the true mesh in simulation). Esc or ctrl-c ends the session with both pads lifted."
 )
-EXAMPLES = (
-    """\
-rtff teleop                                  # the keyboard (the layout below)
+EXAMPLES = """\
+rtff teleop                                  # the keyboard (the layout above)
 rtff teleop --spacemouse                     # two SpaceMice: left and right pad
 rtff teleop --spacemouse --list              # list the connected SpaceMice
 rtff teleop --spacemouse --set teleop.device.left=SERIAL1 --set teleop.device.right=SERIAL2
@@ -36,9 +35,7 @@ rtff teleop --keyboard --seed 3 --timeout 300 --estimator oracle
 rtff teleop --keyboard --keys session.keys   # replay a key script (TIME KEY [HOLD] per line)
 rtff teleop --set teleop.mapping.release=lift --set teleop.mapping.max_force_n=6
 """
-    + "\n"
-    + LAYOUT
-)
+NOTES = LAYOUT
 _LOG_PERIOD_S = 1.0
 
 SHORTCUTS = {

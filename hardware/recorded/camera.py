@@ -9,7 +9,8 @@ last frame a read raises :class:`EndOfRecordingError`. A config names it as the 
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -114,8 +115,11 @@ class RecordedCameraConfig(CameraDriverConfig):
         if isinstance(self.episode, bool) or not isinstance(self.episode, int) or self.episode < 0:
             raise ValueError(f"episode must be an integer >= 0, got {self.episode!r}")
 
-    def build(self) -> RecordedCamera:
+    def build(self, clock: Callable[[], float] = time.monotonic) -> RecordedCamera:
         """The camera replaying :attr:`path` (not yet connected).
+
+        Args:
+            clock: not used: a replay keeps the timestamps it recorded.
 
         Raises:
             ValueError: no path is set.

@@ -2,10 +2,12 @@
 
 A demonstration frame (one per 20 Hz control tick) stores the depth block-averaged down by the
 dataset's ``depth.factor``, the 24-vector arm state and the target with the errors of the estimate
-the policy saw (``observation.target_error``, target vertices first). It stores no colour and no
-camera model: :class:`DatasetFrames` takes the camera's intrinsics and pose from the simulated
-camera of the resolved config in ``meta/rtff_config.json``, scales the intrinsics to the stored
-resolution, and gives each frame a black RGB image (so a segmenter falls back to depth alone).
+the policy saw (``observation.target_error``, target vertices first). It stores no colour:
+:class:`DatasetFrames` gives each frame a black RGB image (so a segmenter falls back to depth
+alone). The camera model is the episode's ``camera`` metadata (the intrinsics and pose of the
+frames it was recorded from, simulated or calibrated); a dataset recorded before episodes carried
+it falls back on the simulated camera of the resolved config in ``meta/rtff_config.json``. The
+intrinsics are scaled to the stored resolution.
 
 The frames are those of the policy's ticks, not of the estimator's calls, and the stored estimate
 is the latest one at each tick (made from a full-resolution frame at the estimator's own rate),
@@ -62,14 +64,6 @@ class DatasetFrames:
         self.config_text = json.dumps(run, indent=1)
         self.seed = int(run["task"]["seed"])
         cell = run["cell"]
-        if cell.get("type") != "sim" or "camera" not in cell:
-            raise RecordingError(
-                f"{self.path}: its cell ({cell.get('type')!r}) records no camera model; only "
-                "datasets collected in simulation can be replayed"
-            )
-        self.pad_radius_m = float(cell["physics"]["pad_radius_m"])
-        self.factor = int(collection["depth"]["factor"])
-        self.intrinsics, self.camera_to_world = stored_camera(cell["camera"], self.factor)
         episodes = [json.loads(line) for line in (self.path / EPISODES_FILE).open()]
         found = [line for line in episodes if line["episode_index"] == episode]
         if not found:
@@ -77,6 +71,19 @@ class DatasetFrames:
                 f"{self.path} has no episode {episode} (it has {len(episodes)}: 0 to "
                 f"{len(episodes) - 1})"
             )
+        self.factor = int(collection["depth"]["factor"])
+        if found[0].get("camera") is not None:
+            self.intrinsics, self.camera_to_world = recorded_camera(found[0]["camera"], self.factor)
+        elif cell.get("type") == "sim" and "camera" in cell:
+            self.intrinsics, self.camera_to_world = stored_camera(cell["camera"], self.factor)
+        else:
+            raise RecordingError(
+                f"{self.path}: episode {episode} records no camera model and its cell "
+                f"({cell.get('type')!r}) has none in its config"
+            )
+        self.pad_radius_m = float(
+            cell["physics"]["pad_radius_m"] if "physics" in cell else cell["pad_radius_m"]
+        )
         self.episode = episode
         self.first_frame_time_s = float(found[0]["first_frame_time_s"])
         self.repo_id = str(collection["repo_id"])
@@ -115,11 +122,44 @@ class DatasetFrames:
             yield EstimatorCall(index, time_s, frame, arms, target, run_estimate=None)
 
 
+def recorded_camera(camera: dict, factor: int) -> tuple[CameraIntrinsics, np.ndarray]:
+    """The intrinsics of the stored depth and the camera's pose, from an episode's ``camera``.
+
+    Args:
+        camera: full-resolution ``width``, ``height``, ``fx``, ``fy``, ``cx``, ``cy`` and the
+            (4, 4) ``camera_to_world`` (``app.demonstrations.camera_description``).
+        factor: the dataset's depth factor.
+    """
+    full = CameraIntrinsics(
+        int(camera["width"]),
+        int(camera["height"]),
+        float(camera["fx"]),
+        float(camera["fy"]),
+        float(camera["cx"]),
+        float(camera["cy"]),
+    )
+    return _downsampled(full, factor), np.asarray(camera["camera_to_world"], dtype=float)
+
+
+def _downsampled(full: CameraIntrinsics, factor: int) -> CameraIntrinsics:
+    """The intrinsics of a depth image block-averaged by ``factor``.
+
+    Stored pixel ``i`` lies at the centre of full-resolution pixels ``i f`` to ``i f + f - 1``,
+    so ``fx' = fx / f`` and ``cx' = (cx - (f - 1) / 2) / f``.
+    """
+    shift = (factor - 1) / 2.0
+    return CameraIntrinsics(
+        full.width // factor,
+        full.height // factor,
+        full.fx / factor,
+        full.fy / factor,
+        (full.cx - shift) / factor,
+        (full.cy - shift) / factor,
+    )
+
+
 def stored_camera(camera: dict, factor: int) -> tuple[CameraIntrinsics, np.ndarray]:
     """The intrinsics of the stored depth and the camera's pose, from a simulated camera's config.
-
-    Block averaging by ``factor`` puts stored pixel ``i`` at the centre of full-resolution
-    pixels ``i f`` to ``i f + f - 1``, so ``fx' = fx / f`` and ``cx' = (cx - (f - 1) / 2) / f``.
 
     Args:
         camera: the config's ``cell.camera`` (width, height, fields of view, position, target,
@@ -129,13 +169,4 @@ def stored_camera(camera: dict, factor: int) -> tuple[CameraIntrinsics, np.ndarr
     full = CameraIntrinsics.from_fov(
         int(camera["width"]), int(camera["height"]), camera["fov_x_deg"], camera["fov_y_deg"]
     )
-    shift = (factor - 1) / 2.0
-    stored = CameraIntrinsics(
-        full.width // factor,
-        full.height // factor,
-        full.fx / factor,
-        full.fy / factor,
-        (full.cx - shift) / factor,
-        (full.cy - shift) / factor,
-    )
-    return stored, look_at(camera["position"], camera["target"], camera["up"])
+    return _downsampled(full, factor), look_at(camera["position"], camera["target"], camera["up"])

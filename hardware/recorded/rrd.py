@@ -20,7 +20,7 @@ from hardware.recorded.records import EstimatorCall, RecordingError, RunEstimate
 
 CALLS_PER_READ = 16
 """How many calls are decoded from the recording at a time."""
-RERECORD = "re-record it with `rtff run --record FILE --set recording.frames=true`"
+RERECORD = "re-record it with `rtff run --record FILE --record-frames`"
 
 
 class RrdFrames:

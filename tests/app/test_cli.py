@@ -62,14 +62,17 @@ COMMANDS = [
     "demo",
     "evaluate",
     "run",
+    "teleop",
     "view-tree",
     "config",
+    "calibrate-camera",
     "generate-data",
     "collect-demos",
     "show-data",
     "train-gat",
     "train-mact",
     "eval-perception",
+    "estimate",
     "expert-trials",
 ]
 

@@ -181,7 +181,7 @@ def test_a_recording_made_without_frames_says_how_to_re_record(tmp_path, capsys)
     assert estimate(path, tmp_path / "out") == 2
     error = one_line_error(capsys)
     assert "holds no estimator inputs" in error
-    assert f"rtff run --record {path} --set recording.frames=true" in error
+    assert f"rtff run --record {path} --record-frames" in error
 
 
 def test_a_dataset_episode_that_is_not_there_is_one_line(dataset, tmp_path, capsys):

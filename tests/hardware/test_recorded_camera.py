@@ -1,5 +1,7 @@
 """The recorded-frames camera: an rtff recording's or a demonstration dataset's frames, in order."""
 
+import json
+import shutil
 from dataclasses import replace
 
 import numpy as np
@@ -128,6 +130,44 @@ def test_a_dataset_s_intrinsics_are_the_camera_s_scaled_to_the_stored_depth(data
     blocks = pixel_rays(full).reshape(24, factor, 32, factor, 3).mean(axis=(1, 3))
     np.testing.assert_allclose(pixel_rays(frame.intrinsics), blocks, atol=1e-12)
     np.testing.assert_allclose(frame.camera_to_world, camera.camera_to_world, atol=1e-12)
+
+
+def _with_episode_camera(dataset, tmp_path, change):
+    """A copy of ``dataset`` whose episode 0 camera metadata ``change`` edited in place."""
+    copy = tmp_path / "demos"
+    shutil.copytree(dataset, copy)
+    lines = (copy / dataset_module.EPISODES_FILE).read_text().splitlines()
+    episode = json.loads(lines[0])
+    change(episode)
+    lines[0] = json.dumps(episode)
+    (copy / dataset_module.EPISODES_FILE).write_text("\n".join(lines) + "\n")
+    return copy
+
+
+def test_an_episode_records_its_camera_and_a_replay_uses_it(dataset, tmp_path):
+    episode = json.loads((dataset / dataset_module.EPISODES_FILE).read_text().splitlines()[0])
+    camera = SimCameraConfig(width=160, height=120)
+    assert (episode["camera"]["width"], episode["camera"]["height"]) == (160, 120)
+    assert episode["camera"]["fx"] == pytest.approx(camera.intrinsics.fx)
+    np.testing.assert_allclose(episode["camera"]["camera_to_world"], camera.camera_to_world)
+
+    def calibrated_elsewhere(line):
+        line["camera"]["camera_to_world"][0][3] += 0.1
+        line["camera"]["fx"] *= 1.1
+
+    moved = next(
+        open_recording(_with_episode_camera(dataset, tmp_path, calibrated_elsewhere)).calls()
+    )
+    assert moved.frame.camera_to_world[0, 3] == pytest.approx(camera.camera_to_world[0, 3] + 0.1)
+    assert moved.frame.intrinsics.fx == pytest.approx(camera.intrinsics.fx * 1.1 / 5)
+
+
+def test_a_dataset_without_episode_cameras_falls_back_on_its_simulated_camera(dataset, tmp_path):
+    older = _with_episode_camera(dataset, tmp_path, lambda line: line.pop("camera"))
+    frame = next(open_recording(older).calls()).frame
+    camera = SimCameraConfig(width=160, height=120)
+    np.testing.assert_allclose(frame.camera_to_world, camera.camera_to_world, atol=1e-12)
+    assert frame.intrinsics.fx == pytest.approx(camera.intrinsics.fx / 5)
 
 
 def test_the_dataset_reader_uses_the_demonstration_feature_names():

@@ -66,7 +66,7 @@ class CanCellConfig(CellConfig):
                 "camera.pose: the camera is not calibrated; run `rtff calibrate-camera`, which "
                 "writes its pose into the cell's config"
             )
-        return CanCell(self, self.camera.build())
+        return CanCell(self)
 
 
 class CanCell:
@@ -76,19 +76,18 @@ class CanCell:
     is built with.
 
     Args:
-        config: the cell's config.
-        camera: its camera.
+        config: the cell's config (its camera is built here, its frames on the cell's clock).
     """
 
     realtime = True
     observer = None
 
-    def __init__(self, config: CanCellConfig, camera: RgbdCamera) -> None:
+    def __init__(self, config: CanCellConfig) -> None:
         self.config = config
         self.pad_radius_m = config.pad_radius_m
         self._t0 = time.monotonic()
         self._arms = CanDualArm(config.can, self.now)
-        self._camera = camera
+        self._camera = config.camera.build(self.now)
 
     @property
     def arms(self) -> DualArm:  # noqa: D102

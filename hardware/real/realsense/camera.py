@@ -136,9 +136,9 @@ class RealSenseCameraConfig(CameraDriverConfig):
             self.warmup_s,
         )
 
-    def build(self) -> RgbdCamera:
+    def build(self, clock: Callable[[], float] = time.monotonic) -> RgbdCamera:
         """The camera (not yet connected; :meth:`RgbdCamera.connect` opens the device)."""
-        return RealSenseRgbdCamera(self)
+        return RealSenseRgbdCamera(self, clock)
 
 
 def _is_int(value: object) -> bool:

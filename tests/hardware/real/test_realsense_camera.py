@@ -497,6 +497,17 @@ def test_a_can_cell_with_a_realsense_camera_round_trips_through_its_yaml_file(tm
     assert "realsense" in CameraDriverConfig.get_known_choices()
 
 
+def test_a_can_cell_stamps_its_camera_frames_on_its_own_clock(fake_sdk, template):
+    from control.impedance import ImpedanceConfig, ImpedanceController
+
+    fake_sdk(FakeDevice())
+    laws = (ImpedanceController(ImpedanceConfig()), ImpedanceController(ImpedanceConfig()))
+    cell = CanCellConfig(camera=QUICK).build(template, laws, 20.0, seed=0)
+    with cell.camera as camera:
+        frame = camera.read()
+    assert 0.0 <= frame.timestamp <= cell.now()
+
+
 def test_a_bad_camera_key_in_a_cell_file_is_one_line_naming_it(tmp_path):
     path = tmp_path / "cell.yaml"
     path.write_text("cell: {type: can, camera: {type: realsense, fps: 25}}\n")

@@ -24,7 +24,7 @@ from hardware.sim.world import SimWorld, SimWorldConfig
 class TableCameraConfig(CameraDriverConfig):
     """A simulated camera looking at a bare table: a camera driver for these tests."""
 
-    def build(self) -> RgbdCamera:
+    def build(self, clock=None) -> RgbdCamera:
         return SimCamera(CameraConfig(), StaticScene((shapes.table((1.6, 1.2)),)))
 
 
