@@ -34,6 +34,9 @@ rtff train-gat --data data/gat_default --out runs/gat --epochs 50
 rtff train-gat --data data/gat_default --out runs/gat --epochs 80 --resume   # 30 more epochs
 rtff train-gat --data data/big --out runs/gat_big --device cuda --timeout 7200
 rtff train-gat --config train.yaml --set model.heads=8
+rtff train-gat --data data/big --out runs/gat_big --accelerate   # through accelerate, 1 process
+accelerate launch --multi_gpu --num_processes 4 -m app.cli train-gat --accelerate \
+    --data data/big --out runs/gat_big   # data-parallel on 4 GPUs (batch 16 on each)
 """
 
 
@@ -111,6 +114,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--iterations", type=count, help="model.iterations: prediction rounds (default: 2)"
     )
     parser.add_argument("--resume", action="store_true", help="continue from out/last.safetensors")
+    parser.add_argument(
+        "--accelerate",
+        action="store_true",
+        help="accelerate: train through Hugging Face accelerate, data-parallel over the processes "
+        "of `accelerate launch -m app.cli train-gat --accelerate ...` (--batch-size on each); "
+        "one process trains the same model as without it",
+    )
     add_no_progress(parser, "the progress bars")
 
 
@@ -130,17 +140,23 @@ def config_of(args: argparse.Namespace):
         shortcuts.append(("resume", True))
     if args.no_progress:
         shortcuts.append(("progress", False))
+    if args.accelerate:
+        shortcuts.append(("accelerate", True))
     flags = {**flag_names(SHORTCUTS), "max_minutes": "--timeout"}
     return config_from_arguments(args, shortcuts, root=TrainConfig, packaged=None, flags=flags)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``rtff train-gat`` from parsed arguments."""
+    from perception.gat.data_parallel import is_main_launched_process
     from perception.gat.training import train
 
     config = config_of(args)
     check_output_folder("--out", config.out)
     command = "rtff " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     state = train(config, command=command)
-    print(f"best validation MVE {state['best_mve_m'] * 1e3:.2f} mm at epoch {state['best_epoch']}")
+    if is_main_launched_process():
+        print(
+            f"best validation MVE {state['best_mve_m'] * 1e3:.2f} mm at epoch {state['best_epoch']}"
+        )
     return 0

@@ -31,13 +31,14 @@ import math
 import os
 import platform
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
-from torch.utils.data import DataLoader
+from torch.utils.data import DataLoader, Subset
 
 from perception.datasets import (
     Compose,
@@ -56,6 +57,7 @@ from perception.gat import (
     rigid_yaw,
     save_checkpoint,
 )
+from perception.gat.data_parallel import training_runner
 from perception.gat.losses import (
     DepthPoints,
     LossWeights,
@@ -90,6 +92,8 @@ class TrainConfig:
         resume: continue from ``out/last.safetensors`` and its optimiser state.
         model: the model's sizes (the image geometry comes from the dataset).
         progress: show tqdm bars.
+        accelerate: run through Hugging Face accelerate (data-parallel over the processes of
+            ``accelerate launch``; one process: the same training as without it).
     """
 
     data: Path
@@ -107,6 +111,7 @@ class TrainConfig:
     resume: bool = False
     model: MeshGATConfig = field(default_factory=MeshGATConfig)
     progress: bool = True
+    accelerate: bool = False
 
     def __post_init__(self) -> None:
         for name in ("epochs", "batch_size", "chamfer_points", "threads"):
@@ -163,22 +168,35 @@ def check_dataset_template(dataset: DepthMeshDataset, template: TemplateMesh) ->
 
 
 @torch.no_grad()
-def evaluate_split(model: MeshGAT, loader: DataLoader, device: torch.device) -> dict[str, float]:
+def evaluate_split(
+    model: MeshGAT,
+    loader: DataLoader,
+    device: torch.device,
+    gather: Callable[[torch.Tensor], torch.Tensor] | None = None,
+) -> dict[str, float]:
     """Mean vertex and keypoint errors (metres) of the model over a loader.
 
     Also the fraction of images whose canonical frame is more than 90° from the panel's
     orientation (``flip_rate``).
+
+    Args:
+        model: the model.
+        loader: the batches (this process's share of them, in a data-parallel run).
+        device: where the model is.
+        gather: joins every process's per-sample values of a batch (accelerate's
+            ``gather_for_metrics``); None: this process has every batch.
     """
+    gather = gather or (lambda values: values)
     model.eval()
     errors, keypoint_errors, flips = [], [], []
     for batch in loader:
         depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
         predicted, frames = model.predict_with_frames(depth)
         distances = torch.linalg.vector_norm(predicted - truth, dim=-1)
-        errors.append(distances.mean(dim=1).cpu())
-        flips.append(is_flipped(frames, rigid_yaw(model.rest, truth)).cpu())
+        errors.append(gather(distances.mean(dim=1)).cpu())
+        flips.append(gather(is_flipped(frames, rigid_yaw(model.rest, truth))).cpu())
         if model.keypoints.numel():
-            keypoint_errors.append(distances[:, model.keypoints].mean(dim=1).cpu())
+            keypoint_errors.append(gather(distances[:, model.keypoints].mean(dim=1)).cpu())
     result = {
         "mve_m": float(torch.cat(errors).mean()),
         "flip_rate": float(torch.cat(flips).float().mean()),
@@ -235,10 +253,51 @@ def load_optimizer(path: Path, model: MeshGAT, optimizer: torch.optim.Adam) -> d
     return state
 
 
+class TrainingStep(torch.nn.Module):
+    """One step's loss as a module's ``forward``, so that a data-parallel wrapper sees the step.
+
+    DistributedDataParallel averages the gradients of what runs through its ``forward``; the
+    model's rounds, orientation scorer and candidate frames are other methods, so the step
+    wraps them all.
+
+    Args:
+        model: the model being trained.
+        weights: the loss weights.
+        depth_points: draws the Chamfer term's points of each image.
+    """
+
+    def __init__(self, model: MeshGAT, weights: LossWeights, depth_points: DepthPoints) -> None:
+        super().__init__()
+        self.model = model
+        self.weights = weights
+        self.depth_points = depth_points
+
+    def forward(
+        self, depth: torch.Tensor, truth: torch.Tensor, generator: torch.Generator
+    ) -> tuple[torch.Tensor, object, torch.Tensor]:
+        """The total loss, its terms (:func:`training_loss`'s) and ``L_Orient`` of a batch."""
+        model = self.model
+        points, valid = self.depth_points(depth, generator)
+        with torch.no_grad():
+            candidates = model.candidate_yaws(depth)
+            true_yaw = rigid_yaw(model.rest, truth)
+        frames = training_frames(candidates, true_yaw)
+        terms = training_loss(
+            model.forward_rounds(depth, frames), truth, model.keypoints, points, valid, self.weights
+        )
+        orientation = orientation_loss(model, depth, candidates, true_yaw, generator)
+        return terms.total + self.weights.orientation * orientation, terms, orientation
+
+
 def train(
     config: TrainConfig, template: TemplateMesh | None = None, command: str | None = None
 ) -> dict:
     """Train (or resume) and write the outputs; returns the final training state.
+
+    With ``config.accelerate`` the run goes through Hugging Face accelerate: under ``accelerate
+    launch`` each process trains on its share of every epoch's batches (``batch_size`` each)
+    and the gradients are averaged; the metrics are gathered over the processes and the main
+    process alone writes the outputs, in the same format.
 
     Args:
         config: what to do.
@@ -246,12 +305,14 @@ def train(
         command: the command line recorded in the model card.
 
     Raises:
-        ValueError: the dataset does not fit the template.
+        ValueError: the dataset does not fit the template, or several processes were launched
+            without ``accelerate``.
         perception.gat.CheckpointError: ``resume`` without a usable last checkpoint.
     """
     torch.set_num_threads(config.threads)
+    runner = training_runner(config.accelerate, resolve_device(config.device))
+    device = runner.device
     torch.manual_seed(config.seed)
-    device = resolve_device(config.device)
     probe = DepthMeshDataset(config.data, "train")
     template = template or default_template(n_vertices=probe.header["template"]["n_vertices"])
     check_dataset_template(probe, template)
@@ -278,46 +339,49 @@ def train(
     state["datasets"] = [*state.get("datasets", []), str(config.data)]
     state["starts"] = [*state.get("starts", []), state["epoch"] + 1]
     generator = torch.Generator().manual_seed(config.seed + 7919 * state["epoch"])
+    # The shuffling draws from a generator of its own: accelerate's loader fetches a batch
+    # ahead, which would otherwise move the sampler's draws in between the loss's.
+    shuffling = torch.Generator().manual_seed(config.seed + 7919 * state["epoch"] + 1)
+    # The loaders see the datasets through a Subset: accelerate's loader sets the epoch of a
+    # dataset it can see, counting its own passes from 0, and the loop sets the epochs itself
+    # (the validation draw stays fixed; a resumed run goes on from its epoch).
     loader = DataLoader(
-        train_set, batch_size=config.batch_size, shuffle=True, drop_last=True, generator=generator
+        Subset(train_set, range(len(train_set))),
+        batch_size=config.batch_size,
+        shuffle=True,
+        drop_last=True,
+        generator=shuffling,
     )
-    val_loader = DataLoader(val_set, batch_size=config.batch_size)
-    depth_points = DepthPoints(raster, config.chamfer_points)
+    val_loader = DataLoader(Subset(val_set, range(len(val_set))), batch_size=config.batch_size)
+    step = TrainingStep(model, config.weights, DepthPoints(raster, config.chamfer_points))
+    step, stepper, loader, val_loader = runner.prepare(step, optimizer, loader, val_loader)
+    main = runner.is_main_process
     started = time.perf_counter()
     epoch_seconds = 0.0
     from tqdm import tqdm
 
     for epoch in range(state["epoch"], config.epochs):
         elapsed = state["seconds"] + time.perf_counter() - started
-        if config.max_minutes and elapsed + epoch_seconds > 60.0 * config.max_minutes:
+        late = config.max_minutes and elapsed + epoch_seconds > 60.0 * config.max_minutes
+        if runner.reduce(torch.tensor([float(bool(late))], device=device), "sum").item() > 0:
             break
         epoch_start = time.perf_counter()
         for group in optimizer.param_groups:
             group["lr"] = learning_rate_at(config, epoch)
         train_set.set_epoch(epoch)
-        model.train()
+        step.train()
         sums = np.zeros(5)
-        bar = tqdm(loader, desc=f"epoch {epoch + 1}/{config.epochs}", disable=not config.progress)
+        bar = tqdm(
+            loader,
+            desc=f"epoch {epoch + 1}/{config.epochs}",
+            disable=not (config.progress and runner.is_local_main_process),
+        )
         for batch in bar:
             depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
-            points, valid = depth_points(depth, generator)
-            with torch.no_grad():
-                candidates = model.candidate_yaws(depth)
-                true_yaw = rigid_yaw(model.rest, truth)
-            frames = training_frames(candidates, true_yaw)
-            terms = training_loss(
-                model.forward_rounds(depth, frames),
-                truth,
-                model.keypoints,
-                points,
-                valid,
-                config.weights,
-            )
-            orientation = orientation_loss(model, depth, candidates, true_yaw, generator)
-            total = terms.total + config.weights.orientation * orientation
-            optimizer.zero_grad(set_to_none=True)
-            total.backward()
-            optimizer.step()
+            total, terms, orientation = step(depth, truth, generator)
+            stepper.zero_grad(set_to_none=True)
+            runner.backward(total)
+            stepper.step()
             sums += [
                 float(total.detach()),
                 terms.vertex,
@@ -327,16 +391,18 @@ def train(
             ]
             bar.set_postfix(loss=f"{float(total.detach()):.4f}", vtx_mm=f"{terms.vertex * 1e3:.1f}")
         sums /= max(len(loader), 1)
-        metrics = evaluate_split(model, val_loader, device)
+        sums = runner.reduce(torch.tensor(sums, device=device), "mean").cpu().numpy()
+        trained = runner.unwrap_model(step).model
+        metrics = evaluate_split(trained, val_loader, device, runner.gather_for_metrics)
         epoch_seconds = time.perf_counter() - epoch_start
         record = {
             "epoch": epoch + 1,
             "learning_rate": learning_rate_at(config, epoch),
-            "train_loss": sums[0],
-            "train_vertex_m": sums[1],
-            "train_keypoint_m": sums[2],
-            "train_chamfer_m": sums[3],
-            "train_orientation": sums[4],
+            "train_loss": float(sums[0]),
+            "train_vertex_m": float(sums[1]),
+            "train_keypoint_m": float(sums[2]),
+            "train_chamfer_m": float(sums[3]),
+            "train_orientation": float(sums[4]),
             **{f"val_{k}": v for k, v in metrics.items()},
             "seconds": epoch_seconds,
         }
@@ -350,25 +416,43 @@ def train(
             "train_seconds": state["seconds"],
             "raster": asdict(raster),
         }
-        if metrics["mve_m"] < state["best_mve_m"]:
+        best = metrics["mve_m"] < state["best_mve_m"]
+        if best:
             state["best_mve_m"], state["best_epoch"] = metrics["mve_m"], epoch + 1
-            save_checkpoint(out / "best.safetensors", model, card, half=True)
-        save_checkpoint(out / "last.safetensors", model, card)
-        save_optimizer(out / "last.optimizer.safetensors", model, optimizer, state)
-        (out / "history.json").write_text(json.dumps(history, indent=1))
-        print(
-            f"epoch {epoch + 1}: train loss {sums[0]:.4f}, val MVE {metrics['mve_m'] * 1e3:.2f} mm"
-            + (f", MKE {metrics['mke_m'] * 1e3:.2f} mm" if "mke_m" in metrics else "")
-            + f", flipped {metrics['flip_rate']:.0%}"
-            + f" ({epoch_seconds:.0f} s)",
-            flush=True,
-        )
-        write_model_card(out / "model_card.md", config, model, train_set, state, history, command)
+        if main:
+            if best:
+                save_checkpoint(out / "best.safetensors", trained, card, half=True)
+            save_checkpoint(out / "last.safetensors", trained, card)
+            save_optimizer(out / "last.optimizer.safetensors", trained, optimizer, state)
+            (out / "history.json").write_text(json.dumps(history, indent=1))
+            print(
+                f"epoch {epoch + 1}: train loss {sums[0]:.4f}, "
+                f"val MVE {metrics['mve_m'] * 1e3:.2f} mm"
+                + (f", MKE {metrics['mke_m'] * 1e3:.2f} mm" if "mke_m" in metrics else "")
+                + f", flipped {metrics['flip_rate']:.0%}"
+                + f" ({epoch_seconds:.0f} s)",
+                flush=True,
+            )
+            write_model_card(
+                out / "model_card.md",
+                config,
+                trained,
+                train_set,
+                state,
+                history,
+                command,
+                hardware_description(device, config.threads, runner.num_processes),
+            )
+        runner.wait_for_everyone()
     return state
 
 
-def hardware_description(device: torch.device, threads: int) -> str:
-    """One line on where training ran."""
+def hardware_description(device: torch.device, threads: int, processes: int = 1) -> str:
+    """One line on where training ran (``processes``: data-parallel processes, each so)."""
+    if processes > 1:
+        return f"{processes} data-parallel processes (accelerate), each on " + (
+            hardware_description(device, threads)
+        )
     if device.type == "cuda":
         return f"CUDA {torch.cuda.get_device_name(device)}"
     model = platform.processor()
@@ -391,8 +475,12 @@ def write_model_card(
     state: dict,
     history: list[dict],
     command: str | None,
+    hardware: str | None = None,
 ) -> None:
-    """The training half of the model card (``rtff eval-perception --card`` adds the test)."""
+    """The training half of the model card (``rtff eval-perception --card`` adds the test).
+
+    ``hardware`` is the card's line on where training ran (default: this process's device).
+    """
     manifest = train_set.manifest
     parameters = sum(p.numel() for p in model.parameters())
     best = next((r for r in history if r["epoch"] == state["best_epoch"]), history[-1])
@@ -426,7 +514,8 @@ def write_model_card(
         f"λ_c = {config.weights.chamfer:g}, λ_o = {config.weights.orientation:g}",
         f"- epochs run: {state['epoch']} of {config.epochs}; training time "
         f"{state['seconds'] / 60:.1f} min",
-        f"- hardware: {hardware_description(resolve_device(config.device), config.threads)}",
+        "- hardware: "
+        + (hardware or hardware_description(resolve_device(config.device), config.threads)),
         f"- best epoch (lowest validation MVE): {state['best_epoch']}: validation MVE "
         f"{best['val_mve_m'] * 1e3:.2f} mm"
         + (f", MKE {best['val_mke_m'] * 1e3:.2f} mm" if "val_mke_m" in best else "")

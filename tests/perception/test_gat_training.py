@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 import shapely
+import torch
 from safetensors import safe_open
 from shapely import contains_xy
 
@@ -138,3 +139,50 @@ def test_resume_without_a_checkpoint_and_a_dataset_of_another_template_are_refus
         train(config, rectangle)
     with pytest.raises(ValueError, match="made for template"):
         train(replace(config, resume=False), template)
+
+
+def _tensors(path):
+    with safe_open(str(path), framework="pt") as handle:
+        return {key: handle.get_tensor(key) for key in handle.keys()}  # noqa: SIM118
+
+
+def test_under_accelerate_one_cpu_process_trains_the_same_model(dataset, rectangle, tmp_path):
+    pytest.importorskip("accelerate", reason="accelerate comes with lerobot")
+    config = TrainConfig(
+        data=dataset,
+        out=tmp_path / "plain",
+        epochs=2,
+        batch_size=4,
+        learning_rate=1e-3,
+        threads=1,
+        device="cpu",
+        model=TINY,
+        progress=False,
+        chamfer_points=64,
+    )
+    plain = train(config, rectangle)
+    accelerated = train(replace(config, out=tmp_path / "accelerate", accelerate=True), rectangle)
+    assert accelerated["best_mve_m"] == plain["best_mve_m"]
+    for name in ("best.safetensors", "last.safetensors", "last.optimizer.safetensors"):
+        expected, got = (
+            _tensors(tmp_path / "plain" / name),
+            _tensors(tmp_path / "accelerate" / name),
+        )
+        assert sorted(got) == sorted(expected)
+        for key, tensor in expected.items():
+            assert torch.equal(got[key], tensor), f"{name}: {key}"
+    history = [
+        json.loads((tmp_path / run / "history.json").read_text()) for run in ("plain", "accelerate")
+    ]
+    for record in (*history[0], *history[1]):
+        record.pop("seconds")
+    assert history[0] == history[1]
+
+
+def test_several_launched_processes_without_accelerate_are_refused(
+    dataset, rectangle, tmp_path, monkeypatch
+):
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    config = TrainConfig(data=dataset, out=tmp_path, model=TINY, progress=False)
+    with pytest.raises(ValueError, match="launched on 2 processes: pass --accelerate"):
+        train(config, rectangle)
