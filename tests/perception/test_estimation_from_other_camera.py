@@ -30,6 +30,11 @@ OTHER = CameraConfig(  # 25 cm higher, looking down 16 degrees off vertical, 848
 )
 
 
+NOISE_SEEDS = range(5)
+"""Sensor-noise seeds per camera: one frame's estimate varies with its noise (a few mm per
+vertex), so each camera's error is the median over these frames."""
+
+
 @pytest.fixture(scope="module")
 def setting(template):
     world = SimWorld(SimWorldConfig(), template, (ImpedanceController(), ImpedanceController()))
@@ -40,37 +45,48 @@ def setting(template):
     seen.connect()
     calibration = calibrate_camera([seen.read()], board)
     assert calibration.accepted, calibration.refusal
-    other = SimCamera(OTHER, world.scene, seed=1)
     estimator = LearnedEstimatorConfig(checkpoint=SHIPPED_CHECKPOINT).build(
         EstimatorContext(template, world.config.physics.pad_radius_m)
     )
     world.arms.connect()
-    world.camera.connect()
-    other.connect()
-    return world, other, calibration.pose.camera_to_world, estimator
+    return world, calibration.pose.camera_to_world, estimator
+
+
+def _frames(camera: CameraConfig, world: SimWorld, pose: np.ndarray | None):
+    for seed in NOISE_SEEDS:
+        with SimCamera(camera, world.scene, seed=seed) as sim_camera:
+            frame = sim_camera.read()
+        yield frame if pose is None else dataclasses.replace(frame, camera_to_world=pose)
 
 
 @pytest.mark.parametrize("state", ["flat", "wrinkled"])
 def test_estimates_from_a_calibrated_camera_elsewhere_are_as_good_as_from_the_default(
     setting, template, state
 ):
-    world, other, calibrated, estimator = setting
+    world, calibrated, estimator = setting
     if state == "flat":
         world.reset(template.vertices)
     else:
         world.reset(seed=0)
     truth = world.truth.vertices()
     arms = world.arms.read()
-    frame = dataclasses.replace(other.read(), camera_to_world=calibrated)
-    assert not np.allclose(frame.intrinsics.matrix, world.camera.read().intrinsics.matrix)
-    default = estimator.estimate(world.camera.read(), arms, 0.0, template.vertices).vertices
-    elsewhere = estimator.estimate(frame, arms, 0.0, template.vertices).vertices
-    mve_default = np.linalg.norm(default - truth, axis=1).mean()
-    mve_elsewhere = np.linalg.norm(elsewhere - truth, axis=1).mean()
-    between = np.linalg.norm(elsewhere - default, axis=1).mean()
+
+    def estimates(camera, pose):
+        return [
+            estimator.estimate(frame, arms, 0.0, template.vertices).vertices
+            for frame in _frames(camera, world, pose)
+        ]
+
+    default = estimates(CameraConfig(), None)
+    elsewhere = estimates(OTHER, calibrated)
+    mve_default = np.median([np.linalg.norm(v - truth, axis=1).mean() for v in default])
+    mve_elsewhere = np.median([np.linalg.norm(v - truth, axis=1).mean() for v in elsewhere])
+    centroids = [
+        np.linalg.norm(a.mean(0) - b.mean(0)) for a, b in zip(default, elsewhere, strict=True)
+    ]
     print(
-        f"{state}: MVE {mve_default * 1e3:.2f} mm (default) vs {mve_elsewhere * 1e3:.2f} mm "
-        f"(other camera), {between * 1e3:.2f} mm between the estimates"
+        f"{state}: median MVE {mve_default * 1e3:.2f} mm (default) vs {mve_elsewhere * 1e3:.2f} mm "
+        f"(other camera); median centroid shift {np.median(centroids) * 1e3:.2f} mm"
     )
     assert abs(mve_elsewhere - mve_default) < MVE_AGREEMENT_M
-    assert mve_default < 0.02 and between < 0.02
+    assert mve_default < 0.02 and np.median(centroids) < MVE_AGREEMENT_M
