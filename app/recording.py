@@ -19,6 +19,9 @@ entity path:
 * ``plots/error_mm/*`` (true and estimated ‖ē‖ with the handoff and convergence thresholds),
   ``plots/flatness/*`` (true Φ with the handoff threshold) and ``plots/force_n/*`` (each pad's
   F_z with the grasp threshold), every tick;
+* on a cell without ground truth (a real one, ``ground_truth=False``) there is no ``world/true``
+  and no true series; the pads are at their measured positions, and ``plots/flatness/estimate``
+  plots the estimate's Φ;
 * ``episode/phase`` (a log line on every phase switch) and ``tree/status`` (the tree's live
   snapshot), every tick;
 * with ``recording.frames``, ``estimator/**``: every call of the estimator, losslessly (the
@@ -89,13 +92,17 @@ class PlotThresholds:
     grasp_force_n: float = 2.5
 
 
-#: Time series: entity, series name, colour (None: a threshold, drawn thin and grey).
+#: Time series: entity, series name, colour.
 _SERIES = (
     ("plots/error_mm/true", "true ‖ē‖", [30, 110, 220]),
     ("plots/error_mm/estimate", "estimated ‖ē‖", [240, 140, 20]),
     ("plots/flatness/true", "true Φ", [30, 110, 220]),
     ("plots/force_n/left", "left pad F_z", [200, 60, 160]),
     ("plots/force_n/right", "right pad F_z", [20, 160, 150]),
+)
+#: The series of a cell without ground truth: no true ones, the estimate's Φ instead.
+_SERIES_WITHOUT_TRUTH = tuple(s for s in _SERIES if not s[0].endswith("/true")) + (
+    ("plots/flatness/estimate", "estimated Φ", [240, 140, 20]),
 )
 
 
@@ -121,12 +128,18 @@ def _threshold_series(thresholds: PlotThresholds) -> dict[str, tuple[str, float]
     }
 
 
-def _legend(config: RecordingConfig) -> str:
+def _legend(config: RecordingConfig, ground_truth: bool = True) -> str:
+    meshes = (
+        "*true* = the simulator's mesh, *estimate* = the estimator's"
+        if ground_truth
+        else "*estimate* = the estimator's (no ground truth on this cell: no true mesh)"
+    )
+    pads = "points" if ground_truth else "points at their measured positions"
     return (
-        "**Meshes** (3-D view): grey = target M\\*, *true* = the simulator's mesh, *estimate* = "
-        "the estimator's; each vertex coloured by its alignment error ‖V − V\\*‖ from "
+        f"**Meshes** (3-D view): grey = target M\\*, {meshes}; each vertex coloured by its "
+        "alignment error ‖V − V\\*‖ from "
         f"green (0 mm) to red (≥ {config.error_colour_max_m * 1000:g} mm).\n\n"
-        "**Pads**: points; arrows are the measured force on the fabric, "
+        f"**Pads**: {pads}; arrows are the measured force on the fabric, "
         f"{_FORCE_ARROW_M_PER_N * 100:g} cm per N.\n\n"
         "**Plots**: grey lines are the tree's thresholds (handoff, servoing) and the protocol's "
         "convergence bound."
@@ -210,6 +223,9 @@ class EpisodeRecorder:
         properties: what made the recording (seed, estimator, coarse policy, commit, ...),
             stored as its recording properties.
         thresholds: the threshold lines of the plots.
+        ground_truth: the cell has ground truth; without it (a real cell) there is no
+            ``world/true`` mesh and no true series, and ``plots/flatness/estimate`` plots the
+            estimate's Φ instead.
 
     Raises:
         ValueError: ``config`` names neither a file nor a viewer.
@@ -223,12 +239,14 @@ class EpisodeRecorder:
         name: str = "rtff episode",
         properties: dict[str, str] | None = None,
         thresholds: PlotThresholds | None = None,
+        ground_truth: bool = True,
     ) -> None:
         if config.path is None and config.viewer is None:
             raise ValueError("a recording needs recording.path, recording.viewer or both")
         self.config = config
         self.faces = np.asarray(faces, dtype=np.uint32)
         self.target = np.asarray(target, dtype=float)
+        self.ground_truth = ground_truth
         self._stream = rr.RecordingStream(schema.APPLICATION_ID, recording_id=str(uuid.uuid4()))
         if config.viewer == SPAWN_VIEWER:
             self._spawn_viewer()
@@ -271,14 +289,14 @@ class EpisodeRecorder:
         # The table's frame is z-up; declaring it x-right, y-up, z-toward-the-viewer makes the
         # viewer's default eye look straight down onto the table (a blueprint cannot place it).
         rec.log("world", rr.ViewCoordinates.RUB, static=True)
-        rec.log(
-            "legend", rr.TextDocument(_legend(self.config), media_type="text/markdown"), static=True
-        )
+        legend = _legend(self.config, self.ground_truth)
+        rec.log("legend", rr.TextDocument(legend, media_type="text/markdown"), static=True)
         grey = np.full((len(self.target), 3), _TARGET_GREY, np.uint8)
-        for entity in ("world/target", "world/true", "world/estimate"):
+        meshes = ("world/target", "world/true", "world/estimate")
+        for entity in meshes if self.ground_truth else ("world/target", "world/estimate"):
             rec.log(entity, rr.Mesh3D.from_fields(triangle_indices=self.faces), static=True)
         self._log_mesh("world/target", self.target, grey, static=True)
-        for entity, name, colour in _SERIES:
+        for entity, name, colour in _SERIES if self.ground_truth else _SERIES_WITHOUT_TRUTH:
             rec.log(entity, rr.SeriesLines(names=name, colors=colour, widths=2), static=True)
         self._thresholds = _threshold_series(thresholds)
         for entity, (name, _) in self._thresholds.items():
@@ -396,29 +414,33 @@ class EpisodeRecorder:
         time_s: float,
         frame: RgbdFrame | None,
         estimate_vertices: np.ndarray | None,
-        true_vertices: np.ndarray,
+        true_vertices: np.ndarray | None,
         pads: np.ndarray,
         arms: DualArmState,
         phase: str,
         status: str,
         estimated_error_m: float | None,
-        true_error_m: float,
-        true_flatness: float,
+        true_error_m: float | None,
+        true_flatness: float | None,
+        estimated_flatness: float | None = None,
     ) -> None:
         """Log one control tick.
 
         Args:
-            time_s: sim time of the tick, s.
+            time_s: the cell's time of the tick, s (sim time in simulation).
             frame: the tick's camera frame, if any.
             estimate_vertices: (N, 3) the latest estimate ``V̂``, if any.
-            true_vertices: (N, 3) the simulator's mesh.
-            pads: (2, 3) true pad positions (bottom face centres).
+            true_vertices: (N, 3) the simulator's mesh; None on a cell without ground truth.
+            pads: (2, 3) pad positions (bottom face centres): the true ones where the cell has
+                ground truth, else the measured ones.
             arms: the measured arm states (their forces).
             phase: the phase that commanded this tick.
             status: the tree's status text.
             estimated_error_m: ‖ē‖ of the estimate, if any.
-            true_error_m: true ‖ē‖, m.
-            true_flatness: true Φ.
+            true_error_m: true ‖ē‖, m; None without ground truth.
+            true_flatness: true Φ; None without ground truth.
+            estimated_flatness: Φ of the estimate, plotted where given (a cell without ground
+                truth).
         """
         cfg, rec = self.config, self._stream
         rec.set_time(TIMELINE, duration=time_s)
@@ -428,8 +450,9 @@ class EpisodeRecorder:
             self._log_frame(frame)
         if time_s >= self._next_mesh - 1e-9:
             self._next_mesh = time_s + cfg.mesh_period_s
-            colours = error_colours(true_vertices, self.target, cfg.error_colour_max_m)
-            self._log_mesh("world/true", true_vertices, colours)
+            if true_vertices is not None:
+                colours = error_colours(true_vertices, self.target, cfg.error_colour_max_m)
+                self._log_mesh("world/true", true_vertices, colours)
             if estimate_vertices is not None:
                 colours = error_colours(estimate_vertices, self.target, cfg.error_colour_max_m)
                 self._log_mesh("world/estimate", estimate_vertices, colours)
@@ -439,10 +462,14 @@ class EpisodeRecorder:
             "world/pads/force",
             rr.Arrows3D(origins=pads, vectors=-forces * _FORCE_ARROW_M_PER_N),
         )
-        rec.log("plots/error_mm/true", rr.Scalars(true_error_m * 1000))
+        if true_error_m is not None:
+            rec.log("plots/error_mm/true", rr.Scalars(true_error_m * 1000))
         if estimated_error_m is not None:
             rec.log("plots/error_mm/estimate", rr.Scalars(estimated_error_m * 1000))
-        rec.log("plots/flatness/true", rr.Scalars(true_flatness))
+        if true_flatness is not None:
+            rec.log("plots/flatness/true", rr.Scalars(true_flatness))
+        if estimated_flatness is not None:
+            rec.log("plots/flatness/estimate", rr.Scalars(estimated_flatness))
         for entity, (_, value) in self._thresholds.items():
             rec.log(entity, rr.Scalars(value))
         rec.log("plots/force_n/left", rr.Scalars(arms.left.fz))

@@ -1,10 +1,14 @@
-"""Episodes in simulation, end to end: ``rtff run``, the evaluation harness and the expert trials.
+"""Episodes end to end: ``rtff run``, the evaluation harness and the expert trials.
 
 :func:`run_task` assembles the run a :class:`~app.config.RunConfig` describes
 (:func:`app.assembly.assemble`) and hands it to the runtime loop (:func:`app.runtime.run_targets`),
-which brings the panel to each of the task's targets in turn. An :class:`EpisodeObserver` watches
-every tick through the cell's ground truth, which only a simulated cell offers, and measures one
+which brings the panel to each of the task's targets in turn. On a cell with ground truth (a
+simulated one) an :class:`EpisodeObserver` watches every tick through it and measures one
 :class:`EpisodeResult` per target: metrics on the simulator's *true* mesh, never on the estimate.
+A real cell has no ground truth: there an :class:`EstimateObserver` measures what the tree itself
+sees, its latest estimate on the blackboard, and one :class:`EstimatedEpisodeResult` per target
+says so (``measured_on: estimate``). The protocol's metrics (:func:`run_episode`, ``rtff
+evaluate``) need the true mesh and refuse a cell without it.
 
 A run is pure in its config: the same config gives the same results, bit for bit (every random
 choice is seeded from ``task.seed`` and the schedule runs on sim time), so episodes can run in
@@ -13,6 +17,7 @@ worker processes. A process runs one episode at a time (the py_trees blackboard 
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -28,6 +33,8 @@ from app.recording import EpisodeRecorder, PlotThresholds, RecordingEstimator
 from app.runtime import OverrunReport, TargetRun, run_targets
 from app.view_tree import LiveSnapshot
 from behaviors import keys
+from hardware.interfaces import DualArmState
+from perception.estimator import FabricEstimate
 from perception.metrics import flatness, mean_alignment_error_norm, projected_iou
 from perception.provenance import code_version
 
@@ -56,27 +63,56 @@ SUMMARY_KEYS = (
     "target",
 )
 """Keys of :meth:`EpisodeResult.summary` (and of its JSON), in order."""
+ESTIMATED_SUMMARY_KEYS = (
+    "measured_on",
+    "terminal_error_m",
+    "terminal_flatness",
+    "estimate_age_s",
+    "estimates_seen",
+    "converged",
+    "time_s",
+    "time_to_converge_s",
+    "phase_time_s",
+    "phase_switches",
+    "max_force_n",
+    "ended_by",
+    "safety_fault",
+    "stalls",
+    "initial_error_m",
+    "initial_flatness",
+    "seed",
+    "target",
+)
+"""Keys of :meth:`EstimatedEpisodeResult.summary` (and of its JSON), in order."""
+NO_GROUND_TRUTH = "no ground truth on this cell"
+NEEDS_TRUTH = (
+    "metrics on the true mesh (rtff evaluate, the protocol's trials) need a cell with ground "
+    "truth (cell.type sim or can-emulated); on a real cell, rtff run reports the tree's estimate"
+)
+"""Why a cell without ground truth is refused where the true mesh is needed (one line)."""
 
 
 class NoGroundTruthError(ValueError):
-    """Episode metrics need a cell with ground truth (a simulated one)."""
+    """Metrics on the true mesh need a cell with ground truth (a simulated one)."""
 
 
 @dataclass(frozen=True)
 class TracePoint:
-    """One control tick of an episode, measured on the true mesh.
+    """One control tick of an episode, measured on the true mesh (or on the tree's estimate).
 
     Attributes:
-        time_s: sim time of the tick, s.
-        mean_error_m: true ‖ē‖, m.
-        flatness: true Φ.
+        time_s: the cell's time of the tick, s (sim time in simulation).
+        mean_error_m: true ‖ē‖, m; on a cell without ground truth ‖ē‖ of the tree's latest
+            estimate, None before the first.
+        flatness: true Φ; on a cell without ground truth Φ of the tree's latest estimate, None
+            before the first.
         phase: the phase that commanded the tick (``coarse``, ``handoff``, ``servo``, ``done``,
             ``safety``).
     """
 
     time_s: float
-    mean_error_m: float
-    flatness: float
+    mean_error_m: float | None
+    flatness: float | None
     phase: str
 
 
@@ -91,6 +127,8 @@ class EpisodeProgress:
         feedback: that leaf's feedback message.
         tree_snapshot: the tree's live snapshot (:class:`app.view_tree.LiveSnapshot`) when
             ``show_tree`` is set and the tree's statuses changed this tick, else None.
+        measured_on: what ``point`` is measured on: ``truth`` or ``estimate`` (a cell without
+            ground truth).
     """
 
     point: TracePoint
@@ -98,6 +136,7 @@ class EpisodeProgress:
     active: str
     feedback: str
     tree_snapshot: str | None = None
+    measured_on: str = "truth"
 
 
 @dataclass(frozen=True)
@@ -196,10 +235,252 @@ class EpisodeResult:
         return "\n".join(lines)
 
 
+@dataclass(frozen=True)
+class EstimatedEpisodeResult:
+    """The outcome of one episode on a cell without ground truth, measured on the tree's estimate.
+
+    Nothing here is measured on the true mesh: ‖ē‖ and Φ are those of the latest estimate the
+    tree had (which may be stale, see ``estimate_age_s``), and convergence is the tree's own
+    decision. The method's failure rule and IoU need the true mesh and are not reported.
+
+    Attributes:
+        measured_on: always ``estimate``.
+        terminal_error_m: estimated ‖ē‖ at the end, m; None if the episode saw no estimate.
+        terminal_flatness: estimated Φ at the end; None if the episode saw no estimate.
+        estimate_age_s: age of that estimate at the end, s; None without one.
+        estimates_seen: distinct estimates the tree received during the episode.
+        converged: the tree declared convergence (entered Done, with visual servoing on).
+        time_s: the cell's time at the end, s.
+        time_to_converge_s: the cell's time at which the tree entered Done (visual servoing
+            on), else None.
+        phase_time_s: time commanded by each phase, s (ticks times the control period).
+        phase_switches: number of changes of the commanding phase.
+        max_force_n: largest measured pad force magnitude, N.
+        ended_by: ``done`` (the tree finished), ``safety`` (a safety stop) or ``timeout``.
+        safety_fault: the latched safety fault, '' if none.
+        stalls: each time a phase gave up for lack of progress (time, phase, why), in order.
+        initial_error_m: estimated ‖ē‖ of the episode's first estimate, m; None without one.
+        initial_flatness: estimated Φ of the episode's first estimate; None without one.
+        seed: the task's seed.
+        target: (x, y, yaw) of the target used (m, m, degrees).
+        trace: one point per tick, on the estimate.
+    """
+
+    terminal_error_m: float | None
+    terminal_flatness: float | None
+    estimate_age_s: float | None
+    estimates_seen: int
+    converged: bool
+    time_s: float
+    time_to_converge_s: float | None
+    phase_time_s: dict[str, float]
+    phase_switches: int
+    max_force_n: float
+    ended_by: str
+    safety_fault: str
+    stalls: tuple[str, ...]
+    initial_error_m: float | None
+    initial_flatness: float | None
+    seed: int
+    target: tuple[float, float, float]
+    trace: tuple[TracePoint, ...] = field(repr=False)
+    measured_on: str = "estimate"
+
+    def summary(self) -> dict[str, Any]:
+        """The summary as plain JSON-able values, keys :data:`ESTIMATED_SUMMARY_KEYS`."""
+        values = asdict(self)
+        summary = {key: values[key] for key in ESTIMATED_SUMMARY_KEYS}
+        summary["target"] = list(self.target)
+        summary["stalls"] = list(self.stalls)
+        return summary
+
+    def trace_columns(self) -> dict[str, list]:
+        """The trace as columns ``time_s``, ``mean_error_m``, ``flatness``, ``phase``."""
+        names = ("time_s", "mean_error_m", "flatness", "phase")
+        return {name: [getattr(point, name) for point in self.trace] for name in names}
+
+    def to_json(self, include_trace: bool = True) -> dict[str, Any]:
+        """JSON-ready dict: the summary and (with ``include_trace``) the trace under ``trace``."""
+        data = self.summary()
+        if include_trace:
+            data["trace"] = self.trace_columns()
+        return data
+
+    def format_summary(self) -> str:
+        """A human-readable summary, one quantity per line, every estimated number labelled."""
+        converge = (
+            "never" if self.time_to_converge_s is None else f"{self.time_to_converge_s:.2f} s"
+        )
+        phases = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in self.phase_time_s.items())
+        x, y, yaw = self.target
+        lines = [
+            f"measured on     the tree's estimate ({NO_GROUND_TRUTH})",
+            f"target          x={x:.3f} m, y={y:.3f} m, yaw={yaw:.1f}°",
+            f"ended by        {self.ended_by}"
+            + (f" ({self.safety_fault})" if self.safety_fault else ""),
+        ]
+        if self.terminal_error_m is None:
+            lines.append(f"estimated ‖ē_T‖ none: no estimate in this episode ({NO_GROUND_TRUTH})")
+        else:
+            lines += [
+                f"estimated ‖ē_T‖ {self.terminal_error_m * 1e3:.1f} mm "
+                f"(start {self.initial_error_m * 1e3:.1f} mm; {NO_GROUND_TRUTH})",
+                f"estimated Φ     {self.terminal_flatness:.3f} (start {self.initial_flatness:.3f})",
+                f"last estimate   {self.estimate_age_s:.2f} s old at the end, "
+                f"{self.estimates_seen} estimates in the episode",
+            ]
+        lines += [
+            "converged       "
+            + (
+                "yes (the tree entered Done)"
+                if self.converged
+                else "no (the tree did not enter Done)"
+            ),
+            f"time            {self.time_s:.2f} s on the cell's clock",
+            f"time to Done    {converge}",
+            f"phase time      {phases}",
+            f"phase switches  {self.phase_switches}",
+            f"max pad force   {self.max_force_n:.1f} N",
+            "not measured    true ‖ē_T‖, IoU, the failure rule (they need ground truth)",
+        ]
+        if self.ended_by == "timeout" and self.trace:
+            lines.insert(3, f"timed out in    the {self.trace[-1].phase} phase")
+        lines += [f"stalled         {stall}" for stall in self.stalls]
+        return "\n".join(lines)
+
+
 ProgressCallback = Callable[[EpisodeProgress], None]
 
 
-class EpisodeObserver:
+@dataclass(frozen=True)
+class _Tick:
+    """What an observer measured of one tick, for its recording."""
+
+    vertices: np.ndarray | None
+    arms: DualArmState
+    phase: str
+    status: str
+    error: float | None
+    flatness: float | None
+
+
+class _Observer(ABC):
+    """What both observers measure every tick: phases, forces, stalls, progress and recording.
+
+    A subclass measures the panel (:meth:`_measure`), logs the tick (:meth:`_log`) and makes the
+    result (:meth:`finish`).
+    """
+
+    measured_on = "truth"
+
+    def __init__(
+        self,
+        run: Assembly,
+        progress: ProgressCallback | None = None,
+        show_tree: bool = False,
+        recorder: EpisodeRecorder | None = None,
+    ) -> None:
+        self.run = run
+        self.progress = progress
+        self.show_tree = show_tree
+        self.recorder = recorder
+        self.root = run.tree.root
+        self.tasks = next(node for node in self.root.iterate() if node.name == "Tasks")
+        self.reader = py_trees.blackboard.Client(name="episode observer")
+        keys.register(self.reader, reads=keys.ALL_KEYS)
+        self.results: list = []
+        self._index = -1
+        self._statuses: tuple[str, ...] = ()
+        self.live_tree = LiveSnapshot(run.tree)
+
+    def on_tick(self, index: int) -> None:
+        """Measure the tick just run for target ``index``."""
+        if index != self._index:
+            self._begin(index)
+        now = self.run.cell.now()
+        estimate = self._read(keys.ESTIMATE)
+        vertices, error, flat = self._measure(estimate)
+        phase = self._read(keys.PHASE)
+        if self._trace and phase != self._trace[-1].phase:
+            self._switches += 1
+        if phase == "done" and self._converged_at is None and self.run.config.tree.visual_servo:
+            self._converged_at = now
+        self._trace.append(TracePoint(now, error, flat, phase))
+        self._phase_ticks[phase] = self._phase_ticks.get(phase, 0) + 1
+        arms = self._read(keys.ARMS)
+        self._max_force = max(
+            self._max_force, *(float(np.linalg.norm(a.force)) for a in (arms.left, arms.right))
+        )
+        estimated = None if estimate is None else estimate.mean_error_norm
+        tip = self.tasks.tip()
+        active, feedback = (tip.name, tip.feedback_message) if tip is not None else ("", "")
+        snapshot = None
+        if self.recorder is not None or self.show_tree:
+            snapshot = self.live_tree.text()
+        if self.recorder is not None:
+            status = f"{active}: {feedback}\n\n{snapshot}"
+            self._log(now, estimate, _Tick(vertices, arms, phase, status, error, flat))
+        if self.progress is not None:
+            changed = self.show_tree and self._tree_statuses() != self._statuses
+            if changed:
+                self._statuses = self._tree_statuses()
+            self.progress(
+                EpisodeProgress(
+                    self._trace[-1],
+                    estimated,
+                    active,
+                    feedback,
+                    snapshot if changed else None,
+                    self.measured_on,
+                )
+            )
+
+    @abstractmethod
+    def finish(self, outcome: TargetRun) -> EpisodeResult | EstimatedEpisodeResult:
+        """Measure the end of the target that just ended, as the runtime reports it."""
+
+    @abstractmethod
+    def _measure(
+        self, estimate: FabricEstimate | None
+    ) -> tuple[np.ndarray | None, float | None, float | None]:
+        """The panel's vertices, ‖ē‖ and Φ this tick."""
+
+    @abstractmethod
+    def _log(self, now: float, estimate: FabricEstimate | None, tick: _Tick) -> None:
+        """Log the tick to the recording."""
+
+    def _begin(self, index: int) -> None:
+        self._index = index
+        self._target = self.run.target_meshes[index]
+        self._trace: list[TracePoint] = []
+        self._phase_ticks: dict[str, int] = {}
+        self._switches, self._max_force, self._converged_at = 0, 0.0, None
+        self._stalls_before = len(self._read(keys.STALLS) or ())
+
+    def _common(self, outcome: TargetRun) -> dict[str, Any]:
+        """The result's fields both observers measure alike."""
+        finished, fault = outcome.finished, outcome.fault
+        period = self.run.config.control_period_s
+        return {
+            "phase_time_s": {p: round(n * period, 9) for p, n in self._phase_ticks.items()},
+            "phase_switches": self._switches,
+            "max_force_n": self._max_force,
+            "ended_by": ("safety" if fault else "done") if finished else "timeout",
+            "safety_fault": fault,
+            "stalls": tuple(self._read(keys.STALLS) or ())[self._stalls_before :],
+            "seed": int(self.run.config.task.seed),
+            "target": self.run.targets[outcome.index].as_tuple(),
+            "trace": tuple(self._trace),
+        }
+
+    def _read(self, key: keys.Key) -> Any:
+        return keys.read(self.reader, key)
+
+    def _tree_statuses(self) -> tuple[str, ...]:
+        return tuple(f"{node.name}:{node.status.value}" for node in self.root.iterate())
+
+
+class EpisodeObserver(_Observer):
     """Measures every tick of a run on the cell's ground truth, one :class:`EpisodeResult` a target.
 
     Args:
@@ -220,84 +501,20 @@ class EpisodeObserver:
         recorder: EpisodeRecorder | None = None,
     ) -> None:
         if run.cell.observer is None:
-            raise NoGroundTruthError(
-                "episode metrics need a cell with ground truth (cell.type sim)"
-            )
-        self.run = run
+            raise NoGroundTruthError(NEEDS_TRUTH)
+        super().__init__(run, progress, show_tree, recorder)
         self.truth = run.cell.observer
-        self.progress = progress
-        self.show_tree = show_tree
-        self.recorder = recorder
-        self.root = run.tree.root
-        self.tasks = next(node for node in self.root.iterate() if node.name == "Tasks")
-        self.reader = py_trees.blackboard.Client(name="episode observer")
-        keys.register(self.reader, reads=keys.ALL_KEYS)
-        self.results: list[EpisodeResult] = []
-        self._index = -1
-        self._statuses: tuple[str, ...] = ()
-        self.live_tree = LiveSnapshot(run.tree)
-
-    def on_tick(self, index: int) -> None:
-        """Measure the tick just run for target ``index``."""
-        if index != self._index:
-            self._begin(index)
-        now = self.run.cell.now()
-        vertices, error, flat = self._true_state()
-        phase = self._read(keys.PHASE)
-        if self._trace and phase != self._trace[-1].phase:
-            self._switches += 1
-        if phase == "done" and self._converged_at is None and self.run.config.tree.visual_servo:
-            self._converged_at = now
-        self._trace.append(TracePoint(now, error, flat, phase))
-        self._phase_ticks[phase] = self._phase_ticks.get(phase, 0) + 1
-        arms = self._read(keys.ARMS)
-        self._max_force = max(
-            self._max_force, *(float(np.linalg.norm(a.force)) for a in (arms.left, arms.right))
-        )
-        estimate = self._read(keys.ESTIMATE)
-        estimated = None if estimate is None else estimate.mean_error_norm
-        tip = self.tasks.tip()
-        active, feedback = (tip.name, tip.feedback_message) if tip is not None else ("", "")
-        snapshot = None
-        if self.recorder is not None or self.show_tree:
-            snapshot = self.live_tree.text()
-        if self.recorder is not None:
-            self.recorder.log_tick(
-                now,
-                self._read(keys.FRAME),
-                None if estimate is None else estimate.vertices,
-                vertices,
-                self.truth.pad_poses()[:, :3],
-                arms,
-                phase,
-                f"{active}: {feedback}\n\n{snapshot}",
-                estimated,
-                error,
-                flat,
-            )
-        if self.progress is not None:
-            changed = self.show_tree and self._tree_statuses() != self._statuses
-            if changed:
-                self._statuses = self._tree_statuses()
-            self.progress(
-                EpisodeProgress(
-                    self._trace[-1], estimated, active, feedback, snapshot if changed else None
-                )
-            )
 
     def finish(self, outcome: TargetRun) -> EpisodeResult:
         """Measure the end of the target that just ended, as the runtime reports it."""
-        run, index = self.run, outcome.index
-        finished, fault = outcome.finished, outcome.fault
+        run = self.run
         vertices, terminal_error, terminal_flatness = self._true_state()
-        target = self._target
-        iou = projected_iou(vertices, target, run.template.faces)
+        iou = projected_iou(vertices, self._target, run.template.faces)
         converged = terminal_error <= CONVERGED_ERROR_M and iou >= CONVERGED_IOU
         now = run.cell.now()
         converged_at = self._converged_at
         if converged_at is None and converged:
             converged_at = now
-        period = run.config.control_period_s
         result = EpisodeResult(
             terminal_error_m=terminal_error,
             iou=iou,
@@ -305,40 +522,107 @@ class EpisodeObserver:
             converged=converged,
             sim_time_s=now,
             time_to_converge_s=converged_at,
-            phase_time_s={p: round(n * period, 9) for p, n in self._phase_ticks.items()},
-            phase_switches=self._switches,
-            max_force_n=self._max_force,
-            ended_by=("safety" if fault else "done") if finished else "timeout",
-            safety_fault=fault,
-            stalls=tuple(self._read(keys.STALLS) or ())[self._stalls_before :],
             terminal_flatness=terminal_flatness,
             initial_error_m=self._initial_error,
             initial_flatness=self._initial_flatness,
-            seed=int(run.config.task.seed),
-            target=run.targets[index].as_tuple(),
-            trace=tuple(self._trace),
+            **self._common(outcome),
         )
         self.results.append(result)
         return result
 
     def _begin(self, index: int) -> None:
-        self._index = index
-        self._target = self.run.target_meshes[index]
+        super()._begin(index)
         _, self._initial_error, self._initial_flatness = self._true_state()
-        self._trace: list[TracePoint] = []
-        self._phase_ticks: dict[str, int] = {}
-        self._switches, self._max_force, self._converged_at = 0, 0.0, None
-        self._stalls_before = len(self._read(keys.STALLS) or ())
 
-    def _read(self, key: keys.Key) -> Any:
-        return keys.read(self.reader, key)
+    def _measure(self, estimate: FabricEstimate | None) -> tuple[np.ndarray, float, float]:
+        return self._true_state()
+
+    def _log(self, now: float, estimate: FabricEstimate | None, tick: _Tick) -> None:
+        self.recorder.log_tick(
+            now,
+            self._read(keys.FRAME),
+            None if estimate is None else estimate.vertices,
+            tick.vertices,
+            self.truth.pad_poses()[:, :3],
+            tick.arms,
+            tick.phase,
+            tick.status,
+            None if estimate is None else estimate.mean_error_norm,
+            tick.error,
+            tick.flatness,
+        )
 
     def _true_state(self) -> tuple[np.ndarray, float, float]:
         vertices = self.truth.vertices()
         return vertices, mean_alignment_error_norm(vertices, self._target), flatness(vertices)
 
-    def _tree_statuses(self) -> tuple[str, ...]:
-        return tuple(f"{node.name}:{node.status.value}" for node in self.root.iterate())
+
+class EstimateObserver(_Observer):
+    """Measures every tick on the tree's own estimate, one :class:`EstimatedEpisodeResult` a target.
+
+    For a cell without ground truth (a real one): it reads what the tree reads, the latest
+    estimate on the blackboard (``/fabric/estimate``, its age ``/fabric/estimate_age``), the
+    measured arm states, the phase, the stalls and the latched fault, and never the simulator.
+
+    Args:
+        run: the assembled run.
+        progress: called after every tick with an :class:`EpisodeProgress` (``measured_on``
+            ``estimate``; its point's ‖ē‖ and Φ are None before the first estimate).
+        show_tree: pass the tree's live snapshot to ``progress`` on every status change.
+        recorder: the rerun recording to log every tick to, or None.
+    """
+
+    measured_on = "estimate"
+
+    def finish(self, outcome: TargetRun) -> EstimatedEpisodeResult:
+        """Measure the end of the target that just ended, as the runtime reports it."""
+        estimated = [p for p in self._trace if p.mean_error_m is not None]
+        first = estimated[0] if estimated else None
+        last = estimated[-1] if estimated else None
+        age = self._read(keys.ESTIMATE_AGE) if self._read(keys.ESTIMATE) is not None else None
+        result = EstimatedEpisodeResult(
+            terminal_error_m=None if last is None else last.mean_error_m,
+            terminal_flatness=None if last is None else last.flatness,
+            estimate_age_s=None if age is None else float(age),
+            estimates_seen=len(self._stamps),
+            converged=self._converged_at is not None,
+            time_s=self.run.cell.now(),
+            time_to_converge_s=self._converged_at,
+            initial_error_m=None if first is None else first.mean_error_m,
+            initial_flatness=None if first is None else first.flatness,
+            **self._common(outcome),
+        )
+        self.results.append(result)
+        return result
+
+    def _begin(self, index: int) -> None:
+        super()._begin(index)
+        self._stamps: set[float] = set()
+
+    def _measure(
+        self, estimate: FabricEstimate | None
+    ) -> tuple[np.ndarray | None, float | None, float | None]:
+        if estimate is None:
+            return None, None, None
+        self._stamps.add(float(estimate.timestamp))
+        return estimate.vertices, estimate.mean_error_norm, float(estimate.flatness)
+
+    def _log(self, now: float, estimate: FabricEstimate | None, tick: _Tick) -> None:
+        arms = tick.arms
+        self.recorder.log_tick(
+            now,
+            self._read(keys.FRAME),
+            tick.vertices,
+            None,
+            np.stack([arms.left.position, arms.right.position]),  # measured: no true poses
+            arms,
+            tick.phase,
+            tick.status,
+            tick.error,
+            None,
+            None,
+            estimated_flatness=tick.flatness,
+        )
 
 
 @dataclass(frozen=True)
@@ -346,12 +630,13 @@ class TaskResult:
     """The outcome of a task.
 
     Attributes:
-        episodes: one result per target reached or tried, in order.
+        episodes: one result per target reached or tried, in order (:class:`EpisodeResult` on a
+            cell with ground truth, else :class:`EstimatedEpisodeResult`).
         timing: how the control loop held its period on the wall clock (real-time cells only).
         cell: what the cell measured of itself (a CAN cell's link: latency, bus load, faults).
     """
 
-    episodes: list[EpisodeResult]
+    episodes: list[EpisodeResult] | list[EstimatedEpisodeResult]
     timing: OverrunReport | None = None
     cell: dict[str, Any] = field(default_factory=dict)
 
@@ -387,23 +672,33 @@ def plot_thresholds(config: RunConfig) -> PlotThresholds:
 
 
 def run_task(
-    config: RunConfig, progress: ProgressCallback | None = None, show_tree: bool = False
+    config: RunConfig,
+    progress: ProgressCallback | None = None,
+    show_tree: bool = False,
+    need_truth: bool = False,
 ) -> TaskResult:
-    """Run the config's task in simulation: one :class:`EpisodeResult` per target reached or tried.
+    """Run the config's task: one result per target reached or tried.
 
-    A safety stop ends the task; the targets after it are not tried.
+    On a cell with ground truth each result is an :class:`EpisodeResult` (on the true mesh), on
+    one without it an :class:`EstimatedEpisodeResult` (on the tree's estimate). A safety stop
+    ends the task; the targets after it are not tried.
 
     Args:
-        config: the resolved run config (``cell.type`` must offer ground truth).
+        config: the resolved run config.
         progress: called after every tick with an :class:`EpisodeProgress`.
         show_tree: pass the tree's live snapshot to ``progress`` on every status change.
+        need_truth: refuse a cell without ground truth (after building it, before any tick).
 
     Raises:
         ValueError: the config cannot be built (e.g. a target off the camera's view).
+        NoGroundTruthError: ``need_truth`` and the cell has no ground truth.
     """
     run = assemble(config)
     recorder = None
     try:
+        truth = run.cell.observer is not None
+        if need_truth and not truth:
+            raise NoGroundTruthError(NEEDS_TRUTH)
         if config.recording.path is not None or config.recording.viewer is not None:
             recorder = EpisodeRecorder(
                 config.recording,
@@ -412,13 +707,15 @@ def run_task(
                 name=recording_name(config),
                 properties=recording_properties(config),
                 thresholds=plot_thresholds(config),
+                ground_truth=truth,
             )
             recorder.log_config(encode(config))
             if config.recording.frames:
                 recorder.log_estimator_context(run.cell.pad_radius_m, config.task.seed)
                 # both estimate sources call their ``estimator``: record what it is given
                 run.estimates.estimator = RecordingEstimator(run.estimates.estimator, recorder)
-        observer = EpisodeObserver(run, progress, show_tree, recorder)
+        observe = EpisodeObserver if truth else EstimateObserver
+        observer = observe(run, progress, show_tree, recorder)
         runtime = run_targets(
             run.cell,
             run.tree,
@@ -438,11 +735,12 @@ def run_task(
 
 
 def run_episode(config: RunConfig, progress: ProgressCallback | None = None) -> EpisodeResult:
-    """Run a single-target task (:func:`run_task`) and return its one result.
+    """Run a single-target task (:func:`run_task`) and return its one result, on the true mesh.
 
     Raises:
         ValueError: the task has more than one target, or the config cannot be built.
+        NoGroundTruthError: the cell has no ground truth (the protocol's metrics need it).
     """
     if len(config.task.targets) > 1:
         raise ValueError("run_episode runs one target; use run_task for a list of targets")
-    return run_task(config, progress).episodes[0]
+    return run_task(config, progress, need_truth=True).episodes[0]

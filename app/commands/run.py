@@ -1,4 +1,7 @@
-"""``rtff run``: one RTFF run in simulation with a progress line, a summary and a recording.
+"""``rtff run``: one RTFF run with a progress line, a summary and a recording.
+
+In simulation the summary is measured on the true mesh; on a real cell (no ground truth) on the
+tree's own estimate, and it says so.
 
 The flags are shortcuts for keys of the config tree (see :func:`shortcut_overrides`); the
 estimator is ``auto`` by default, as for ``rtff evaluate`` (see
@@ -26,16 +29,17 @@ from app.commands._arguments import (
 
 if TYPE_CHECKING:
     from app.config import RunConfig
-    from app.run_episode import EpisodeProgress, EpisodeResult
+    from app.run_episode import EpisodeProgress, EpisodeResult, EstimatedEpisodeResult
     from app.runtime import OverrunReport
 
 NAME = "run"
 ORDER = 40
-HELP = "run one RTFF episode in simulation"
+HELP = "run one RTFF episode, in simulation or on a real cell"
 DESCRIPTION = (
     "Random wrinkled start, random (or given) target, estimator, coarse policy and the behaviour "
     "tree at 20 Hz of sim time until Done, a safety stop or the timeout; prints a progress line "
-    "and a summary, writes a rerun recording."
+    "and a summary, writes a rerun recording. On a real cell (no ground truth) the summary is the "
+    "tree's own estimate, labelled so."
 )
 EXAMPLES = """\
 rtff run                                    # seed 0, a random target, the packaged config
@@ -47,6 +51,7 @@ rtff run --estimator oracle                 # the simulator's true mesh instead 
 rtff run --spawn                            # also watch it live in a rerun viewer
 rtff run --record-frames                    # also what the estimator saw: rtff estimate --frames
 rtff run --cell can-emulated                # the simulator behind the CAN bus, in real time
+rtff run --config my_cell.yaml --timeout 60 # a real cell: metrics on the tree's estimate
 rtff run --set tree.thresholds.flatness.enter=0.96
 """
 _LOG_PERIOD_S = 5.0  # progress line period when the output is not a terminal
@@ -223,7 +228,9 @@ def config_of(args: argparse.Namespace) -> RunConfig:
 
 
 class ProgressLine:
-    """Shows phase, ‖ē‖, Φ and sim time: one rewritten line on a terminal, else a line each 5 s.
+    """Shows phase, ‖ē‖, Φ and time: one rewritten line on a terminal, else a line each 5 s.
+
+    On a cell without ground truth ‖ē‖ and Φ are the tree's estimate's, and labelled so.
 
     Args:
         stream: where to write.
@@ -245,11 +252,19 @@ class ProgressLine:
             print(progress.tree_snapshot, file=self.stream)
         if not self.show_line:
             return
-        error_mm = point.mean_error_m * 1e3
-        text = (
-            f"t={point.time_s:6.2f} s  {point.phase or '-':<8} ‖ē‖={error_mm:6.1f} mm"
-            f"  Φ={point.flatness:.3f}  {progress.active}"
-        )
+        if progress.measured_on == "truth":
+            error_mm = point.mean_error_m * 1e3
+            text = (
+                f"t={point.time_s:6.2f} s  {point.phase or '-':<8} ‖ē‖={error_mm:6.1f} mm"
+                f"  Φ={point.flatness:.3f}  {progress.active}"
+            )
+        else:  # a cell without ground truth: the tree's estimate, none before the first
+            error = "     -" if point.mean_error_m is None else f"{point.mean_error_m * 1e3:6.1f}"
+            flat = "    -" if point.flatness is None else f"{point.flatness:.3f}"
+            text = (
+                f"t={point.time_s:6.2f} s  {point.phase or '-':<8} estimated ‖ē‖={error} mm"
+                f"  Φ={flat}  {progress.active}"
+            )
         if self.live:
             self.stream.write("\r" + text[:110].ljust(110))
             self.stream.flush()
@@ -279,11 +294,14 @@ def describe_estimator(config: RunConfig) -> str:
 
 def results_json(
     config: RunConfig,
-    results: list[EpisodeResult],
+    results: list[EpisodeResult] | list[EstimatedEpisodeResult],
     timing: OverrunReport | None = None,
     cell: dict | None = None,
 ) -> dict:
     """The JSON of a run: summary and trace (several targets: under ``targets``), config, maker.
+
+    On a cell without ground truth each summary is an estimated one, ``measured_on: estimate``
+    (:class:`app.run_episode.EstimatedEpisodeResult`).
 
     A real-time run adds ``timing`` (the control loop's periods and overruns) and ``cell`` (what
     the cell measured of itself: a CAN cell's latency, bus load and faults). ``made_by`` is
