@@ -60,6 +60,20 @@ class Executor(abc.ABC):
             outstanding.
         """
 
+    def imap(self, function: TaskFunction, shared: Any, items: Sequence[Any]) -> Iterator[Any]:
+        """The results of :meth:`map_unordered` in the order of ``items``, as they come.
+
+        Each result is yielded once it and every one before it are done (one that finished
+        early waits for those).
+        """
+        early: dict[int, Any] = {}
+        following = 0
+        for position, result in self.map_unordered(function, shared, items):
+            early[position] = result
+            while following in early:
+                yield early.pop(following)
+                following += 1
+
     def map(self, function: TaskFunction, shared: Any, items: Sequence[Any]) -> list[Any]:
         """The results of :meth:`map_unordered` in the order of ``items``."""
         results: list[Any] = [None] * len(items)

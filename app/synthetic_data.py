@@ -403,7 +403,13 @@ class GenerationSummary:
         return 1000.0 * self.bytes / self.count
 
 
-def _sample_task(shared: tuple[Callable, GenerateDataConfig, TemplateMesh], index: int) -> Sample:
+def sample_task(shared: tuple[Callable, GenerateDataConfig, TemplateMesh], index: int) -> Sample:
+    """One executor task of a generation: sample ``index`` by ``make(index, config, template)``.
+
+    Args:
+        shared: ``(make, config, template)``, the same for every task of a run.
+        index: the sample's index.
+    """
     make, config, template = shared
     return make(index, config, template)
 
@@ -472,7 +478,7 @@ def _generate(
         disable=not progress,
     ) as bar:
         buffer: dict[int, list[Sample]] = {}
-        for _, sample in pool.map_unordered(_sample_task, (make, config, template), todo):
+        for _, sample in pool.map_unordered(sample_task, (make, config, template), todo):
             shard = sample.index // config.shard_size
             buffer.setdefault(shard, []).append(sample)
             if len(buffer[shard]) == len(writer.shard_range(shard)):

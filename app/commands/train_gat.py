@@ -35,8 +35,6 @@ rtff train-gat --data data/gat_default --out runs/gat --epochs 80 --resume   # 3
 rtff train-gat --data data/big --out runs/gat_big --device cuda --timeout 7200
 rtff train-gat --config train.yaml --set model.heads=8
 rtff train-gat --data data/big --out runs/gat_big --accelerate   # through accelerate, 1 process
-accelerate launch --multi_gpu --num_processes 4 -m app.cli train-gat --accelerate \
-    --data data/big --out runs/gat_big   # data-parallel on 4 GPUs (batch 16 on each)
 """
 
 
@@ -118,8 +116,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--accelerate",
         action="store_true",
         help="accelerate: train through Hugging Face accelerate, data-parallel over the processes "
-        "of `accelerate launch -m app.cli train-gat --accelerate ...` (--batch-size on each); "
-        "one process trains the same model as without it",
+        "of `accelerate launch --multi_gpu --num_processes N -m app.cli train-gat --accelerate "
+        "...` (--batch-size on each); one process trains the same model as without it",
     )
     add_no_progress(parser, "the progress bars")
 

@@ -117,6 +117,7 @@ def test_a_local_executor_hands_back_every_result_with_its_position(workers):
     finished = dict(executor.map_unordered(_square, 3, [1, 2, 3, 4, 5]))
     assert finished == {0: 3, 1: 12, 2: 27, 3: 48, 4: 75}
     assert executor.map(_square, 1, [4, 2]) == [16, 4]
+    assert list(executor.imap(_square, 1, [3, 1, 2])) == [9, 1, 4]
     assert executor.describe() == {"type": "local", "workers": workers}
 
 
