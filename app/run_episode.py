@@ -388,7 +388,7 @@ class _Observer(ABC):
         self.tasks = next(node for node in self.root.iterate() if node.name == "Tasks")
         self.reader = py_trees.blackboard.Client(name="episode observer")
         keys.register(self.reader, reads=keys.ALL_KEYS)
-        self.results: list = []
+        self.results: list[EpisodeResult | EstimatedEpisodeResult] = []
         self._index = -1
         self._statuses: tuple[str, ...] = ()
         self.live_tree = LiveSnapshot(run.tree)
