@@ -21,6 +21,7 @@ import abc
 import multiprocessing
 import os
 import signal
+import socket
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -161,6 +162,11 @@ class RayExecutorConfig(ExecutorConfig):
             raise ValueError(f"max_retries must be >= 0, got {self.max_retries}")
         if self.address is not None and not self.address.strip():
             raise ValueError("address must be 'auto' or HOST:PORT, got an empty string")
+        if self.address is not None and self.workers is not None:
+            raise ValueError(
+                "workers sizes a local Ray instance; the cluster at an address brings its own "
+                "CPUs: leave --workers out with --ray-address"
+            )
 
     def build(  # noqa: D102
         self, start_method: str = "spawn", worker_setup: WorkerSetup | None = None
@@ -257,6 +263,8 @@ class RayExecutor(Executor):
             raise ExecutorUnavailableError(
                 f"--executor ray needs Ray, which is not installed: {RAY_EXTRA}"
             ) from error
+        if config.address is not None:
+            _check_reachable(config.address)
         self.config = config
         self._ray = ray
         self._started = not ray.is_initialized()
@@ -322,6 +330,21 @@ class RayExecutor(Executor):
     def close(self) -> None:  # noqa: D102
         if self._started and self._ray.is_initialized():
             self._ray.shutdown()
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Refuse a HOST:PORT where nothing listens (Ray itself would retry for a minute or more)."""
+    host, _, port = address.rpartition(":")
+    if address == "auto" or "://" in address or not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as error:
+        raise ExecutorUnavailableError(
+            f"--ray-address {address}: nothing answers there ({error}); start the cluster's "
+            "head with `ray start --head --port PORT`, or leave --ray-address out for a local "
+            "instance"
+        ) from error
 
 
 def add_executor_arguments(parser) -> None:

@@ -4,6 +4,7 @@ import functools
 import io
 import json
 import os
+import socket
 import sys
 import time
 
@@ -109,6 +110,20 @@ def test_the_executor_flags_make_typed_configs():
         RayExecutorConfig(workers=0)
     with pytest.raises(ValueError, match="max_retries must be >= 0, got -1"):
         RayExecutorConfig(max_retries=-1)
+    with pytest.raises(ValueError, match="leave --workers out with --ray-address"):
+        executor_config_of("ray", 2, "auto")
+
+
+def test_a_ray_address_where_nothing_listens_is_one_line(tmp_path, capsys):
+    pytest.importorskip("ray", reason="Ray is not installed: pip install 'rtff[cluster]'")
+    with socket.socket() as unused:
+        unused.bind(("127.0.0.1", 0))
+        port = unused.getsockname()[1]  # free once closed: nothing listens there
+    argv = ["generate-data", "--out", str(tmp_path / "d"), *SAMPLES, "--executor", "ray"]
+    assert main([*argv, "--ray-address", f"127.0.0.1:{port}"]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"rtff: error: --ray-address 127.0.0.1:{port}: nothing answers")
+    assert error.count("\n") == 1
 
 
 @pytest.mark.parametrize("workers", [1, 2])
