@@ -1,4 +1,5 @@
 import contextlib
+import csv
 import dataclasses
 import functools
 import io
@@ -11,6 +12,7 @@ import time
 import pytest
 
 from app.cli import main
+from app.evaluation.report import MADE_BY_COLUMNS
 from app.executors import (
     ExecutorConfig,
     ExecutorUnavailableError,
@@ -64,9 +66,9 @@ def _report_files(root):
     files["results.json"] = results
     table = (root / "results.md").read_text().splitlines()
     files["results.md"] = [line for line in table if not line.startswith("Made by rtff")]
-    csv_lines = (root / "results.csv").read_text().splitlines()
-    made_by_columns = 6
-    files["results.csv"] = [line.rsplit(",", made_by_columns)[0] for line in csv_lines]
+    with (root / "results.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    files["results.csv"] = [{k: v for k, v in r.items() if k not in MADE_BY_COLUMNS} for r in rows]
     return files
 
 
