@@ -21,9 +21,15 @@ import pytest
 import yaml
 
 from app.cli import main
+from app.commands.run import ProgressLine
 from app.config import RunConfig
 from app.config_files import encode
-from app.run_episode import ESTIMATED_SUMMARY_KEYS
+from app.run_episode import (
+    ESTIMATED_SUMMARY_KEYS,
+    EpisodeProgress,
+    EstimatedEpisodeResult,
+    TracePoint,
+)
 from control.impedance import ImpedanceConfig, ImpedanceController
 from hardware.cell import CameraDriverConfig, CameraPose
 from hardware.interfaces import RgbdCamera
@@ -248,3 +254,50 @@ def recording_columns(path) -> str:
 
     schema = rerun.dataframe.load_recording(path).schema()
     return "\n".join(str(c).split("\n")[0] for c in schema.component_columns())
+
+
+def estimated_point(time_s: float, error_m: float | None, flatness: float | None) -> TracePoint:
+    return TracePoint(time_s, error_m, flatness, "coarse")
+
+
+def test_the_progress_line_labels_the_estimate_and_shows_none_before_the_first():
+    shown = io.StringIO()
+    line = ProgressLine(shown)
+    for point in (estimated_point(0.0, None, None), estimated_point(5.0, 0.0123, 0.9)):
+        line(EpisodeProgress(point, point.mean_error_m, "RunCoarsePolicy", "", None, "estimate"))
+    first, second = shown.getvalue().splitlines()
+    assert "estimated ‖ē‖=     - mm  Φ=    -" in first
+    assert "estimated ‖ē‖=  12.3 mm  Φ=0.900" in second
+
+
+def test_an_episode_without_any_estimate_says_so_and_has_no_numbers():
+    result = EstimatedEpisodeResult(
+        terminal_error_m=None,
+        terminal_flatness=None,
+        estimate_age_s=None,
+        estimates_seen=0,
+        converged=False,
+        time_s=0.1,
+        time_to_converge_s=None,
+        phase_time_s={"safety": 0.1},
+        phase_switches=0,
+        max_force_n=0.0,
+        ended_by="safety",
+        safety_fault="lost perception: no estimate within 5.0 s",
+        stalls=(),
+        initial_error_m=None,
+        initial_flatness=None,
+        seed=0,
+        target=(0.0, 0.0, 0.0),
+        trace=(TracePoint(0.05, None, None, "safety"), TracePoint(0.1, None, None, "safety")),
+    )
+    text = result.format_summary()
+    assert (
+        "estimated ‖ē_T‖ none: no estimate in this episode (no ground truth on this cell)" in text
+    )
+    assert "estimated Φ" not in text and "last estimate" not in text
+    assert "ended by        safety (lost perception: no estimate within 5.0 s)" in text
+    data = result.to_json()
+    assert data["measured_on"] == "estimate" and data["terminal_error_m"] is None
+    assert data["trace"]["mean_error_m"] == [None, None]
+    json.dumps(data, allow_nan=False)  # plain JSON: no NaN stands in for a missing estimate
