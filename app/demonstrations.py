@@ -62,7 +62,7 @@ from app.assembly import assemble
 from app.config import RunConfig, TargetConfig
 from app.demo_perturbations import PerturbationConfig, Rewrinkler
 from app.evaluation.expert_trials import handoff_reached
-from app.runtime import WallClock, run_targets
+from app.runtime import ControlTime, WallClock, run_targets
 from app.task import TargetPose, fits_in_view, sample_target
 from app.teleop import Operator, TeleopConfig, lift_pads, teleop_run_config
 from control.policies.base import CoarseObservation, CoarsePolicy
@@ -331,6 +331,7 @@ def record_episode(
     index: int,
     operator: Operator | None = None,
     wall_clock: WallClock | None = None,
+    control_time: ControlTime | None = None,
 ) -> Episode | None:
     """Run and record episode ``index`` (deterministic for the expert; see the module).
 
@@ -340,6 +341,7 @@ def record_episode(
         operator: the operator of a teleoperated episode (its device connected); None: the
             scripted expert, in sim time.
         wall_clock: paces a teleoperated episode (default: one of the control period).
+        control_time: the clock the operator's device reads, advanced once per tick.
 
     Returns:
         The episode; None when the operator ended the collection (``esc``) during it.
@@ -403,6 +405,8 @@ def record_episode(
     def on_tick(_: int) -> None:
         ticks[0] += 1
         rewrinkler.tick(run.cell.now())
+        if control_time is not None:
+            control_time.advance()
 
     if operator is not None and wall_clock is None:
         wall_clock = WallClock(run_config.control_period_s)
@@ -673,6 +677,7 @@ def _operated(
     config: DemoCollectionConfig,
     operator: Operator,
     wall_clock: WallClock | None,
+    control_time: ControlTime,
     announce: Callable[[str], None],
 ) -> Iterator[Episode]:
     """The teleoperated episodes ``indices`` in turn, until the operator ends the collection."""
@@ -684,7 +689,7 @@ def _operated(
             f"yaw={plan.target.yaw_deg:.0f}°; enter = success, backspace = failure, "
             "r = re-wrinkle, esc = stop collecting"
         )
-        episode = record_episode(config, index, operator, wall_clock)
+        episode = record_episode(config, index, operator, wall_clock, control_time)
         if episode is None:
             announce(f"episode {index}: dropped; the collection ends here")
             return
@@ -707,7 +712,8 @@ def collect_demos(
         config: the collection.
         progress: show a progress bar.
         device: the teleoperation device of a teleoperated collection (default: built from
-            ``config.teleop.device`` on the wall clock's time); connected and disconnected here.
+            ``config.teleop.device`` on the episodes' :class:`~app.runtime.ControlTime`);
+            connected and disconnected here.
         wall_clock: paces teleoperated episodes (default: one of the control period).
         announce: called with what the operator needs to know (the controls, each episode's
             target and end); default: nothing is said.
@@ -730,10 +736,10 @@ def collect_demos(
     written = dataset_episodes(out)
     todo = [i for i in range(written, config.episodes) if not _staged_path(out, i).is_file()]
     operator = None
+    control_time = ControlTime(config.run.control_period_s)
     if config.teleop is not None and todo:
         if device is None:
-            clock = wall_clock.clock if wall_clock is not None else time.monotonic
-            device = config.teleop.device.build(clock)
+            device = config.teleop.device.build(control_time)
         operator = Operator(device, TeleopMapping(config.teleop.mapping))
     announce = announce or (lambda text: None)
     staging.mkdir(parents=True, exist_ok=True)
@@ -751,7 +757,7 @@ def collect_demos(
     ):
         if operator is not None:
             announce(device.describe())
-            episodes = _operated(todo, config, operator, wall_clock, announce)
+            episodes = _operated(todo, config, operator, wall_clock, control_time, announce)
         else:
             episodes = _recorded(todo, config)
         successes = 0

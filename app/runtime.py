@@ -310,6 +310,32 @@ class WallClock:
         return OverrunReport(len(ticks), self._overruns, self._worst, p99)
 
 
+class ControlTime:
+    """Time on the control loop's schedule: ticks run times the period, from 0.
+
+    An operator's device reads this clock rather than the wall clock, so a key script is
+    replayed tick for tick: the same session on a loaded machine as on an idle one, where the
+    wall clock would move the presses of overrun periods into later ticks.
+
+    Args:
+        period_s: the control period, s.
+    """
+
+    def __init__(self, period_s: float) -> None:
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"period_s must be finite and > 0, got {period_s}")
+        self.period_s = period_s
+        self._ticks = 0
+
+    def __call__(self) -> float:
+        """The scheduled time of the current tick, s."""
+        return self._ticks * self.period_s
+
+    def advance(self) -> None:
+        """One more tick has run."""
+        self._ticks += 1
+
+
 @dataclass(frozen=True)
 class TargetRun:
     """How the loop ended one target.

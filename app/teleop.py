@@ -25,7 +25,7 @@ import numpy as np
 import py_trees
 
 from app.config import RunConfig
-from app.runtime import OverrunReport, WallClock
+from app.runtime import ControlTime, OverrunReport, WallClock
 from behaviors import keys
 from control.controller import DualArmController
 from control.teleop import OperatorPolicy, TeleopMapping, TeleopMappingConfig
@@ -285,7 +285,7 @@ def run_teleop(
     Args:
         config: the session.
         device: the teleoperation device (default: built from ``config.teleop.device`` on the
-            wall clock's time); connected and disconnected here.
+            control loop's :class:`~app.runtime.ControlTime`); connected and disconnected here.
         wall_clock: paces the loop (default: a :class:`~app.runtime.WallClock` of the control
             period).
         on_status: called after every tick with the status.
@@ -302,7 +302,8 @@ def run_teleop(
     run_config = teleop_run_config(config.run, config.run.task.timeout_s)
     period = run_config.control_period_s
     wall_clock = wall_clock or WallClock(period)
-    device = device or config.teleop.device.build(wall_clock.clock)
+    control_time = ControlTime(period)
+    device = device or config.teleop.device.build(control_time)
     operator = Operator(device, TeleopMapping(config.teleop.mapping))
     with device:
         run = assemble(run_config, wrap_coarse=lambda _configured: operator.policy)
@@ -326,6 +327,7 @@ def run_teleop(
 
             def on_tick(_: int) -> None:
                 ticks[0] += 1
+                control_time.advance()
                 estimate = keys.read(board, keys.ESTIMATE)
                 text = active_feedback(run.tree)
                 status = tick_status(run.cell, operator, run.target_meshes[0], text, estimate)

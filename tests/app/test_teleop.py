@@ -7,6 +7,7 @@ import pytest
 
 from app.cli import main
 from app.config_files import load_config
+from app.runtime import WallClock
 from app.teleop import TeleopConfig, TeleopSessionConfig, run_teleop
 from hardware.teleop.keyboard import KeyboardConfig
 
@@ -48,6 +49,30 @@ def test_the_keys_drive_the_pads_and_a_press_reaches_its_force(tmp_path):
     assert abs(forces[-5:].mean() - 4.0) < 0.5  # the press settled on its set-point
     assert max(s.force_n[0] for s in statuses) < 0.5  # the left pad never pressed
     assert all(s.source == "truth" and np.isfinite(s.error_m) for s in statuses)
+
+
+class OverrunningClock:
+    """A wall clock on which every tick takes three control periods (a heavily loaded machine)."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        self.now += 0.075  # read twice a tick: 0.15 s per 0.05 s period
+        return self.now
+
+
+def test_a_key_script_runs_on_control_time_however_late_the_ticks_are(tmp_path):
+    script = tmp_path / "replay.keys"
+    script.write_text("0 tab\n0.2 D 0.6\n0.2 m\n1.0 esc\n")
+    on_time, late = [], []
+    run_teleop(session(script), on_status=on_time.append)
+    slow = WallClock(0.05, clock=OverrunningClock(), sleep=lambda seconds: None)
+    summary = run_teleop(session(script), on_status=late.append, wall_clock=slow)
+    assert summary.timing.overruns == summary.timing.periods > 0  # every period overran
+    # esc at 1.0 s of control time is tick 20 in both, though 3 s of wall time passed here
+    assert summary.ticks == len(late) == len(on_time) == 20
+    assert on_time[-1].desired_force_n == late[-1].desired_force_n == (0.0, 4.0)
 
 
 def test_without_the_deadman_nothing_moves(tmp_path):
