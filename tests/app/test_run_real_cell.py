@@ -42,7 +42,7 @@ from hardware.sim.cell import SimCellConfig
 from hardware.sim.world import SimWorld
 
 CONTROL_RATE_HZ = 20.0
-TIMEOUT_S = 2.0  # of the cell's (wall) clock
+TIMEOUT_S = 3.0  # of the cell's (wall) clock: the first estimate may take a second or two
 WATCHDOG_S = 0.5
 CONTROLLERS: dict[str, "EmulatedController"] = {}
 """The emulated controller behind each test channel, for the camera driver to find its world."""
