@@ -7,11 +7,12 @@ STAMP := $(VENV)/.rtff-installed
 
 .PHONY: run test test-all coverage bench lint format clean
 
-# plugins/lerobot_policy_mact makes MACT a policy type of LeRobot's own scripts (lerobot-train).
+# plugins/lerobot_policy_mact makes MACT a policy type of LeRobot's own scripts (lerobot-train);
+# the cluster extra (ray) is installed so that the tests compare the Ray executor with the local one.
 $(STAMP): pyproject.toml plugins/lerobot_policy_mact/pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[dev]" -e plugins/lerobot_policy_mact
+	$(BIN)/python -m pip install --quiet -e ".[dev,cluster]" -e plugins/lerobot_policy_mact
 	@touch $(STAMP)
 
 # One episode (seed 0, default T-shirt panel, scripted expert, the learned estimator with the

@@ -48,7 +48,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import multiprocessing
 import os
 import shutil
 import time
@@ -62,6 +61,7 @@ from app.assembly import assemble
 from app.config import RunConfig, TargetConfig
 from app.demo_perturbations import PerturbationConfig, Rewrinkler
 from app.evaluation.expert_trials import handoff_reached
+from app.executors import ExecutorConfig, LocalExecutorConfig, RayExecutorConfig
 from app.runtime import ControlTime, WallClock, run_targets
 from app.task import TargetPose, fits_in_view, sample_target
 from app.teleop import Operator, TeleopConfig, lift_pads, teleop_run_config
@@ -648,28 +648,18 @@ class CollectionSummary:
     bytes: int
 
 
-_WORKER: dict = {}
+def _episode_task(config: DemoCollectionConfig, index: int) -> Episode:
+    return record_episode(config, index)
 
 
-def _init_worker(config: DemoCollectionConfig) -> None:
+def _recorded(
+    indices: list[int], config: DemoCollectionConfig, executor: ExecutorConfig
+) -> Iterator[Episode]:
+    """The scripted episodes ``indices``, in order, each a task of ``executor``."""
     from app.evaluation.harness import share_the_cores
 
-    share_the_cores(config.workers)
-    _WORKER["config"] = config
-
-
-def _work(index: int) -> Episode:
-    return record_episode(_WORKER["config"], index)
-
-
-def _recorded(indices: list[int], config: DemoCollectionConfig) -> Iterator[Episode]:
-    if config.workers == 1 or len(indices) <= 1:
-        for index in indices:
-            yield record_episode(config, index)
-        return
-    context = multiprocessing.get_context("spawn")
-    with context.Pool(config.workers, _init_worker, (config,)) as pool:
-        yield from pool.imap(_work, indices, chunksize=1)
+    with executor.build(start_method="spawn", worker_setup=share_the_cores) as tasks:
+        yield from tasks.imap(_episode_task, config, indices)
 
 
 def _operated(
@@ -704,6 +694,7 @@ def collect_demos(
     device: TeleopDevice | None = None,
     wall_clock: WallClock | None = None,
     announce: Callable[[str], None] | None = None,
+    executor: ExecutorConfig | None = None,
 ) -> CollectionSummary:
     """Record, resume or extend the demonstration dataset in ``out``; see the module.
 
@@ -717,6 +708,8 @@ def collect_demos(
         wall_clock: paces teleoperated episodes (default: one of the control period).
         announce: called with what the operator needs to know (the controls, each episode's
             target and end); default: nothing is said.
+        executor: where the scripted episodes run, one task each (default: ``config.workers``
+            local processes); a teleoperated collection runs here, on the operator's machine.
 
     Raises:
         ValueError: ``out`` holds demonstrations of other settings, or an interrupted write.
@@ -728,6 +721,9 @@ def collect_demos(
 
     from control.teleop import TeleopMapping
 
+    if config.teleop is not None and isinstance(executor, RayExecutorConfig):
+        raise ValueError("--teleop: the operator's episodes run on this machine; drop --executor")
+    executor = executor or LocalExecutorConfig(workers=config.workers)
     out = Path(out)
     staging = out / STAGING
     stored_path = out / CONFIG_FILE if (out / CONFIG_FILE).is_file() else staging / "config.json"
@@ -759,7 +755,7 @@ def collect_demos(
             announce(device.describe())
             episodes = _operated(todo, config, operator, wall_clock, control_time, announce)
         else:
-            episodes = _recorded(todo, config)
+            episodes = _recorded(todo, config, executor)
         successes = 0
         for made, episode in enumerate(episodes, start=1):
             stage(out, episode)

@@ -96,6 +96,17 @@ class NoGroundTruthError(ValueError):
     """Metrics on the true mesh need a cell with ground truth (a simulated one)."""
 
 
+def require_ground_truth(config: RunConfig) -> None:
+    """Refuse, before anything is built, a config whose cell offers no ground truth.
+
+    Raises:
+        NoGroundTruthError: ``config.cell``'s kind has no ground truth.
+    """
+    if not type(config.cell).has_ground_truth:
+        kind = type(config.cell).get_choice_name(type(config.cell))
+        raise NoGroundTruthError(f"cell.type {kind}: {NEEDS_TRUTH}")
+
+
 @dataclass(frozen=True)
 class TracePoint:
     """One control tick of an episode, measured on the true mesh (or on the tree's estimate).
@@ -687,18 +698,18 @@ def run_task(
         config: the resolved run config.
         progress: called after every tick with an :class:`EpisodeProgress`.
         show_tree: pass the tree's live snapshot to ``progress`` on every status change.
-        need_truth: refuse a cell without ground truth (after building it, before any tick).
+        need_truth: refuse a cell without ground truth (before it is built).
 
     Raises:
         ValueError: the config cannot be built (e.g. a target off the camera's view).
         NoGroundTruthError: ``need_truth`` and the cell has no ground truth.
     """
+    if need_truth:
+        require_ground_truth(config)
     run = assemble(config)
     recorder = None
     try:
         truth = run.cell.observer is not None
-        if need_truth and not truth:
-            raise NoGroundTruthError(NEEDS_TRUTH)
         if config.recording.path is not None or config.recording.viewer is not None:
             recorder = EpisodeRecorder(
                 config.recording,

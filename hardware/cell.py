@@ -17,7 +17,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import draccus
 import numpy as np
@@ -88,7 +88,15 @@ class Cell(Protocol):
 
 @dataclass(frozen=True)
 class CellConfig(draccus.ChoiceRegistry):
-    """Base of the cell choices; ``type`` in the config names the registered kind."""
+    """Base of the cell choices; ``type`` in the config names the registered kind.
+
+    Attributes:
+        has_ground_truth: whether the cells of this kind offer a :class:`GroundTruthObserver`
+            (a class constant: a simulated cell's kinds say True), so what needs the true mesh
+            can refuse a cell before it is built.
+    """
+
+    has_ground_truth: ClassVar[bool] = False
 
     def build(
         self,

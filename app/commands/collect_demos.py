@@ -15,6 +15,7 @@ instead of the terminal.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from app.commands._arguments import (
@@ -39,6 +40,7 @@ DESCRIPTION = (
 EXAMPLES = """\
 rtff collect-demos --episodes 50 --out data/demos
 rtff collect-demos --episodes 50 --out data/demos --workers 2      # the same dataset, faster
+rtff collect-demos --episodes 500 --out /shared/demos --executor ray --ray-address auto
 rtff collect-demos --episodes 10 --out data/demos_oracle --estimator oracle
 rtff collect-demos --episodes 20 --out data/demos_mixed --materials cotton_light cotton_heavy
 rtff collect-demos --episodes 5 --out data/demos_calm --set perturbations.grasp_probability=0 \\
@@ -65,6 +67,7 @@ SHORTCUTS = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``rtff collect-demos``."""
     from app.config_files import add_config_arguments
+    from app.executors import add_executor_arguments
 
     add_config_arguments(
         parser,
@@ -77,7 +80,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset folder")
     parser.add_argument("--episodes", type=count, help="episodes: episodes (default: 50)")
     parser.add_argument("--seed", type=index, help="seed: collection seed (default: 0)")
-    parser.add_argument("--workers", type=count, help="workers: worker processes (default: 1)")
+    parser.add_argument(
+        "--workers",
+        type=count,
+        help="workers: worker processes (default: 1; --executor ray: CPUs of its local "
+        "instance, default every core)",
+    )
+    add_executor_arguments(parser)
     add_timeout(parser, "timeout_s: sim time an episode may take, s (default: 90)")
     parser.add_argument(
         "--estimator",
@@ -144,15 +153,37 @@ def config_from_arguments(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``rtff collect-demos`` from parsed arguments; prints a summary line."""
+    """Run ``rtff collect-demos`` from parsed arguments; prints a summary line.
+
+    An interrupt (Ctrl-C) cancels the outstanding episodes and keeps the staged ones: the same
+    command resumes.
+    """
     from app.demonstrations import collect_demos
+    from app.executors import executor_config_of
 
     if args.keys is not None and args.teleop != "keyboard":
         raise ValueError("--keys replays keys of the keyboard: give it with --teleop keyboard")
     config = config_from_arguments(args)
+    # A local run's workers may come from --config or --set too; Ray's default is every core.
+    workers = config.workers if args.executor == "local" else args.workers
+    executor = executor_config_of(args.executor, workers, args.ray_address)
     check_output_folder("--out", args.out)
     announce = (lambda text: print(text, flush=True)) if config.teleop is not None else None
-    summary = collect_demos(args.out, config, progress=not args.no_progress, announce=announce)
+    try:
+        summary = collect_demos(
+            args.out,
+            config,
+            progress=not args.no_progress,
+            announce=announce,
+            executor=executor,
+        )
+    except KeyboardInterrupt:
+        print(
+            f"rtff: interrupted; the staged episodes stay in {args.out}: run the same command "
+            "to resume",
+            file=sys.stderr,
+        )
+        return 130
     written = summary.recorded
     per_episode = f", {summary.seconds / written:.1f} s per episode" if written else ""
     size = summary.bytes / 1e6

@@ -159,9 +159,11 @@ def run(args: argparse.Namespace) -> int:
     from app.evaluation.report import clear_report, write_report, write_trial
     from app.evaluation.variants import Variant, describe, mact_suite, paper_suite
     from app.executors import executor_config_of
+    from app.run_episode import require_ground_truth
     from app.task import check_targets, protocol_trials, read_targets, sample_targets
 
     base = config_of(args)
+    require_ground_truth(base)
     executor = executor_config_of(args.executor, args.workers, args.ray_address)
     check_output_folder("--out", args.out)
     clear_report(args.out, overwrite=args.overwrite)

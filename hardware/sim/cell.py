@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from hardware.cell import CellConfig, EpisodeStart, GroundTruthObserver
 from hardware.interfaces import DualArm, PadController, PanelGeometry, RgbdCamera
@@ -46,6 +46,8 @@ class SimCellConfig(CellConfig):
         realtime: pace the simulation by the wall clock (see the module).
         faults: sensor faults to inject (:mod:`hardware.sim.faults`); none by default.
     """
+
+    has_ground_truth: ClassVar[bool] = True
 
     fabric: str = "default"
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)

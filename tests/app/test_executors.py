@@ -229,3 +229,38 @@ def test_ray_evaluate_equals_the_local_executor_byte_for_byte(ray_instance, tmp_
         "trials/full_oracle_estimator_trial01.json",
     ]
     assert _report_files(on_ray) == expected
+
+
+DEMOS = [
+    "--episodes",
+    "2",
+    "--estimator",
+    "oracle",
+    "--timeout",
+    "1.5",
+    "--set",
+    "run.cell.camera.width=160",
+    "--set",
+    "run.cell.camera.height=120",
+    "--no-progress",
+]
+
+
+def _demo_files(root):
+    """The dataset's episode data and rtff's episode lines, as bytes."""
+    files = {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*.parquet"))}
+    return {**files, "rtff_episodes.jsonl": (root / "meta" / "rtff_episodes.jsonl").read_bytes()}
+
+
+def test_ray_collect_demos_equals_the_local_executor_byte_for_byte(ray_instance, tmp_path):
+    local, on_ray = tmp_path / "local", tmp_path / "ray"
+    assert _quiet_main(["collect-demos", "--out", str(local), *DEMOS]) == 0
+    assert _quiet_main(["collect-demos", "--out", str(on_ray), *DEMOS, "--executor", "ray"]) == 0
+    assert any(name.startswith("data/") for name in _demo_files(local))
+    assert _demo_files(on_ray) == _demo_files(local)
+
+
+def test_teleoperated_demonstrations_are_not_sent_to_a_cluster(tmp_path, capsys):
+    argv = ["collect-demos", "--teleop", "keyboard", "--out", str(tmp_path / "d"), *DEMOS]
+    assert main([*argv, "--executor", "ray"]) == 2
+    assert "the operator's episodes run on this machine" in capsys.readouterr().err

@@ -239,13 +239,16 @@ def test_its_recorded_frames_replay_to_the_run_s_estimates(real_run, tmp_path):
     assert comparison["max_difference_m"] == 0.0
 
 
-def test_the_protocol_s_metrics_refuse_a_real_cell_in_one_line(template, tmp_path, capsys):
+@pytest.mark.parametrize("suite", [[], ["--suite", "paper"]])
+def test_the_protocol_s_metrics_refuse_a_real_cell_in_one_line(template, tmp_path, capsys, suite):
     with emulated_controller(template) as controller:
         config = write_cell_yaml(tmp_path / "my_cell.yaml", controller)
         argv = ["evaluate", "--config", str(config), "--trials", "1", "--out", str(tmp_path / "ev")]
-        assert main([*argv, "--no-progress"]) == 2
+        assert main([*argv, *suite, "--no-progress"]) == 2
+        assert controller.emulator.stats.commands == 0  # refused before the cell was built
     error = capsys.readouterr().err.strip()
     assert error.count("\n") == 0
+    assert error.startswith("rtff: error: cell.type can: metrics on the true mesh")
     assert "need a cell with ground truth" in error and "rtff run reports" in error
 
 
