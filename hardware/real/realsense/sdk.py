@@ -9,7 +9,7 @@ from types import ModuleType
 from hardware.real.realsense.errors import INSTALL_HINT, RealSenseUnavailableError
 
 SETUP_HINT = (
-    "check the USB 3 cable and the udev rules (docs/camera_and_teleop/realsense.md), "
+    "check the USB 3 cable and the udev rules (README, 'RealSense RGB-D camera'), "
     "then run `rs-enumerate-devices`"
 )
 
