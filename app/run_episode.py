@@ -20,7 +20,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import py_trees
@@ -150,8 +150,37 @@ class EpisodeProgress:
     measured_on: str = "truth"
 
 
+class _ResultJson:
+    """The JSON of an episode result: its ``summary_keys``, then its trace by columns."""
+
+    summary_keys: ClassVar[tuple[str, ...]]
+    target: tuple[float, float, float]
+    stalls: tuple[str, ...]
+    trace: tuple[TracePoint, ...]
+
+    def summary(self) -> dict[str, Any]:
+        """The summary as plain JSON-able values, keys :attr:`summary_keys`."""
+        values = asdict(self)
+        summary = {key: values[key] for key in self.summary_keys}
+        summary["target"] = list(self.target)
+        summary["stalls"] = list(self.stalls)
+        return summary
+
+    def trace_columns(self) -> dict[str, list]:
+        """The trace as columns ``time_s``, ``mean_error_m``, ``flatness``, ``phase``."""
+        names = ("time_s", "mean_error_m", "flatness", "phase")
+        return {name: [getattr(point, name) for point in self.trace] for name in names}
+
+    def to_json(self, include_trace: bool = True) -> dict[str, Any]:
+        """JSON-ready dict: the summary and (with ``include_trace``) the trace under ``trace``."""
+        data = self.summary()
+        if include_trace:
+            data["trace"] = self.trace_columns()
+        return data
+
+
 @dataclass(frozen=True)
-class EpisodeResult:
+class EpisodeResult(_ResultJson):
     """The outcome of one episode (all errors on the true mesh).
 
     Attributes:
@@ -196,25 +225,7 @@ class EpisodeResult:
     target: tuple[float, float, float]
     trace: tuple[TracePoint, ...] = field(repr=False)
 
-    def summary(self) -> dict[str, Any]:
-        """The summary as plain JSON-able values, keys :data:`SUMMARY_KEYS`."""
-        values = asdict(self)
-        summary = {key: values[key] for key in SUMMARY_KEYS}
-        summary["target"] = list(self.target)
-        summary["stalls"] = list(self.stalls)
-        return summary
-
-    def trace_columns(self) -> dict[str, list]:
-        """The trace as columns ``time_s``, ``mean_error_m``, ``flatness``, ``phase``."""
-        names = ("time_s", "mean_error_m", "flatness", "phase")
-        return {name: [getattr(point, name) for point in self.trace] for name in names}
-
-    def to_json(self, include_trace: bool = True) -> dict[str, Any]:
-        """JSON-ready dict: the summary and (with ``include_trace``) the trace under ``trace``."""
-        data = self.summary()
-        if include_trace:
-            data["trace"] = self.trace_columns()
-        return data
+    summary_keys: ClassVar[tuple[str, ...]] = SUMMARY_KEYS
 
     def format_summary(self) -> str:
         """A human-readable summary, one quantity per line."""
@@ -247,7 +258,7 @@ class EpisodeResult:
 
 
 @dataclass(frozen=True)
-class EstimatedEpisodeResult:
+class EstimatedEpisodeResult(_ResultJson):
     """The outcome of one episode on a cell without ground truth, measured on the tree's estimate.
 
     Nothing here is measured on the true mesh: ‖ē‖ and Φ are those of the latest estimate the
@@ -297,25 +308,7 @@ class EstimatedEpisodeResult:
     trace: tuple[TracePoint, ...] = field(repr=False)
     measured_on: str = "estimate"
 
-    def summary(self) -> dict[str, Any]:
-        """The summary as plain JSON-able values, keys :data:`ESTIMATED_SUMMARY_KEYS`."""
-        values = asdict(self)
-        summary = {key: values[key] for key in ESTIMATED_SUMMARY_KEYS}
-        summary["target"] = list(self.target)
-        summary["stalls"] = list(self.stalls)
-        return summary
-
-    def trace_columns(self) -> dict[str, list]:
-        """The trace as columns ``time_s``, ``mean_error_m``, ``flatness``, ``phase``."""
-        names = ("time_s", "mean_error_m", "flatness", "phase")
-        return {name: [getattr(point, name) for point in self.trace] for name in names}
-
-    def to_json(self, include_trace: bool = True) -> dict[str, Any]:
-        """JSON-ready dict: the summary and (with ``include_trace``) the trace under ``trace``."""
-        data = self.summary()
-        if include_trace:
-            data["trace"] = self.trace_columns()
-        return data
+    summary_keys: ClassVar[tuple[str, ...]] = ESTIMATED_SUMMARY_KEYS
 
     def format_summary(self) -> str:
         """A human-readable summary, one quantity per line, every estimated number labelled."""
