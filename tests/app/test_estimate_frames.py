@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.commands.estimate import ESTIMATES_FILE, SUMMARY_FILE, build_estimator, replay
 from app.config import RecordingConfig, RunConfig, TaskConfig
 from app.config_files import load_config
 from app.demonstrations import DemoCollectionConfig, collect_demos
+from app.frame_replay import ESTIMATES_FILE, SUMMARY_FILE, build_estimator, replay
 from app.run_episode import run_episode
 from hardware.recorded import open_recording
 from hardware.recorded.rrd import RrdFrames

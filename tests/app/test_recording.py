@@ -148,6 +148,22 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
+def _stop(server: subprocess.Popen) -> None:
+    """Ctrl-C the saving server (it writes what it received and exits); again if it is slow.
+
+    In full test runs the server was seen still running 20 s after the first interrupt.
+    """
+    for _ in range(3):
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=15)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+    server.kill()
+    server.wait()
+
+
 @pytest.mark.skipif(not RERUN.exists(), reason="the rerun executable is not beside this Python")
 def test_a_run_streams_live_to_a_viewer_it_connects_to(tmp_path):
     port = _free_port()
@@ -167,8 +183,7 @@ def test_a_run_streams_live_to_a_viewer_it_connects_to(tmp_path):
         url = f"rerun+http://127.0.0.1:{port}/proxy"
         run_episode(short_run(replace(RecordingConfig(), viewer=url)))
     finally:
-        server.send_signal(signal.SIGINT)
-        server.wait(timeout=20)
+        _stop(server)
     assert views(received) >= EXPECTED_VIEWS
     assert "Column name: /world/true:Mesh3D:vertex_positions" in columns(received)
 
