@@ -364,6 +364,19 @@ def add_executor_arguments(parser) -> None:
     )
 
 
+def executor_of_arguments(args, configured_workers: int) -> ExecutorConfig:
+    """The executor of a command's ``--executor``, ``--workers`` and ``--ray-address``.
+
+    Local workers are the resolved config's (``--workers``, ``--config`` or ``--set``); a Ray
+    instance takes ``--workers`` alone, its default being every core.
+
+    Raises:
+        ValueError: ``--ray-address`` without ``--executor ray``.
+    """
+    workers = configured_workers if args.executor == "local" else args.workers
+    return executor_config_of(args.executor, workers, args.ray_address)
+
+
 def executor_config_of(
     executor: str, workers: int | None, ray_address: str | None
 ) -> ExecutorConfig:

@@ -150,13 +150,48 @@ class EpisodeProgress:
     measured_on: str = "truth"
 
 
-class _ResultJson:
-    """The JSON of an episode result: its ``summary_keys``, then its trace by columns."""
+class _EpisodeRecord:
+    """What both kinds of episode result share.
+
+    Their JSON (``summary_keys``, then the trace by columns) and the lines of their summary that
+    do not depend on what was measured on.
+    """
 
     summary_keys: ClassVar[tuple[str, ...]]
     target: tuple[float, float, float]
+    ended_by: str
+    safety_fault: str
     stalls: tuple[str, ...]
     trace: tuple[TracePoint, ...]
+    time_to_converge_s: float | None
+    phase_time_s: dict[str, float]
+    phase_switches: int
+    max_force_n: float
+
+    def _outcome_lines(self) -> list[str]:
+        """The target, what ended the episode and, on a timeout, the phase it was in."""
+        x, y, yaw = self.target
+        lines = [
+            f"target          x={x:.3f} m, y={y:.3f} m, yaw={yaw:.1f}°",
+            f"ended by        {self.ended_by}"
+            + (f" ({self.safety_fault})" if self.safety_fault else ""),
+        ]
+        if self.ended_by == "timeout" and self.trace:
+            lines.append(f"timed out in    the {self.trace[-1].phase} phase")
+        return lines
+
+    def _phase_lines(self) -> list[str]:
+        """When Done came, the time in each phase, the switches and the largest pad force."""
+        converge = (
+            "never" if self.time_to_converge_s is None else f"{self.time_to_converge_s:.2f} s"
+        )
+        phases = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in self.phase_time_s.items())
+        return [
+            f"time to Done    {converge}",
+            f"phase time      {phases}",
+            f"phase switches  {self.phase_switches}",
+            f"max pad force   {self.max_force_n:.1f} N",
+        ]
 
     def summary(self) -> dict[str, Any]:
         """The summary as plain JSON-able values, keys :attr:`summary_keys`."""
@@ -180,7 +215,7 @@ class _ResultJson:
 
 
 @dataclass(frozen=True)
-class EpisodeResult(_ResultJson):
+class EpisodeResult(_EpisodeRecord):
     """The outcome of one episode (all errors on the true mesh).
 
     Attributes:
@@ -229,15 +264,7 @@ class EpisodeResult(_ResultJson):
 
     def format_summary(self) -> str:
         """A human-readable summary, one quantity per line."""
-        converge = (
-            "never" if self.time_to_converge_s is None else f"{self.time_to_converge_s:.2f} s"
-        )
-        phases = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in self.phase_time_s.items())
-        x, y, yaw = self.target
-        lines = [
-            f"target          x={x:.3f} m, y={y:.3f} m, yaw={yaw:.1f}°",
-            f"ended by        {self.ended_by}"
-            + (f" ({self.safety_fault})" if self.safety_fault else ""),
+        lines = self._outcome_lines() + [
             f"terminal ‖ē_T‖  {self.terminal_error_m * 1e3:.1f} mm "
             f"(start {self.initial_error_m * 1e3:.1f} mm)",
             f"IoU             {self.iou:.3f}",
@@ -246,19 +273,14 @@ class EpisodeResult(_ResultJson):
             f"(‖ē_T‖ ≤ {CONVERGED_ERROR_M} m and IoU ≥ {CONVERGED_IOU})",
             f"failed          {'yes' if self.failed else 'no'} (‖ē_T‖ > {FAILURE_ERROR_M} m)",
             f"sim time        {self.sim_time_s:.2f} s",
-            f"time to Done    {converge}",
-            f"phase time      {phases}",
-            f"phase switches  {self.phase_switches}",
-            f"max pad force   {self.max_force_n:.1f} N",
+            *self._phase_lines(),
         ]
-        if self.ended_by == "timeout" and self.trace:
-            lines.insert(2, f"timed out in    the {self.trace[-1].phase} phase")
         lines += [f"stalled         {stall}" for stall in self.stalls]
         return "\n".join(lines)
 
 
 @dataclass(frozen=True)
-class EstimatedEpisodeResult(_ResultJson):
+class EstimatedEpisodeResult(_EpisodeRecord):
     """The outcome of one episode on a cell without ground truth, measured on the tree's estimate.
 
     Nothing here is measured on the true mesh: ‖ē‖ and Φ are those of the latest estimate the
@@ -312,17 +334,7 @@ class EstimatedEpisodeResult(_ResultJson):
 
     def format_summary(self) -> str:
         """A human-readable summary, one quantity per line, every estimated number labelled."""
-        converge = (
-            "never" if self.time_to_converge_s is None else f"{self.time_to_converge_s:.2f} s"
-        )
-        phases = ", ".join(f"{name} {seconds:.1f} s" for name, seconds in self.phase_time_s.items())
-        x, y, yaw = self.target
-        lines = [
-            f"measured on     the tree's estimate ({NO_GROUND_TRUTH})",
-            f"target          x={x:.3f} m, y={y:.3f} m, yaw={yaw:.1f}°",
-            f"ended by        {self.ended_by}"
-            + (f" ({self.safety_fault})" if self.safety_fault else ""),
-        ]
+        lines = [f"measured on     the tree's estimate ({NO_GROUND_TRUTH})", *self._outcome_lines()]
         if self.terminal_error_m is None:
             lines.append(f"estimated ‖ē_T‖ none: no estimate in this episode ({NO_GROUND_TRUTH})")
         else:
@@ -341,14 +353,9 @@ class EstimatedEpisodeResult(_ResultJson):
                 else "no (the tree did not enter Done)"
             ),
             f"time            {self.time_s:.2f} s on the cell's clock",
-            f"time to Done    {converge}",
-            f"phase time      {phases}",
-            f"phase switches  {self.phase_switches}",
-            f"max pad force   {self.max_force_n:.1f} N",
+            *self._phase_lines(),
             "not measured    true ‖ē_T‖, IoU, the failure rule (they need ground truth)",
         ]
-        if self.ended_by == "timeout" and self.trace:
-            lines.insert(3, f"timed out in    the {self.trace[-1].phase} phase")
         lines += [f"stalled         {stall}" for stall in self.stalls]
         return "\n".join(lines)
 

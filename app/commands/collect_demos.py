@@ -159,14 +159,12 @@ def run(args: argparse.Namespace) -> int:
     command resumes.
     """
     from app.demonstrations import collect_demos
-    from app.executors import executor_config_of
+    from app.executors import executor_of_arguments
 
     if args.keys is not None and args.teleop != "keyboard":
         raise ValueError("--keys replays keys of the keyboard: give it with --teleop keyboard")
     config = config_from_arguments(args)
-    # A local run's workers may come from --config or --set too; Ray's default is every core.
-    workers = config.workers if args.executor == "local" else args.workers
-    executor = executor_config_of(args.executor, workers, args.ray_address)
+    executor = executor_of_arguments(args, config.workers)
     check_output_folder("--out", args.out)
     announce = (lambda text: print(text, flush=True)) if config.teleop is not None else None
     try:

@@ -159,14 +159,12 @@ def run(args: argparse.Namespace) -> int:
     An interrupt (Ctrl-C) cancels the outstanding samples and keeps the complete shards: the
     same command resumes.
     """
-    from app.executors import executor_config_of
+    from app.executors import executor_of_arguments
     from app.synthetic_data import generate_data
     from perception.template import TemplateMesh
 
     config = config_from_arguments(args)
-    # A local run's workers may come from --config or --set too; Ray's default is every core.
-    workers = config.workers if args.executor == "local" else args.workers
-    executor = executor_config_of(args.executor, workers, args.ray_address)
+    executor = executor_of_arguments(args, config.workers)
     check_output_folder("--out", args.out)
     template = None
     if args.template is not None:
