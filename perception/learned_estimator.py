@@ -10,8 +10,12 @@ a robot observes (section III-C.1 of the method):
 3. :func:`~perception.rasterize.rasterize_points` renders the height image ``D^SEG`` with the
    geometry the model was trained on;
 4. :class:`~perception.gat.MeshGAT` predicts ``M̂^GAT`` in the local frame;
-5. :class:`~perception.refine.MeshRefiner` adds the residual ``δM̂`` against ``Q^SEG``;
-6. the mesh goes back to Σw, and the errors, flatness and pose against the target follow
+5. where ``M̂^GAT`` is nearly flat, :class:`~perception.planar_registration.PlanarRegistration`
+   registers the flat template to the mask's silhouette on the table; an accepted registration
+   is the estimate (beyond the method: it makes a flat panel's pose sub-millimetre);
+6. otherwise :class:`~perception.refine.MeshRefiner` adds the residual ``δM̂`` against
+   ``Q^SEG``;
+7. the mesh goes back to Σw, and the errors, flatness and pose against the target follow
    (:meth:`~perception.estimator.FabricEstimate.from_vertices`), with the fraction of vertices
    under the pads as the occlusion fraction (as for the oracle).
 
@@ -36,13 +40,15 @@ from hardware.interfaces import DualArmState, RgbdFrame
 from perception.estimator import FabricEstimate, occlusion_fraction
 from perception.gat import CheckpointError, MeshGAT, load_checkpoint
 from perception.learned_estimator_settings import LearnedEstimatorSettings
+from perception.metrics import flatness
+from perception.planar_registration import PlanarRegistration, RegistrationResult
 from perception.pointcloud import EmptyCloudError, segmented_cloud
 from perception.rasterize import RasterConfig, rasterize_points
 from perception.refine import MeshRefiner
 from perception.segmentation import GeometricSegmenter, Segmenter
 from perception.template import TemplateMesh
 
-STAGES = ("segmentation", "point_cloud", "rasterisation", "gat", "refinement")
+STAGES = ("segmentation", "point_cloud", "rasterisation", "gat", "registration", "refinement")
 
 
 @dataclass(frozen=True)
@@ -53,6 +59,7 @@ class StageTimes:
     point_cloud: float = 0.0
     rasterisation: float = 0.0
     gat: float = 0.0
+    registration: float = 0.0
     refinement: float = 0.0
 
     @property
@@ -98,12 +105,19 @@ class LearnedEstimator:
         self.raster = raster
         self.segmenter = segmenter or GeometricSegmenter()
         self.refiner = MeshRefiner(template, self.config.refine)
+        self.registration = (
+            None
+            if self.config.registration is None
+            else PlanarRegistration(template, self.config.registration, self.config.pad_radius_m)
+        )
         self.last_times = StageTimes()
+        self.last_registration: RegistrationResult | None = None
         self._thread_pools = ThreadpoolController()
 
     def reset(self) -> None:
         """Nothing carries over between frames; kept for the interface."""
         self.last_times = StageTimes()
+        self.last_registration = None
 
     def estimate(
         self, frame: RgbdFrame, arms: DualArmState, time: float, target: np.ndarray
@@ -147,11 +161,30 @@ class LearnedEstimator:
         marks.append(clock.perf_counter())
         predicted = self.model.predict(image)
         marks.append(clock.perf_counter())
-        if self.config.refine.steps > 0:
+        registered = self._registered(frame, mask, cloud.centralisation.to_world(predicted), arms)
+        marks.append(clock.perf_counter())
+        if registered is None and self.config.refine.steps > 0:
             predicted = self.refiner.refine_vertices(predicted, cloud.points)
         marks.append(clock.perf_counter())
         self.last_times = StageTimes(*np.diff(marks))
-        return cloud.centralisation.to_world(predicted)
+        return cloud.centralisation.to_world(predicted) if registered is None else registered
+
+    def _registered(
+        self, frame: RgbdFrame, mask: np.ndarray, vertices: np.ndarray, arms: DualArmState
+    ) -> np.ndarray | None:
+        """The flat template registered to the mask where the network's mesh is flat enough."""
+        self.last_registration = None
+        registration = self.registration
+        if registration is None:
+            return None
+        if flatness(vertices, self.config.flatness_tolerance_m) < registration.config.min_flatness:
+            return None
+        self.last_registration = registration.register(
+            frame, mask, vertices, [arms.left, arms.right]
+        )
+        if not self.last_registration.accepted:
+            return None
+        return registration.flat_vertices(self.last_registration.pose)
 
     @contextmanager
     def _thread_limits(self) -> Iterator[None]:

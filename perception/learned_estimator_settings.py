@@ -8,6 +8,7 @@ import numpy as np
 
 from perception.grasp_tracking import GraspTrackingConfig
 from perception.metrics import DEFAULT_FLATNESS_TOLERANCE_M
+from perception.planar_registration import PlanarRegistrationConfig
 from perception.pointcloud import CloudConfig
 from perception.refine import RefineConfig
 
@@ -19,6 +20,10 @@ class LearnedEstimatorSettings:
     Attributes:
         cloud: how the masked frame becomes ``Q^SEG`` (as for the training data).
         refine: the refinement (``steps=0`` skips it).
+        registration: the flat template registered to the silhouette where the network's mesh
+            is nearly flat (:class:`~perception.planar_registration.PlanarRegistration`); an
+            accepted registration replaces the mesh and its refinement. None: the method's
+            estimate (network and refinement) on every frame.
         tracking: follow the pads' grasp between estimates
             (:class:`~perception.grasp_tracking.GraspTracker`); None: every estimate as measured.
         pad_radius_m: vertices within this xy distance of a pad count as occluded, m.
@@ -36,6 +41,7 @@ class LearnedEstimatorSettings:
 
     cloud: CloudConfig = field(default_factory=CloudConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
+    registration: PlanarRegistrationConfig | None = field(default_factory=PlanarRegistrationConfig)
     tracking: GraspTrackingConfig | None = None
     pad_radius_m: float = 0.04
     flatness_tolerance_m: float = DEFAULT_FLATNESS_TOLERANCE_M
