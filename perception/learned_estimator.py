@@ -170,7 +170,11 @@ class LearnedEstimator:
         return cloud.centralisation.to_world(predicted) if registered is None else registered
 
     def _registered(
-        self, frame: RgbdFrame, mask: np.ndarray, vertices: np.ndarray, arms: DualArmState
+        self,
+        frame: RgbdFrame,
+        mask: np.ndarray,
+        vertices: np.ndarray,
+        arms: DualArmState,
     ) -> np.ndarray | None:
         """The flat template registered to the mask where the network's mesh is flat enough."""
         self.last_registration = None

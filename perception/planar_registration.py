@@ -15,9 +15,10 @@ Pads and arms only take fabric away from the silhouette, so the second term igno
 edges lie inside the template), and outline samples under a pad, outside the image, or farther
 from the silhouette than ``truncation_m`` (an arm in the way) are left out of the first. The fit
 is accepted when the posed outline is covered by the silhouette and the silhouette lies inside
-it (``min_coverage``, ``min_containment`` within ``tolerance_m``); a wrinkled panel pulls its
-outline in and fails the first. Then the estimate is the flat template at that pose; otherwise
-the network's mesh stands.
+it (``min_coverage``, ``min_containment`` within ``tolerance_m``) and hardly any of the fabric's
+points stand above the table (``max_raised``): a wrinkled panel pulls its outline in, and a ridge
+inside the panel, which barely moves the outline, stands up. Then the estimate is the flat
+template at that pose; otherwise the network's mesh stands.
 
 This is beyond the method, whose estimate is the network's mesh and its Chamfer refinement on
 every frame: those keep the error of a flat panel at a few millimetres, which bounds how
@@ -51,10 +52,16 @@ class PlanarRegistrationConfig:
         pad_margin_m: outline samples within a pad's radius plus this of its centre are left out, m.
         occluder_height_m: something not fabric this much nearer the camera than the table at an
             outline sample's pixel hides it (an arm), m.
+        occluder_margin_m: an occluder this close to a sample (in the image, at the table's
+            distance) hides it too: segmentation takes fabric off beside what hides it, m.
         tolerance_m: distance within which an outline sample counts as covered and a silhouette
             point as contained, m.
         min_coverage: fraction of the outline samples left in that must be covered.
         min_containment: fraction of the silhouette's boundary that must lie in the template.
+        raised_height_m: fabric this high above the table counts as raised (it covers no outline
+            sample), m.
+        max_raised: the largest fraction of the fabric's area seen raised of a panel taken for
+            flat (a ridge inside the panel barely moves its outline).
         max_shift_m: the most the registration may move the network's pose; farther is refused, m.
         max_turn_deg: the most it may turn it; more is refused, degrees.
     """
@@ -67,9 +74,12 @@ class PlanarRegistrationConfig:
     truncation_m: float = 0.01
     pad_margin_m: float = 0.01
     occluder_height_m: float = 0.01
+    occluder_margin_m: float = 0.01
     tolerance_m: float = 0.003
-    min_coverage: float = 0.85
+    min_coverage: float = 0.95
     min_containment: float = 0.95
+    raised_height_m: float = 0.005
+    max_raised: float = 0.005
     max_shift_m: float = 0.03
     max_turn_deg: float = 10.0
 
@@ -80,13 +90,14 @@ class PlanarRegistrationConfig:
         for name in (
             "pad_margin_m",
             "occluder_height_m",
+            "occluder_margin_m",
             "tolerance_m",
             "max_shift_m",
             "max_turn_deg",
         ):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)}")
-        for name in ("min_flatness", "min_coverage", "min_containment"):
+        for name in ("min_flatness", "min_coverage", "min_containment", "max_raised"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
         if not (isinstance(self.iterations, int) and self.iterations >= 1):
@@ -124,6 +135,7 @@ class RegistrationResult:
         start: the pose the registration started from (the network's mesh).
         coverage: fraction of the outline samples left in that the silhouette covers.
         containment: fraction of the silhouette's boundary inside the posed template.
+        raised: fraction of the fabric's area (on the table-plane grid) raised above the table.
         accepted: whether the flat template at ``pose`` replaces the network's mesh.
         reason: why it was refused ("" when accepted).
     """
@@ -132,6 +144,7 @@ class RegistrationResult:
     start: PlanarPose
     coverage: float
     containment: float
+    raised: float
     accepted: bool
     reason: str = ""
 
@@ -194,6 +207,47 @@ class _Field:
     def sample(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Bilinear values (M,) and gradients (M, 2) at (M, 2) points; far outside off the grid."""
         return _bilinear(self.values, self.origin, self.cell, self.outside, points)
+
+
+class _Occluders:
+    """The nearest non-fabric depth around each pixel near the outline: what could hide it."""
+
+    def __init__(
+        self,
+        frame: RgbdFrame,
+        mask: np.ndarray,
+        homography: np.ndarray,
+        outline_world: np.ndarray,
+        config: PlanarRegistrationConfig,
+    ) -> None:
+        pixels = np.column_stack([outline_world, np.ones(len(outline_world))]) @ homography.T
+        depth = float(np.median(pixels[:, 2]))
+        radius = int(np.ceil(config.occluder_margin_m * frame.intrinsics.fx / max(depth, 1e-6)))
+        reach = radius + int(np.ceil(config.max_shift_m * frame.intrinsics.fx / max(depth, 1e-6)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = pixels[:, :2] / pixels[:, 2:]
+        height, width = mask.shape
+        low = np.clip(np.floor(np.nanmin(uv, axis=0)) - reach, 0, [width, height]).astype(int)
+        high = np.clip(np.ceil(np.nanmax(uv, axis=0)) + reach + 1, 0, [width, height]).astype(int)
+        self.low = low
+        window = (slice(low[1], high[1]), slice(low[0], high[0]))
+        seen = np.asarray(frame.depth, dtype=np.float32)[window]
+        # fabric hides nothing; no return may be anything
+        seen = np.where(mask[window], np.float32(np.inf), seen)
+        kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
+        self.nearest = cv2.erode(seen, kernel) if seen.size else seen
+        self.clearance = config.occluder_height_m
+
+    def hide(self, u: np.ndarray, v: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        """Whether something stands in front of the table near pixels (u, v) at plane ``depth``."""
+        rows = v.astype(np.int64) - self.low[1]
+        columns = u.astype(np.int64) - self.low[0]
+        inside = (rows >= 0) & (columns >= 0)
+        inside &= (rows < self.nearest.shape[0]) & (columns < self.nearest.shape[1])
+        hidden = np.ones(len(u), dtype=bool)  # beyond the window: the look was too far off
+        nearest = self.nearest[rows[inside], columns[inside]]
+        hidden[inside] = nearest < depth[inside] - self.clearance
+        return hidden
 
 
 def _outline_samples(outline: np.ndarray, spacing: float) -> np.ndarray:
@@ -268,7 +322,11 @@ class PlanarRegistration:
         self._template_xy = template.vertices[:, :2]
 
     def register(
-        self, frame: RgbdFrame, mask: np.ndarray, vertices: np.ndarray, arms: list[ArmState]
+        self,
+        frame: RgbdFrame,
+        mask: np.ndarray,
+        vertices: np.ndarray,
+        arms: list[ArmState],
     ) -> RegistrationResult:
         """The template's pose in ``frame``, starting from the network's mesh ``vertices``.
 
@@ -282,15 +340,18 @@ class PlanarRegistration:
         start = rigid_pose_of(vertices[:, :2], self._template_xy)
         height = float(np.median(vertices[:, 2]))
         homography = _plane_homography(frame, height)
-        silhouette, boundary = self._silhouette(frame, mask, homography, vertices)
-        visible = self._visible_outline(frame, mask, homography, start, arms)
-        pose = self._solve(start, silhouette, boundary, visible)
+        silhouette, boundary, raised = self._silhouette(frame, mask, homography, vertices)
+        occluders = _Occluders(frame, mask, homography, start.apply(self._outline), config)
+        pose = start
+        for _ in range(2):  # what hides the outline depends on where it is: look again once
+            visible = self._visible_outline(frame, homography, occluders, pose, arms)
+            pose = self._solve(pose, silhouette, boundary, visible)
         outline_distance, _ = silhouette.sample(pose.apply(self._outline[visible]))
         inside_distance, _ = self._template_field.sample(pose.inverse_apply(boundary))
         coverage = float(np.mean(outline_distance <= config.tolerance_m)) if visible.any() else 0.0
         containment = float(np.mean(inside_distance <= config.tolerance_m))
-        reason = self._refusal(start, pose, coverage, containment)
-        return RegistrationResult(pose, start, coverage, containment, not reason, reason)
+        reason = self._refusal(start, pose, coverage, containment, raised)
+        return RegistrationResult(pose, start, coverage, containment, raised, not reason, reason)
 
     def flat_vertices(self, pose: PlanarPose) -> np.ndarray:
         """(N, 3) the flat template at ``pose`` in Σw."""
@@ -300,40 +361,60 @@ class PlanarRegistration:
 
     def _silhouette(
         self, frame: RgbdFrame, mask: np.ndarray, homography: np.ndarray, vertices: np.ndarray
-    ) -> tuple[_Field, np.ndarray]:
-        """The mask on a table-plane grid around the mesh: its field and its boundary points."""
-        cell = self.config.cell_m
-        margin = self.config.max_shift_m + self.config.truncation_m
+    ) -> tuple[_Field, np.ndarray, float]:
+        """The fabric lying on the table, on a table-plane grid around the mesh.
+
+        Returns:
+            The field of its silhouette, the silhouette's boundary points (Σw) and the fraction
+            of the fabric's cells that stand above the table instead.
+        """
+        config = self.config
+        cell = config.cell_m
+        margin = config.max_shift_m + config.truncation_m
         low = vertices[:, :2].min(axis=0) - margin
         size = np.ceil((vertices[:, :2].max(axis=0) + margin - low) / cell).astype(int) + 1
-        grid_to_world = np.array([[cell, 0.0, low[0]], [0.0, cell, low[1]], [0.0, 0.0, 1.0]])
-        warped = cv2.warpPerspective(
-            mask.astype(np.float32),
-            homography @ grid_to_world,
-            (int(size[0]), int(size[1])),
-            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=0.0,
+        grid_to_pixels = homography @ np.array(
+            [[cell, 0.0, low[0]], [0.0, cell, low[1]], [0.0, 0.0, 1.0]]
         )
-        inside = (warped > 0.5).astype(np.uint8)
+
+        def warped(image: np.ndarray, interpolation: int) -> np.ndarray:
+            return cv2.warpPerspective(
+                image,
+                grid_to_pixels,
+                (int(size[0]), int(size[1])),
+                flags=interpolation | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_CONSTANT,
+                borderValue=0.0,
+            )
+
+        fabric = warped(mask.astype(np.float32), cv2.INTER_LINEAR) > 0.5
+        seen = warped(np.asarray(frame.depth, dtype=np.float32), cv2.INTER_NEAREST)
+        # the plane's depth along the optical axis is affine in the grid's columns and rows
+        columns, rows = np.arange(size[0]), np.arange(size[1])[:, None]
+        plane = grid_to_pixels[2, 0] * columns + grid_to_pixels[2, 1] * rows + grid_to_pixels[2, 2]
+        raised = (fabric & (seen > 0.0) & (seen < plane - config.raised_height_m)).astype(np.uint8)
+        raised = cv2.morphologyEx(raised, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+        fabric_cells = int(np.count_nonzero(fabric))
+        raised_fraction = np.count_nonzero(raised) / fabric_cells if fabric_cells else 0.0
+        inside = (fabric & (raised == 0)).astype(np.uint8)
         edge = cv2.findNonZero(inside - cv2.erode(inside, np.ones((3, 3), np.uint8)))
         boundary = np.zeros((0, 2)) if edge is None else low + edge.reshape(-1, 2) * cell
-        return _Field.of_mask(inside, low, cell, exact=False), boundary
+        return _Field.of_mask(inside, low, cell, exact=False), boundary, float(raised_fraction)
 
     def _visible_outline(
         self,
         frame: RgbdFrame,
-        mask: np.ndarray,
         homography: np.ndarray,
-        start: PlanarPose,
+        occluders: _Occluders,
+        pose: PlanarPose,
         arms: list[ArmState],
     ) -> np.ndarray:
-        """Which outline samples, at the start pose, the camera could see if the panel were there.
+        """Which outline samples at ``pose`` the camera could see if the panel lay there.
 
         A sample is left out outside the image, within reach of a pad, or where something that is
-        not fabric stands in front of the table at its pixel (an arm; no depth return counts so).
+        not fabric stands in front of the table near its pixel (an arm; no depth return counts).
         """
-        world = start.apply(self._outline)
+        world = pose.apply(self._outline)
         pixels = np.column_stack([world, np.ones(len(world))]) @ homography.T
         depth = pixels[:, 2]  # the plane's depth along the optical axis at each sample
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -342,10 +423,7 @@ class PlanarRegistration:
         intrinsics = frame.intrinsics
         visible = (depth > 0) & (u >= 0) & (v >= 0)
         visible &= (u < intrinsics.width) & (v < intrinsics.height)
-        columns, rows = u[visible].astype(np.int64), v[visible].astype(np.int64)
-        seen = np.asarray(frame.depth)[rows, columns]
-        in_front = (seen <= 0.0) | (seen < depth[visible] - self.config.occluder_height_m)
-        visible[visible] = ~(in_front & ~mask[rows, columns])
+        visible[visible] = ~occluders.hide(u[visible], v[visible], depth[visible])
         reach = self.pad_radius_m + self.config.pad_margin_m
         for arm in arms:
             visible &= np.linalg.norm(world - arm.position[:2], axis=1) > reach
@@ -390,9 +468,16 @@ class PlanarRegistration:
         return PlanarPose(float(x), float(y), float(yaw))
 
     def _refusal(
-        self, start: PlanarPose, pose: PlanarPose, coverage: float, containment: float
+        self,
+        start: PlanarPose,
+        pose: PlanarPose,
+        coverage: float,
+        containment: float,
+        raised: float,
     ) -> str:
         config = self.config
+        if raised > config.max_raised:
+            return f"{raised:.1%} of the fabric raised > {config.max_raised:.1%}"
         if coverage < config.min_coverage:
             return f"outline covered {coverage:.0%} < {config.min_coverage:.0%}"
         if containment < config.min_containment:

@@ -70,10 +70,14 @@ def test_the_estimator_implements_the_interface_and_estimates_in_the_world_frame
 def test_refinement_pulls_the_mesh_towards_the_observed_points(rectangle, frame, checkpoint):
     target = rectangle.vertices
     plain = load_learned_estimator(
-        checkpoint, rectangle, config=LearnedEstimatorConfig(refine=RefineConfig(steps=0), registration=None)
+        checkpoint,
+        rectangle,
+        config=LearnedEstimatorConfig(refine=RefineConfig(steps=0), registration=None),
     )
     refined = load_learned_estimator(
-        checkpoint, rectangle, config=LearnedEstimatorConfig(refine=RefineConfig(steps=20), registration=None)
+        checkpoint,
+        rectangle,
+        config=LearnedEstimatorConfig(refine=RefineConfig(steps=20), registration=None),
     )
     a, b = plain.estimate(frame, ARMS, 0.0, target), refined.estimate(frame, ARMS, 0.0, target)
     assert plain.last_times.refinement < refined.last_times.refinement
