@@ -188,7 +188,9 @@ class LearnedEstimator:
         )
         if not self.last_registration.accepted:
             return None
-        return registration.flat_vertices(self.last_registration.pose)
+        return registration.flat_vertices(
+            self.last_registration.pose, vertices, self.config.flatness_tolerance_m
+        )
 
     @contextmanager
     def _thread_limits(self) -> Iterator[None]:

@@ -18,7 +18,9 @@ is accepted when the posed outline is covered by the silhouette and the silhouet
 it (``min_coverage``, ``min_containment`` within ``tolerance_m``) and hardly any of the fabric's
 points stand above the table (``max_raised``): a wrinkled panel pulls its outline in, and a ridge
 inside the panel, which barely moves the outline, stands up. Then the estimate is the flat
-template at that pose; otherwise the network's mesh stands.
+template at that pose, with the heights of the network's raised vertices (its flatness stays the
+network's: a fold under an arm hides from the registration as from the camera); otherwise the
+network's mesh stands.
 
 This is beyond the method, whose estimate is the network's mesh and its Chamfer refinement on
 every frame: those keep the error of a flat panel at a few millimetres, which bounds how
@@ -76,7 +78,7 @@ class PlanarRegistrationConfig:
     occluder_height_m: float = 0.01
     occluder_margin_m: float = 0.01
     tolerance_m: float = 0.003
-    min_coverage: float = 0.95
+    min_coverage: float = 0.9
     min_containment: float = 0.95
     raised_height_m: float = 0.005
     max_raised: float = 0.005
@@ -294,6 +296,35 @@ def _plane_homography(frame: RgbdFrame, height: float) -> np.ndarray:
     return homography
 
 
+def _lying_fabric(
+    frame: RgbdFrame, mask: np.ndarray, height: float, raised_height_m: float
+) -> tuple[np.ndarray, float]:
+    """The mask less the fabric standing ``raised_height_m`` above the plane ``z = height``.
+
+    Returns:
+        That mask and the fraction of the fabric's pixels it leaves out.
+    """
+    left, top, width, rows = cv2.boundingRect(mask.astype(np.uint8))
+    fabric = int(np.count_nonzero(mask))
+    if fabric == 0:
+        return mask, 0.0
+    intrinsics = frame.intrinsics
+    transform = np.asarray(frame.camera_to_world, dtype=float)
+    u = (np.arange(left, left + width) - intrinsics.cx) / intrinsics.fx
+    v = (np.arange(top, top + rows) - intrinsics.cy) / intrinsics.fy
+    # a pixel's ray meets the plane at this depth along the optical axis
+    rise = transform[2, 0] * u + transform[2, 1] * v[:, None] + transform[2, 2]
+    with np.errstate(divide="ignore"):
+        plane = (height - transform[2, 3]) / rise
+    window = (slice(top, top + rows), slice(left, left + width))
+    seen = np.asarray(frame.depth)[window]
+    raised = mask[window] & (seen > 0.0) & (seen < plane - raised_height_m)
+    raised = cv2.morphologyEx(raised.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    lying = mask.copy()
+    lying[window] &= raised == 0
+    return lying, float(np.count_nonzero(raised)) / fabric
+
+
 class PlanarRegistration:
     """Registers the flat template to a frame's fabric mask (see the module docstring).
 
@@ -340,7 +371,7 @@ class PlanarRegistration:
         start = rigid_pose_of(vertices[:, :2], self._template_xy)
         height = float(np.median(vertices[:, 2]))
         homography = _plane_homography(frame, height)
-        silhouette, boundary, raised = self._silhouette(frame, mask, homography, vertices)
+        silhouette, boundary, raised = self._silhouette(frame, mask, height, vertices)
         occluders = _Occluders(frame, mask, homography, start.apply(self._outline), config)
         pose = start
         for _ in range(2):  # what hides the outline depends on where it is: look again once
@@ -353,50 +384,52 @@ class PlanarRegistration:
         reason = self._refusal(start, pose, coverage, containment, raised)
         return RegistrationResult(pose, start, coverage, containment, raised, not reason, reason)
 
-    def flat_vertices(self, pose: PlanarPose) -> np.ndarray:
-        """(N, 3) the flat template at ``pose`` in Σw."""
+    def flat_vertices(
+        self, pose: PlanarPose, raised: np.ndarray | None = None, raised_height_m: float = 0.005
+    ) -> np.ndarray:
+        """(N, 3) the flat template at ``pose`` in Σw.
+
+        Args:
+            pose: the template's pose.
+            raised: (N, 3) a mesh whose vertices above ``raised_height_m`` keep their height
+                (the network's, so that the estimate's flatness stays the network's: what the
+                pads or arms hide cannot be seen flat); None: all flat.
+            raised_height_m: see ``raised``, m.
+        """
         placed = self.template.vertices.copy()
         placed[:, :2] = pose.apply(self._template_xy)
+        if raised is not None:
+            up = raised[:, 2] > raised_height_m
+            placed[up, 2] = raised[up, 2]
         return placed
 
     def _silhouette(
-        self, frame: RgbdFrame, mask: np.ndarray, homography: np.ndarray, vertices: np.ndarray
+        self, frame: RgbdFrame, mask: np.ndarray, height: float, vertices: np.ndarray
     ) -> tuple[_Field, np.ndarray, float]:
         """The fabric lying on the table, on a table-plane grid around the mesh.
 
         Returns:
             The field of its silhouette, the silhouette's boundary points (Σw) and the fraction
-            of the fabric's cells that stand above the table instead.
+            of the fabric's pixels that stand above the table instead.
         """
         config = self.config
         cell = config.cell_m
         margin = config.max_shift_m + config.truncation_m
         low = vertices[:, :2].min(axis=0) - margin
         size = np.ceil((vertices[:, :2].max(axis=0) + margin - low) / cell).astype(int) + 1
-        grid_to_pixels = homography @ np.array(
+        grid_to_pixels = _plane_homography(frame, height) @ np.array(
             [[cell, 0.0, low[0]], [0.0, cell, low[1]], [0.0, 0.0, 1.0]]
         )
-
-        def warped(image: np.ndarray, interpolation: int) -> np.ndarray:
-            return cv2.warpPerspective(
-                image,
-                grid_to_pixels,
-                (int(size[0]), int(size[1])),
-                flags=interpolation | cv2.WARP_INVERSE_MAP,
-                borderMode=cv2.BORDER_CONSTANT,
-                borderValue=0.0,
-            )
-
-        fabric = warped(mask.astype(np.float32), cv2.INTER_LINEAR) > 0.5
-        seen = warped(np.asarray(frame.depth, dtype=np.float32), cv2.INTER_NEAREST)
-        # the plane's depth along the optical axis is affine in the grid's columns and rows
-        columns, rows = np.arange(size[0]), np.arange(size[1])[:, None]
-        plane = grid_to_pixels[2, 0] * columns + grid_to_pixels[2, 1] * rows + grid_to_pixels[2, 2]
-        raised = (fabric & (seen > 0.0) & (seen < plane - config.raised_height_m)).astype(np.uint8)
-        raised = cv2.morphologyEx(raised, cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
-        fabric_cells = int(np.count_nonzero(fabric))
-        raised_fraction = np.count_nonzero(raised) / fabric_cells if fabric_cells else 0.0
-        inside = (fabric & (raised == 0)).astype(np.uint8)
+        lying, raised_fraction = _lying_fabric(frame, mask, height, config.raised_height_m)
+        warped = cv2.warpPerspective(
+            lying.astype(np.float32),
+            grid_to_pixels,
+            (int(size[0]), int(size[1])),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0.0,
+        )
+        inside = (warped > 0.5).astype(np.uint8)
         edge = cv2.findNonZero(inside - cv2.erode(inside, np.ones((3, 3), np.uint8)))
         boundary = np.zeros((0, 2)) if edge is None else low + edge.reshape(-1, 2) * cell
         return _Field.of_mask(inside, low, cell, exact=False), boundary, float(raised_fraction)

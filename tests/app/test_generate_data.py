@@ -69,6 +69,7 @@ def reference(tmp_path_factory, panel):
     return out
 
 
+@pytest.mark.slow  # 40-100 s on 2 cores; the smaller runs below cover the same code in make test
 def test_generate_data_200_samples(dataset_200):
     dataset_200, printed = dataset_200
     assert "200 samples in" in printed and "samples/s" in printed

@@ -164,6 +164,7 @@ def _stop(server: subprocess.Popen) -> None:
     server.wait()
 
 
+@pytest.mark.slow  # 20-45 s, most of it the saving server's shutdown
 @pytest.mark.skipif(not RERUN.exists(), reason="the rerun executable is not beside this Python")
 def test_a_run_streams_live_to_a_viewer_it_connects_to(tmp_path):
     port = _free_port()

@@ -8,7 +8,7 @@ import torch
 from perception_fixtures import Pad, render
 from threadpoolctl import threadpool_info
 
-from hardware.interfaces import ArmState, DualArmState
+from hardware.interfaces import ArmState, CameraIntrinsics, DualArmState
 from perception.estimator import FabricEstimate, FabricStateEstimator
 from perception.gat import CheckpointError, MeshGAT, MeshGATConfig, save_checkpoint
 from perception.learned_estimator import STAGES, LearnedEstimator, load_learned_estimator
@@ -162,3 +162,21 @@ def test_the_config_wraps_the_estimator_in_a_grasp_tracker_only_when_asked(recta
     tracked = LearnedEstimatorConfig(checkpoint=checkpoint, tracking=tracking).build(context)
     assert not isinstance(plain, GraspTracker)
     assert isinstance(tracked, GraspTracker) and tracked.config == tracking
+
+
+def test_a_flat_panel_s_estimate_is_the_registered_template_unless_registration_is_off(
+    rectangle, checkpoint
+):
+    truth = place_mesh(rectangle.vertices, *CENTRE, 0.35)
+    camera = CameraIntrinsics.from_fov(640, 480, 70.0, 55.0)
+    frame, _ = render(truth[rectangle.boundary, :2], pads=[PAD], intrinsics=camera)
+    registered = load_learned_estimator(checkpoint, rectangle)
+    method = load_learned_estimator(
+        checkpoint, rectangle, config=LearnedEstimatorConfig(registration=None)
+    )
+    a = registered.estimate(frame, ARMS, 0.0, truth)
+    b = method.estimate(frame, ARMS, 0.0, truth)
+    assert registered.last_registration.accepted and method.last_registration is None
+    assert np.linalg.norm(a.vertices - truth, axis=1).mean() < 0.001
+    assert np.linalg.norm(b.vertices - truth, axis=1).mean() > 0.003
+    assert a.mean_error_norm < 0.0005 < b.mean_error_norm

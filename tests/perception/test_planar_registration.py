@@ -195,3 +195,14 @@ def test_the_outline_under_an_arms_pad_is_left_out(l_panel):
     pad = ArmState([corner[0], corner[1], 0.05])
     with_pad = registration.register(frame, mask, start, [pad])
     assert with_pad.coverage > 0.99 > without.coverage
+
+
+def test_the_flat_template_keeps_the_heights_of_the_meshs_raised_vertices(l_panel):
+    registration = PlanarRegistration(l_panel)
+    pose = PlanarPose(0.1, -0.05, 1.0)
+    mesh = registration.flat_vertices(pose)
+    mesh[:10, 2], mesh[10:20, 2] = 0.02, 0.003
+    placed = registration.flat_vertices(pose, mesh, raised_height_m=0.005)
+    np.testing.assert_array_equal(placed[:10, 2], 0.02)
+    np.testing.assert_array_equal(placed[10:, 2], l_panel.vertices[10:, 2])
+    np.testing.assert_array_equal(placed[:, :2], mesh[:, :2])
