@@ -137,7 +137,7 @@ class RegistrationResult:
         start: the pose the registration started from (the network's mesh).
         coverage: fraction of the outline samples left in that the silhouette covers.
         containment: fraction of the silhouette's boundary inside the posed template.
-        raised: fraction of the fabric's area (on the table-plane grid) raised above the table.
+        raised: fraction of the fabric's pixels seen standing above the table.
         accepted: whether the flat template at ``pose`` replaces the network's mesh.
         reason: why it was refused ("" when accepted).
     """
@@ -371,7 +371,7 @@ class PlanarRegistration:
         start = rigid_pose_of(vertices[:, :2], self._template_xy)
         height = float(np.median(vertices[:, 2]))
         homography = _plane_homography(frame, height)
-        silhouette, boundary, raised = self._silhouette(frame, mask, height, vertices)
+        silhouette, boundary, raised = self._silhouette(frame, mask, homography, height, vertices)
         occluders = _Occluders(frame, mask, homography, start.apply(self._outline), config)
         pose = start
         for _ in range(2):  # what hides the outline depends on where it is: look again once
@@ -380,7 +380,9 @@ class PlanarRegistration:
         outline_distance, _ = silhouette.sample(pose.apply(self._outline[visible]))
         inside_distance, _ = self._template_field.sample(pose.inverse_apply(boundary))
         coverage = float(np.mean(outline_distance <= config.tolerance_m)) if visible.any() else 0.0
-        containment = float(np.mean(inside_distance <= config.tolerance_m))
+        containment = (
+            float(np.mean(inside_distance <= config.tolerance_m)) if len(boundary) else 0.0
+        )
         reason = self._refusal(start, pose, coverage, containment, raised)
         return RegistrationResult(pose, start, coverage, containment, raised, not reason, reason)
 
@@ -404,9 +406,14 @@ class PlanarRegistration:
         return placed
 
     def _silhouette(
-        self, frame: RgbdFrame, mask: np.ndarray, height: float, vertices: np.ndarray
+        self,
+        frame: RgbdFrame,
+        mask: np.ndarray,
+        homography: np.ndarray,
+        height: float,
+        vertices: np.ndarray,
     ) -> tuple[_Field, np.ndarray, float]:
-        """The fabric lying on the table, on a table-plane grid around the mesh.
+        """The fabric lying on the plane ``z = height`` (``homography``), on a grid around the mesh.
 
         Returns:
             The field of its silhouette, the silhouette's boundary points (Σw) and the fraction
@@ -417,7 +424,7 @@ class PlanarRegistration:
         margin = config.max_shift_m + config.truncation_m
         low = vertices[:, :2].min(axis=0) - margin
         size = np.ceil((vertices[:, :2].max(axis=0) + margin - low) / cell).astype(int) + 1
-        grid_to_pixels = _plane_homography(frame, height) @ np.array(
+        grid_to_pixels = homography @ np.array(
             [[cell, 0.0, low[0]], [0.0, cell, low[1]], [0.0, 0.0, 1.0]]
         )
         lying, raised_fraction = _lying_fabric(frame, mask, height, config.raised_height_m)

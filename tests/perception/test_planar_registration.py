@@ -206,3 +206,13 @@ def test_the_flat_template_keeps_the_heights_of_the_meshs_raised_vertices(l_pane
     np.testing.assert_array_equal(placed[:10, 2], 0.02)
     np.testing.assert_array_equal(placed[10:, 2], l_panel.vertices[10:, 2])
     np.testing.assert_array_equal(placed[:, :2], mesh[:, :2])
+
+
+def test_a_mask_without_fabric_is_refused_without_a_warning(l_panel, recwarn):
+    pose = PlanarPose(0.0, 0.0, 0.0)
+    frame, mask = _rendered(l_panel, pose)
+    registration = PlanarRegistration(l_panel)
+    empty = np.zeros_like(mask)
+    result = registration.register(frame, empty, registration.flat_vertices(pose), [])
+    assert not result.accepted and result.coverage == 0.0 and result.containment == 0.0
+    assert not [w for w in recwarn if issubclass(w.category, RuntimeWarning)]
