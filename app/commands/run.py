@@ -355,6 +355,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the task the flags describe, print its summary; the exit status."""
     from app.evaluation.variants import describe
     from app.run_episode import run_task
+    from perception.segmentation import Sam2UnavailableError
 
     config = config_of(args)  # a ConfigError names the bad key and value
     if args.json is not None:
@@ -366,6 +367,8 @@ def run(args: argparse.Namespace) -> int:
     line = ProgressLine(sys.stdout, show_line=not args.no_progress)
     try:
         task = run_task(config, line, show_tree=args.show_tree)
+    except Sam2UnavailableError as error:  # an ImportError: the optional package, not a bug
+        raise ValueError(str(error)) from None
     finally:
         line.close()
     results = task.episodes
