@@ -38,7 +38,8 @@ class SegmenterConfig(draccus.ChoiceRegistry):
 class GeometricSegmenterChoice(SegmenterConfig):
     """The geometric segmenter (table plane, fabric colour, pads and arms removed)."""
 
-    def build(self, pad_radius_m: float) -> GeometricSegmenter:  # noqa: D102
+    def build(self, pad_radius_m: float) -> GeometricSegmenter:
+        """The geometric segmenter removing round pads of ``pad_radius_m`` (m)."""
         return round_pad_segmenter(pad_radius_m)
 
 
