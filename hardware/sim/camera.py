@@ -7,6 +7,9 @@ noise, depth quantisation, a working range, dropouts at depth edges, random miss
 Gaussian colour noise. The noise is read from seeded noise fields at an offset hashed from (seed,
 sim time), so a frame is a pure function of the scene, the time and the seed: reading twice at the
 same sim time gives the same frame, and the same episode gives the same frames on every run.
+An optional :class:`~hardware.sim.randomisation.DomainRandomisation` (off by default) draws each
+frame's colours, textures, lighting and a jitter of the camera's pose from a generator seeded the
+same way; off, every frame is exactly the frame of the fixed appearance.
 
 The clean render, with its ground-truth label image, is privileged simulator state: the camera
 keeps it off :class:`~hardware.interfaces.RgbdFrame`; :class:`~hardware.sim.world.SimWorld`
@@ -28,6 +31,7 @@ from numba import njit
 from hardware.charuco_board import CharucoBoardConfig
 from hardware.interfaces import CameraIntrinsics, ConnectionContext, RgbdFrame
 from hardware.sim.board_texture import board_texture
+from hardware.sim.randomisation import DomainRandomisation
 from hardware.sim.render import Renderer, RenderResult, Shading
 from hardware.sim.shapes import SurfaceMesh
 
@@ -195,6 +199,8 @@ class CameraConfig:
         shading: colours and lighting of the RGB image.
         board: a ChArUco calibration board lying on the table where the camera sees the table
             (None: the plain table; ``rtff calibrate-camera`` places one).
+        randomisation: per-frame domain randomisation of the appearance and the pose (None: the
+            fixed ``shading`` and pose, every frame).
     """
 
     width: int = 640
@@ -208,6 +214,7 @@ class CameraConfig:
     noise: CameraNoise = field(default_factory=CameraNoise)
     shading: Shading = field(default_factory=Shading)
     board: CharucoBoardConfig | None = None
+    randomisation: DomainRandomisation | None = None
 
     def __post_init__(self) -> None:
         for name in ("position", "target", "up"):
@@ -265,9 +272,13 @@ class SimCamera(ConnectionContext):
     """A simulated RGB-D camera (implements :class:`~hardware.interfaces.RgbdCamera`).
 
     Args:
-        config: intrinsics, pose, sensor model and shading.
+        config: intrinsics, pose, sensor model, shading and randomisation.
         scene: what the camera sees and the sim clock.
-        seed: seed of the sensor noise.
+        seed: seed of the sensor noise and of the randomised appearance.
+
+    Attributes:
+        camera_to_world: (4, 4) the camera's pose in Σw: the config's, or with a pose jitter
+            the true pose of the latest render (what its frame carries).
     """
 
     def __init__(self, config: CameraConfig, scene: SceneSource, seed: int = 0) -> None:
@@ -276,13 +287,15 @@ class SimCamera(ConnectionContext):
         self.camera_to_world = config.camera_to_world
         self._scene = scene
         self._seed = int(seed)
-        texture = None if config.board is None else board_texture(config.board, config.shading)
+        self._texture = (
+            None if config.board is None else board_texture(config.board, config.shading)
+        )
         self._renderer = Renderer(
-            self.intrinsics, self.camera_to_world, config.shading, config.near, texture
+            self.intrinsics, self.camera_to_world, config.shading, config.near, self._texture
         )
         self._noise = _NoiseModel(config.noise, config.height, config.width, self._seed)
         self._connected = False
-        self._cache: tuple[int, RenderResult] | None = None
+        self._cache: tuple[int, RenderResult, np.ndarray] | None = None
 
     def connect(self) -> None:  # noqa: D102
         self._connected = True
@@ -306,20 +319,45 @@ class SimCamera(ConnectionContext):
         return RgbdFrame(
             *self._noise.apply(clean.depth, clean.rgb, time),
             self.intrinsics,
-            self.camera_to_world.copy(),
+            self._cache[2].copy(),
             time,
         )
 
     def render(self) -> RenderResult:
         """The clean render of the current scene, with labels: privileged simulator state.
 
-        Cached per scene revision, so a frame and its ground truth come from one render.
+        Cached per scene revision, so a frame and its ground truth come from one render. With
+        randomisation, the render draws the frame's appearance and moves
+        :attr:`camera_to_world` to the frame's jittered pose.
         """
         revision = self._scene.revision
         if self._cache is None or self._cache[0] != revision:
             scene = self._scene
-            self._cache = (revision, self._renderer.render(scene.meshes(), scene.static_meshes()))
+            randomisation = self.config.randomisation
+            if randomisation is None:
+                result = self._renderer.render(scene.meshes(), scene.static_meshes())
+            else:
+                result = self._randomised(randomisation, scene)
+            self._cache = (revision, result, self.camera_to_world)
         return self._cache[1]
+
+    def _randomised(self, randomisation: DomainRandomisation, scene: SceneSource) -> RenderResult:
+        """A render with the appearance drawn for (seed, sim time) from the nominal one."""
+        key = int(_frame_key(self._seed, float(scene.time)))
+        rng = np.random.default_rng([self._seed & 0xFFFFFFFFFFFFFFFF, 0xD0A1, key])
+        config = self.config
+        appearance = randomisation.draw(rng, config.shading, config.camera_to_world)
+        renderer = Renderer(
+            self.intrinsics,
+            appearance.camera_to_world,
+            appearance.shading,
+            config.near,
+            self._texture,
+        )
+        result = renderer.render(scene.meshes(), scene.static_meshes())
+        appearance.apply(result, self.intrinsics)
+        self.camera_to_world = appearance.camera_to_world
+        return result
 
     def project(self, points_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates and depth of world points (see :func:`project`)."""
