@@ -161,13 +161,16 @@ class LearnedEstimator:
         marks.append(clock.perf_counter())
         predicted = self.model.predict(image)
         marks.append(clock.perf_counter())
-        registered = self._registered(frame, mask, cloud.centralisation.to_world(predicted), arms)
+        vertices = cloud.centralisation.to_world(predicted)
+        registered = self._registered(frame, mask, vertices, arms)
         marks.append(clock.perf_counter())
         if registered is None and self.config.refine.steps > 0:
-            predicted = self.refiner.refine_vertices(predicted, cloud.points)
+            vertices = cloud.centralisation.to_world(
+                self.refiner.refine_vertices(predicted, cloud.points)
+            )
         marks.append(clock.perf_counter())
         self.last_times = StageTimes(*np.diff(marks))
-        return cloud.centralisation.to_world(predicted) if registered is None else registered
+        return vertices if registered is None else registered
 
     def _registered(
         self,

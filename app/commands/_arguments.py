@@ -47,6 +47,22 @@ def add_no_progress(parser: argparse.ArgumentParser, display: str) -> None:
     parser.add_argument("--no-progress", action="store_true", help=f"hide {display}")
 
 
+def add_workers(parser: argparse.ArgumentParser, config_key: str | None = "workers") -> None:
+    """``--workers``: worker processes, or the CPUs of a local Ray instance (``--executor ray``).
+
+    Args:
+        parser: the command's parser.
+        config_key: the config key the flag sets, named first in its help (None: no key).
+    """
+    key = f"{config_key}: " if config_key else ""
+    parser.add_argument(
+        "--workers",
+        type=count,
+        help=f"{key}worker processes (default: 1; --executor ray: CPUs of its local instance, "
+        "default every core)",
+    )
+
+
 def add_timeout(
     parser: argparse.ArgumentParser, help_text: str, default: float | None = None
 ) -> None:

@@ -21,6 +21,7 @@ from pathlib import Path
 from app.commands._arguments import (
     add_no_progress,
     add_timeout,
+    add_workers,
     check_output_folder,
     count,
     index,
@@ -80,12 +81,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, required=True, metavar="DIR", help="dataset folder")
     parser.add_argument("--episodes", type=count, help="episodes: episodes (default: 50)")
     parser.add_argument("--seed", type=index, help="seed: collection seed (default: 0)")
-    parser.add_argument(
-        "--workers",
-        type=count,
-        help="workers: worker processes (default: 1; --executor ray: CPUs of its local "
-        "instance, default every core)",
-    )
+    add_workers(parser)
     add_executor_arguments(parser)
     add_timeout(parser, "timeout_s: sim time an episode may take, s (default: 90)")
     parser.add_argument(

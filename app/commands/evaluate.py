@@ -17,6 +17,7 @@ from app.commands._arguments import (
     add_estimator_arguments,
     add_no_progress,
     add_timeout,
+    add_workers,
     check_output_folder,
     count,
     estimator_overrides,
@@ -88,12 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--trials", type=count, default=20, help="trials per variant")
     parser.add_argument("--seed", type=index, default=0, help="protocol seed (targets, wrinkles)")
-    parser.add_argument(
-        "--workers",
-        type=count,
-        help="worker processes (default: 1; --executor ray: CPUs of its local instance, "
-        "default every core)",
-    )
+    add_workers(parser, config_key=None)
     add_executor_arguments(parser)
     add_timeout(
         parser,

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from app.commands._arguments import (
     add_no_progress,
+    add_workers,
     check_output_folder,
     count,
     index,
@@ -49,12 +50,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--samples", "--count", dest="count", type=count, help="count: samples (default: 1000)"
     )
     parser.add_argument("--seed", type=index, help="seed: dataset seed (default: 0)")
-    parser.add_argument(
-        "--workers",
-        type=count,
-        help="workers: worker processes (default: 1; --executor ray: CPUs of its local "
-        "instance, default every core)",
-    )
+    add_workers(parser)
     add_executor_arguments(parser)
     parser.add_argument(
         "--shard-size",
