@@ -56,6 +56,7 @@ SUMMARY_KEYS = (
     "ended_by",
     "safety_fault",
     "stalls",
+    "placements",
     "terminal_flatness",
     "initial_error_m",
     "initial_flatness",
@@ -78,6 +79,7 @@ ESTIMATED_SUMMARY_KEYS = (
     "ended_by",
     "safety_fault",
     "stalls",
+    "placements",
     "initial_error_m",
     "initial_flatness",
     "seed",
@@ -162,6 +164,7 @@ class _EpisodeRecord:
     ended_by: str
     safety_fault: str
     stalls: tuple[str, ...]
+    placements: tuple[str, ...]
     trace: tuple[TracePoint, ...]
     time_to_converge_s: float | None
     phase_time_s: dict[str, float]
@@ -199,6 +202,7 @@ class _EpisodeRecord:
         summary = {key: values[key] for key in self.summary_keys}
         summary["target"] = list(self.target)
         summary["stalls"] = list(self.stalls)
+        summary["placements"] = list(self.placements)
         return summary
 
     def trace_columns(self) -> dict[str, list]:
@@ -224,15 +228,18 @@ class EpisodeResult(_EpisodeRecord):
         failed: ‖ē_T‖ > 0.05 m (the method's failure rule).
         converged: ‖ē_T‖ ≤ 0.01 m and IoU ≥ 0.9.
         sim_time_s: sim time at the end, s.
-        time_to_converge_s: sim time at which the tree declared convergence (entered Done);
-            for a converged episode without that declaration (the w/o VS variant, whose Done
-            is its time budget, or a timeout) the end of the episode; None otherwise.
+        time_to_converge_s: sim time at which the tree declared convergence (last entered
+            Done, and stayed there: a placement found off at home withdraws it); for a converged
+            episode without that declaration (the w/o VS variant, whose Done is its time
+            budget, or a timeout) the end of the episode; None otherwise.
         phase_time_s: sim time commanded by each phase, s.
         phase_switches: number of changes of the commanding phase.
         max_force_n: largest measured pad force magnitude, N.
         ended_by: ``done`` (the tree finished), ``safety`` (a safety stop) or ``timeout``.
         safety_fault: the latched safety fault, '' if none.
         stalls: each time a phase gave up for lack of progress (sim time, phase, why), in order.
+        placements: each check of the released panel with the pads home (time, the estimate's
+            ‖ē‖, θ and Φ, the verdict), in order; empty without ``tree.confirm_placement``.
         terminal_flatness: true Φ at the end.
         initial_error_m: true ‖ē‖ at the start, m.
         initial_flatness: true Φ at the start.
@@ -253,6 +260,7 @@ class EpisodeResult(_EpisodeRecord):
     ended_by: str
     safety_fault: str
     stalls: tuple[str, ...]
+    placements: tuple[str, ...]
     terminal_flatness: float
     initial_error_m: float
     initial_flatness: float
@@ -276,6 +284,7 @@ class EpisodeResult(_EpisodeRecord):
             *self._phase_lines(),
         ]
         lines += [f"stalled         {stall}" for stall in self.stalls]
+        lines += [f"placement       {check}" for check in self.placements]
         return "\n".join(lines)
 
 
@@ -293,16 +302,19 @@ class EstimatedEpisodeResult(_EpisodeRecord):
         terminal_flatness: estimated Φ at the end; None if the episode saw no estimate.
         estimate_age_s: age of that estimate at the end, s; None without one.
         estimates_seen: distinct estimates the tree received during the episode.
-        converged: the tree declared convergence (entered Done, with visual servoing on).
+        converged: the tree declared convergence (entered Done, with visual servoing on, and
+            stayed there: a placement found off at home withdraws it).
         time_s: the cell's time at the end, s.
-        time_to_converge_s: the cell's time at which the tree entered Done (visual servoing
-            on), else None.
+        time_to_converge_s: the cell's time at which the tree last entered Done, if converged,
+            else None.
         phase_time_s: time commanded by each phase, s (ticks times the control period).
         phase_switches: number of changes of the commanding phase.
         max_force_n: largest measured pad force magnitude, N.
         ended_by: ``done`` (the tree finished), ``safety`` (a safety stop) or ``timeout``.
         safety_fault: the latched safety fault, '' if none.
         stalls: each time a phase gave up for lack of progress (time, phase, why), in order.
+        placements: each check of the released panel with the pads home (time, the estimate's
+            ‖ē‖, θ and Φ, the verdict), in order; empty without ``tree.confirm_placement``.
         initial_error_m: estimated ‖ē‖ of the episode's first estimate, m; None without one.
         initial_flatness: estimated Φ of the episode's first estimate; None without one.
         seed: the task's seed.
@@ -323,6 +335,7 @@ class EstimatedEpisodeResult(_EpisodeRecord):
     ended_by: str
     safety_fault: str
     stalls: tuple[str, ...]
+    placements: tuple[str, ...]
     initial_error_m: float | None
     initial_flatness: float | None
     seed: int
@@ -357,6 +370,7 @@ class EstimatedEpisodeResult(_EpisodeRecord):
             "not measured    true ‖ē_T‖, IoU, the failure rule (they need ground truth)",
         ]
         lines += [f"stalled         {stall}" for stall in self.stalls]
+        lines += [f"placement       {check}" for check in self.placements]
         return "\n".join(lines)
 
 
@@ -412,9 +426,12 @@ class _Observer(ABC):
         estimate = self._read(keys.ESTIMATE)
         vertices, error, flat = self._measure(estimate)
         phase = self._read(keys.PHASE)
-        if self._trace and phase != self._trace[-1].phase:
+        previous = self._trace[-1].phase if self._trace else None
+        if self._trace and phase != previous:
             self._switches += 1
-        if phase == "done" and self._converged_at is None and self.run.config.tree.visual_servo:
+        if phase != "done":
+            self._converged_at = None  # a rejected placement withdraws the declaration
+        elif previous != "done" and self.run.config.tree.visual_servo:
             self._converged_at = now
         self._trace.append(TracePoint(now, error, flat, phase))
         self._phase_ticks[phase] = self._phase_ticks.get(phase, 0) + 1
@@ -467,6 +484,7 @@ class _Observer(ABC):
         self._phase_ticks: dict[str, int] = {}
         self._switches, self._max_force, self._converged_at = 0, 0.0, None
         self._stalls_before = len(self._read(keys.STALLS) or ())
+        self._placements_before = len(self._read(keys.PLACEMENTS) or ())
 
     def _common(self, outcome: TargetRun) -> dict[str, Any]:
         """The result's fields both observers measure alike."""
@@ -479,6 +497,7 @@ class _Observer(ABC):
             "ended_by": ("safety" if fault else "done") if finished else "timeout",
             "safety_fault": fault,
             "stalls": tuple(self._read(keys.STALLS) or ())[self._stalls_before :],
+            "placements": tuple(self._read(keys.PLACEMENTS) or ())[self._placements_before :],
             "seed": int(self.run.config.task.seed),
             "target": self.run.targets[outcome.index].as_tuple(),
             "trace": tuple(self._trace),

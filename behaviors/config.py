@@ -289,6 +289,10 @@ class TreeConfig:
             steeply past 40 % occlusion); the README's "Behaviour tree semantics" has the
             measured comparison that left it off by default.
         coarse_only_duration_s: duration of the coarse policy in the w/o VS variant, s.
+        confirm_placement: with the pads home, ``Done`` checks the panel on the first estimate
+            captured there and ends only if it is within the leave tolerances of convergence
+            (else the panel is taken up again); False ends on reaching home, as the method
+            does. Ignored without visual servoing.
     """
 
     thresholds: GuardThresholds = field(default_factory=GuardThresholds)
@@ -300,6 +304,7 @@ class TreeConfig:
     visual_servo: bool = True
     servo_max_occlusion: float | None = None
     coarse_only_duration_s: float = 90.0
+    confirm_placement: bool = True
 
     def __post_init__(self) -> None:
         _positive("coarse_only_duration_s", self.coarse_only_duration_s)

@@ -71,10 +71,15 @@ STALLS = Key(
     "tuple[str, ...]",
     "each time a phase gave up for lack of progress: sim time, phase and why; () while none has",
 )
+PLACEMENTS = Key(
+    "/episode/placements",
+    "tuple[str, ...]",
+    "each check of the released panel with the pads home: time, what was measured, the verdict",
+)
 
 ALL_KEYS = (
     TIME, TICK, ARMS, ESTOP, HARDWARE_FAULT, FRAME, ESTIMATE, ESTIMATE_AGE, TARGET,
-    REQUEST, SENT, PHASE, FAULT, GRASPS, STALLS,
+    REQUEST, SENT, PHASE, FAULT, GRASPS, STALLS, PLACEMENTS,
 )  # fmt: skip
 
 

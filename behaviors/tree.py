@@ -7,6 +7,7 @@
     ├── Tasks (Selector without memory: every guard is re-checked every tick)
     │   ├── Safety (EternalGuard IsSafetyStopRequired) ─ StopAndLift
     │   ├── Done (with memory): IsFabricFlat ▸ HasConverged ▸ ReleaseAndGoHome
+    │   │                        ▸ ConfirmPlacement
     │   ├── ServoPhase: IsEstimateFresh ▸ IsFabricFlat ▸ IsRoughlyAligned ▸ AreBothArmsGrasping
     │   │               ▸ ServoToTarget
     │   ├── HandoffPhase: IsEstimateFresh ▸ IsFabricFlat ▸ IsRoughlyAligned ▸ GraspForHandoff
@@ -20,7 +21,10 @@ guards pass, Done commits to the release (a sequence with memory; only Safety pr
 pads only lift and leave, so nothing changes the panel any more, while the estimate does change
 as the arms stop occluding it. Re-checking the guards let a learned estimate's frame-to-frame
 jitter of a few millimetres bounce the tree from Done back into a new handoff dozens of times
-in one episode. In the
+in one episode. With the pads home, ``ConfirmPlacement`` (``TreeConfig.confirm_placement``,
+beyond the method) checks the panel on an estimate that nothing hides: within the leave
+tolerances the episode ends, otherwise Done fails and the phases below take the panel up again.
+In the
 ablation "w/o VS" (``TreeConfig.visual_servo=False``) Tasks is Safety ▸ Done (HasTimeElapsed ▸
 ReleaseAndGoHome) ▸ CoarsePhase. The action leaves only request
 commands; ``SendArmCommand`` passes the tick's request through the dual-arm controller.
@@ -36,6 +40,7 @@ from __future__ import annotations
 import py_trees
 from py_trees.composites import Parallel, Selector, Sequence
 
+from behaviors.actions.confirm_placement import ConfirmPlacement
 from behaviors.actions.estimate_fabric import EstimateFabric
 from behaviors.actions.grasp_for_handoff import GraspForHandoff
 from behaviors.actions.read_arms import ReadArms
@@ -66,10 +71,11 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
     coarse_policy = RunCoarsePolicy(th.estimate_age_s.leave)
     coarse = Sequence("CoarsePhase", memory=False, children=[coarse_policy])
     if cfg.visual_servo:
+        confirm = [ConfirmPlacement(th.convergence, th.flatness)] if cfg.confirm_placement else []
         done = Sequence(
             "Done",
             memory=True,
-            children=[IsFabricFlat(th.flatness), HasConverged(th.convergence), release],
+            children=[IsFabricFlat(th.flatness), HasConverged(th.convergence), release, *confirm],
         )
         servo = Sequence(
             "ServoPhase",

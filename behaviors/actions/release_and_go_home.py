@@ -17,8 +17,8 @@ Status = py_trees.common.Status
 class ReleaseAndGoHome(CommandingLeaf):
     """Release the panel (pads lift in place, so it is not dragged) and move the pads home.
 
-    RUNNING until both pads hover at home, then SUCCESS, which ends the episode. Safe on stop:
-    lift.
+    RUNNING until both pads hover at home, then SUCCESS (``ConfirmPlacement`` follows, or the
+    episode ends). Safe on stop: lift.
 
     Blackboard: reads ``/arms/state``; writes ``/command/request``.
 

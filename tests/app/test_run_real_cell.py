@@ -288,6 +288,7 @@ def test_an_episode_without_any_estimate_says_so_and_has_no_numbers():
         ended_by="safety",
         safety_fault="lost perception: no estimate within 5.0 s",
         stalls=(),
+        placements=(),
         initial_error_m=None,
         initial_flatness=None,
         seed=0,

@@ -4,6 +4,7 @@ import pytest
 from py_trees.common import Status
 from tree_harness import (
     COARSE,
+    CONFIRM,
     HANDOFF,
     RELEASE,
     SERVO,
@@ -47,8 +48,8 @@ def test_scripted_episode_coarse_handoff_servo_rewrinkle_and_back_to_done(templa
             phase = {COARSE: "coarse", HANDOFF: "handoff", SERVO: "servo", RELEASE: "done"}
             assert h.read(keys.PHASE) == phase[expected]
     h.pads(0.0, 0.0, at_home=True)
-    assert h.tick() == RELEASE
-    assert h.root.status == Status.SUCCESS  # pads home: the episode is done
+    assert h.tick() == CONFIRM  # pads home, and this tick's estimate confirms the placement
+    assert h.root.status == Status.SUCCESS  # the episode is done
     # one controller step per tick, and the coarse policy was restarted on each entry
     assert len(h.controller.requests) == len(history) + 1
     assert h.policy.resets == 2
@@ -222,8 +223,40 @@ def test_once_done_the_release_runs_to_the_end_whatever_the_estimate_says(templa
     assert [h.tick() for _ in range(3)] == [RELEASE] * 3
     h.fabric(0.70, 0.012, 0.02)  # even a wrinkled estimate: the pads only lift and leave
     assert h.tick() == RELEASE and h.root.status == Status.RUNNING
+    h.fabric(0.99, 0.004, 0.001)  # seen with the pads home, the panel is placed
+    h.pads(0.0, 0.0, at_home=True)
+    assert h.tick() == CONFIRM and h.root.status == Status.SUCCESS
+
+
+def test_a_placement_found_off_at_home_is_taken_up_again(template):
+    h = TreeHarness(template)
+    h.fabric(0.99, 0.004, 0.001)  # the estimate while pressing: converged
+    h.pads(3.0, 3.0)
+    assert [h.tick() for _ in range(3)] == [SERVO, SERVO, RELEASE]
+    h.fabric(0.99, 0.012, 0.001)  # with the pads home, the whole panel shows 12 mm
+    h.pads(0.0, 0.0, at_home=True)
+    assert h.tick() == HANDOFF and h.root.status == Status.RUNNING  # grasped again
+    (check,) = h.read(keys.PLACEMENTS)
+    assert "‖ē‖ 12.0 mm" in check and "taken up again" in check
+    h.pads(3.0, 3.0)
+    assert h.tick() == SERVO
+    h.fabric(0.99, 0.004, 0.001)
+    assert [h.tick() for _ in range(3)] == [SERVO, SERVO, RELEASE]  # K = 3 from zero
+    h.pads(0.0, 0.0, at_home=True)
+    assert h.tick() == CONFIRM and h.root.status == Status.SUCCESS
+    assert h.read(keys.PLACEMENTS)[-1].endswith("confirmed")
+
+
+def test_without_the_check_the_episode_ends_at_home_as_in_the_method(template):
+    h = TreeHarness(template, scripted_config(confirm_placement=False))
+    assert CONFIRM not in {node.name for node in h.root.iterate()}
+    h.fabric(0.99, 0.004, 0.001)
+    h.pads(3.0, 3.0)
+    assert [h.tick() for _ in range(3)] == [SERVO, SERVO, RELEASE]
+    h.fabric(0.99, 0.012, 0.001)
     h.pads(0.0, 0.0, at_home=True)
     assert h.tick() == RELEASE and h.root.status == Status.SUCCESS
+    assert h.read(keys.PLACEMENTS) is None
 
 
 def test_done_needs_k_consecutive_fresh_estimates_after_a_rewrinkle(template):

@@ -11,6 +11,7 @@ import pytest
 from py_trees.common import Status
 from tree_harness import (
     COARSE,
+    CONFIRM,
     HANDOFF,
     RELEASE,
     SERVO,
@@ -158,7 +159,22 @@ def test_done_holds_through_the_release_and_ends_the_episode(template):
     h.pads(3.0, 3.0)
     assert h.tick() == RELEASE and h.root.status == Status.RUNNING
     h.pads(0.0, 0.0, at_home=True)
-    assert h.tick() == RELEASE and h.root.status == Status.SUCCESS
+    assert h.tick() == CONFIRM and h.root.status == Status.SUCCESS
+
+
+def test_the_placement_check_waits_for_an_estimate_taken_at_home(template):
+    h = TreeHarness(template, estimator_rate_hz=10.0)  # estimates on even ticks only
+    h.fabric(0.99, 0.004, 0.001)
+    h.pads(3.0, 3.0)
+    while h.tick() != RELEASE:
+        pass
+    if h.ticks % 2 == 0:
+        assert h.tick() == RELEASE  # still pressing: the pads lift first
+    h.pads(0.0, 0.0, at_home=True)  # home on an odd tick: the latest estimate is from before
+    assert (h.tick(), h.root.status) == (CONFIRM, Status.RUNNING)
+    assert h.read(keys.PLACEMENTS) == ()
+    assert (h.tick(), h.root.status) == (CONFIRM, Status.SUCCESS)
+    assert len(h.read(keys.PLACEMENTS)) == 1
 
 
 def test_without_visual_servo_the_budget_starts_again_with_each_target(template):

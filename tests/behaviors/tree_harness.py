@@ -30,7 +30,7 @@ from perception.metrics import PlanarPoseError, place_mesh
 
 PERIOD = 0.05
 COARSE, HANDOFF, SERVO = "RunCoarsePolicy", "GraspForHandoff", "ServoToTarget"
-RELEASE, STOP = "ReleaseAndGoHome", "StopAndLift"
+RELEASE, CONFIRM, STOP = "ReleaseAndGoHome", "ConfirmPlacement", "StopAndLift"
 HOME = ((-0.35, 0.0), (0.35, 0.0))
 
 
