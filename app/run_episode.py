@@ -33,6 +33,7 @@ from app.recording import EpisodeRecorder, PlotThresholds, RecordingEstimator
 from app.runtime import OverrunReport, TargetRun, run_targets
 from app.view_tree import LiveSnapshot
 from behaviors import keys
+from behaviors.actions.confirm_placement import PlacementCheck
 from hardware.interfaces import DualArmState
 from perception.estimator import FabricEstimate
 from perception.metrics import flatness, mean_alignment_error_norm, projected_iou
@@ -239,7 +240,7 @@ class EpisodeResult(_EpisodeRecord):
         safety_fault: the latched safety fault, '' if none.
         stalls: each time a phase gave up for lack of progress (sim time, phase, why), in order.
         placements: each check of the released panel with the pads home (time, the estimate's
-            ‖ē‖, θ and Φ, the verdict), in order; empty without ``tree.confirm_placement``.
+            ‖ē‖, θ and Φ, the verdict), in order; empty without ``tree.placement.check``.
         terminal_flatness: true Φ at the end.
         initial_error_m: true ‖ē‖ at the start, m.
         initial_flatness: true Φ at the start.
@@ -303,7 +304,8 @@ class EstimatedEpisodeResult(_EpisodeRecord):
         estimate_age_s: age of that estimate at the end, s; None without one.
         estimates_seen: distinct estimates the tree received during the episode.
         converged: the tree declared convergence (entered Done, with visual servoing on, and
-            stayed there: a placement found off at home withdraws it).
+            stayed there: a placement found off at home withdraws it) and the last check of the
+            placement, if any, confirmed it.
         time_s: the cell's time at the end, s.
         time_to_converge_s: the cell's time at which the tree last entered Done, if converged,
             else None.
@@ -314,7 +316,7 @@ class EstimatedEpisodeResult(_EpisodeRecord):
         safety_fault: the latched safety fault, '' if none.
         stalls: each time a phase gave up for lack of progress (time, phase, why), in order.
         placements: each check of the released panel with the pads home (time, the estimate's
-            ‖ē‖, θ and Φ, the verdict), in order; empty without ``tree.confirm_placement``.
+            ‖ē‖, θ and Φ, the verdict), in order; empty without ``tree.placement.check``.
         initial_error_m: estimated ‖ē‖ of the episode's first estimate, m; None without one.
         initial_flatness: estimated Φ of the episode's first estimate; None without one.
         seed: the task's seed.
@@ -497,11 +499,15 @@ class _Observer(ABC):
             "ended_by": ("safety" if fault else "done") if finished else "timeout",
             "safety_fault": fault,
             "stalls": tuple(self._read(keys.STALLS) or ())[self._stalls_before :],
-            "placements": tuple(self._read(keys.PLACEMENTS) or ())[self._placements_before :],
+            "placements": tuple(str(check) for check in self._placements()),
             "seed": int(self.run.config.task.seed),
             "target": self.run.targets[outcome.index].as_tuple(),
             "trace": tuple(self._trace),
         }
+
+    def _placements(self) -> tuple[PlacementCheck, ...]:
+        """This target's checks of the released panel."""
+        return tuple(self._read(keys.PLACEMENTS) or ())[self._placements_before :]
 
     def _read(self, key: keys.Key) -> Any:
         return keys.read(self.reader, key)
@@ -610,14 +616,16 @@ class EstimateObserver(_Observer):
         first = estimated[0] if estimated else None
         last = estimated[-1] if estimated else None
         age = self._read(keys.ESTIMATE_AGE) if self._read(keys.ESTIMATE) is not None else None
+        checks = self._placements()
+        converged = self._converged_at is not None and (not checks or checks[-1].confirmed)
         result = EstimatedEpisodeResult(
             terminal_error_m=None if last is None else last.mean_error_m,
             terminal_flatness=None if last is None else last.flatness,
             estimate_age_s=None if age is None else float(age),
             estimates_seen=len(self._stamps),
-            converged=self._converged_at is not None,
+            converged=converged,
             time_s=self.run.cell.now(),
-            time_to_converge_s=self._converged_at,
+            time_to_converge_s=self._converged_at if converged else None,
             initial_error_m=None if first is None else first.mean_error_m,
             initial_flatness=None if first is None else first.flatness,
             **self._common(outcome),

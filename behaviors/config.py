@@ -271,6 +271,29 @@ class HomeConfig:
 
 
 @dataclass(frozen=True)
+class PlacementConfig:
+    """The check of the released panel once the pads are home (``ConfirmPlacement``).
+
+    The check passes on the first estimate captured with the pads home when it is within the
+    leave tolerances of convergence and of the flatness guard; a failed check makes the tree take
+    the panel up again (a *re-take*). After ``max_retakes`` re-takes of one target, the next
+    check ends the episode whatever it finds (and says so), so an estimate that is biased the
+    same way on every grasp cannot keep the panel in a loop until the timeout.
+
+    Attributes:
+        check: False ends the episode on reaching home, as the method does. Ignored without
+            visual servoing.
+        max_retakes: re-takes of one target at most, >= 0.
+    """
+
+    check: bool = True
+    max_retakes: int = 1
+
+    def __post_init__(self) -> None:
+        _require(self.max_retakes >= 0, f"max_retakes must be >= 0, got {self.max_retakes}")
+
+
+@dataclass(frozen=True)
 class TreeConfig:
     """Everything ``create_root`` needs to build the tree.
 
@@ -289,10 +312,7 @@ class TreeConfig:
             steeply past 40 % occlusion); the README's "Behaviour tree semantics" has the
             measured comparison that left it off by default.
         coarse_only_duration_s: duration of the coarse policy in the w/o VS variant, s.
-        confirm_placement: with the pads home, ``Done`` checks the panel on the first estimate
-            captured there and ends only if it is within the leave tolerances of convergence
-            (else the panel is taken up again); False ends on reaching home, as the method
-            does. Ignored without visual servoing.
+        placement: whether and how often ``Done`` checks the panel with the pads home.
     """
 
     thresholds: GuardThresholds = field(default_factory=GuardThresholds)
@@ -304,7 +324,7 @@ class TreeConfig:
     visual_servo: bool = True
     servo_max_occlusion: float | None = None
     coarse_only_duration_s: float = 90.0
-    confirm_placement: bool = True
+    placement: PlacementConfig = field(default_factory=PlacementConfig)
 
     def __post_init__(self) -> None:
         _positive("coarse_only_duration_s", self.coarse_only_duration_s)

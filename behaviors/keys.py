@@ -73,7 +73,7 @@ STALLS = Key(
 )
 PLACEMENTS = Key(
     "/episode/placements",
-    "tuple[str, ...]",
+    "tuple[PlacementCheck, ...]",
     "each check of the released panel with the pads home: time, what was measured, the verdict",
 )
 

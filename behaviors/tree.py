@@ -21,9 +21,10 @@ guards pass, Done commits to the release (a sequence with memory; only Safety pr
 pads only lift and leave, so nothing changes the panel any more, while the estimate does change
 as the arms stop occluding it. Re-checking the guards let a learned estimate's frame-to-frame
 jitter of a few millimetres bounce the tree from Done back into a new handoff dozens of times
-in one episode. With the pads home, ``ConfirmPlacement`` (``TreeConfig.confirm_placement``,
-beyond the method) checks the panel on an estimate that nothing hides: within the leave
-tolerances the episode ends, otherwise Done fails and the phases below take the panel up again.
+in one episode. With the pads home, ``ConfirmPlacement`` (``TreeConfig.placement``, beyond
+the method) checks the panel on an estimate that nothing hides: within the leave tolerances the
+episode ends, otherwise Done fails and the phases below take the panel up again (a bounded
+number of times).
 In the
 ablation "w/o VS" (``TreeConfig.visual_servo=False``) Tasks is Safety ▸ Done (HasTimeElapsed ▸
 ReleaseAndGoHome) ▸ CoarsePhase. The action leaves only request
@@ -71,7 +72,11 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
     coarse_policy = RunCoarsePolicy(th.estimate_age_s.leave)
     coarse = Sequence("CoarsePhase", memory=False, children=[coarse_policy])
     if cfg.visual_servo:
-        confirm = [ConfirmPlacement(th.convergence, th.flatness)] if cfg.confirm_placement else []
+        confirm = (
+            [ConfirmPlacement(th.convergence, th.flatness, cfg.placement.max_retakes)]
+            if cfg.placement.check
+            else []
+        )
         done = Sequence(
             "Done",
             memory=True,

@@ -41,7 +41,7 @@ tree:
     convergence: {hold_estimates: 5}    # Done: K consecutive fresh estimates within 5 mm, 0.5°
   handoff: {max_attempts: 3, max_total_s: 30.0}  # bounded grasp attempts, then 10 s of coarse
   servo_max_occlusion: null  # e.g. 0.4: servoing holds while the pads hide more of the panel
-  confirm_placement: true    # Done re-checks the panel with the pads home (false: the method)
+  placement: {check: true, max_retakes: 1}  # Done checks the panel with the pads home (method: false)
 
 recording:
   path: runs/episode_seed{seed}.rrd   # rerun recording; {seed} is the task's seed; null: none

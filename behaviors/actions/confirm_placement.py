@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import py_trees
 
@@ -13,6 +14,49 @@ from hardware.interfaces import DualArmCommand
 from perception.estimator import FabricEstimate
 
 Status = py_trees.common.Status
+
+
+@dataclass(frozen=True)
+class PlacementCheck:
+    """One check of the released panel with the pads home.
+
+    Attributes:
+        time_s: capture time of the estimate checked, s.
+        error_m: its ‖ē‖, m.
+        theta_rad: its θ, rad.
+        flatness: its Φ.
+        fault: why the placement is off, '' when it is confirmed.
+        retake: whether the panel is taken up again (else the episode ends).
+        retakes: re-takes of this target so far, this one included.
+        max_retakes: re-takes allowed per target.
+    """
+
+    time_s: float
+    error_m: float
+    theta_rad: float
+    flatness: float
+    fault: str
+    retake: bool
+    retakes: int
+    max_retakes: int
+
+    @property
+    def confirmed(self) -> bool:
+        """Whether the placement was within the tolerances."""
+        return not self.fault
+
+    def __str__(self) -> str:
+        measured = (
+            f"‖ē‖ {self.error_m * 1e3:.1f} mm, θ {math.degrees(self.theta_rad):.2f}°, "
+            f"Φ {self.flatness:.3f}"
+        )
+        if self.confirmed:
+            verdict = "confirmed"
+        elif self.retake:
+            verdict = f"off ({self.fault}): taken up again ({self.retakes} of {self.max_retakes})"
+        else:
+            verdict = f"off ({self.fault}): ended, no re-take left ({self.max_retakes} allowed)"
+        return f"t={self.time_s:.1f} s at home: {measured}, {verdict}"
 
 
 def placement_fault(
@@ -45,15 +89,18 @@ class ConfirmPlacement(CommandingLeaf):
     the leaf's first tick arrives; then SUCCESS (which ends the episode) if that estimate is
     within the leave tolerances of convergence and flat (the flatness guard's leave
     threshold), else FAILURE: ``Done`` fails and the tree takes the panel up again from where
-    it lies (handoff and servoing, or the coarse phase). Each verdict is appended to
-    ``/episode/placements``. Safe on stop: lift.
+    it lies (handoff and servoing, or the coarse phase). Once ``max_retakes`` re-takes of the
+    current target have failed like that, the next check is SUCCESS whatever it finds. Each
+    check is appended to ``/episode/placements`` as a :class:`PlacementCheck`. Safe on stop:
+    lift.
 
-    Blackboard: reads ``/arms/state``, ``/time/now``, ``/fabric/estimate``,
+    Blackboard: reads ``/arms/state``, ``/time/now``, ``/fabric/estimate``, ``/task/target``,
     ``/episode/placements``; writes ``/command/request``, ``/episode/placements``.
 
     Args:
         convergence: the convergence rule, whose leave tolerances the placement must meet.
         flatness: the flatness guard's thresholds; the panel must be flat to its leave one.
+        max_retakes: how many times one target's panel is taken up again at most.
         name: the node's name.
     """
 
@@ -61,23 +108,30 @@ class ConfirmPlacement(CommandingLeaf):
         self,
         convergence: ConvergenceConfig,
         flatness: Hysteresis,
+        max_retakes: int = 1,
         name: str = "ConfirmPlacement",
     ) -> None:
         super().__init__(
             name,
             "done",
-            reads=(keys.TIME, keys.ESTIMATE, keys.PLACEMENTS),
+            reads=(keys.TIME, keys.ESTIMATE, keys.TARGET, keys.PLACEMENTS),
             writes=(keys.PLACEMENTS,),
         )
         self.convergence = convergence
         self.flatness = flatness
+        self.max_retakes = max_retakes
         self.home_since = math.inf
+        self.retakes = 0
+        self._target = None
 
     def setup(self, **kwargs) -> None:  # noqa: D102
         keys.write(self.blackboard, keys.PLACEMENTS, ())
 
     def initialise(self) -> None:  # noqa: D102
         self.home_since = keys.read(self.blackboard, keys.TIME)
+        target = keys.read(self.blackboard, keys.TARGET)
+        if target is not self._target:
+            self._target, self.retakes = target, 0
 
     def safe_command(self) -> DualArmCommand:  # noqa: D102
         return LIFT
@@ -91,13 +145,19 @@ class ConfirmPlacement(CommandingLeaf):
             )
             return Status.RUNNING
         fault = placement_fault(estimate, self.convergence, self.flatness)
-        measured = (
-            f"‖ē‖ {estimate.mean_error_norm * 1e3:.1f} mm, "
-            f"θ {math.degrees(estimate.pose_error.theta):.2f}°, Φ {estimate.flatness:.3f}"
+        retake = bool(fault) and self.retakes < self.max_retakes
+        self.retakes += retake
+        check = PlacementCheck(
+            time_s=float(estimate.timestamp),
+            error_m=estimate.mean_error_norm,
+            theta_rad=float(estimate.pose_error.theta),
+            flatness=float(estimate.flatness),
+            fault=fault,
+            retake=retake,
+            retakes=self.retakes,
+            max_retakes=self.max_retakes,
         )
-        verdict = f"off ({fault}): taken up again" if fault else "confirmed"
         placements = keys.read(self.blackboard, keys.PLACEMENTS, ())
-        message = f"t={estimate.timestamp:.1f} s at home: {measured}, {verdict}"
-        keys.write(self.blackboard, keys.PLACEMENTS, (*placements, message))
-        self.feedback_message = message
-        return Status.FAILURE if fault else Status.SUCCESS
+        keys.write(self.blackboard, keys.PLACEMENTS, (*placements, check))
+        self.feedback_message = str(check)
+        return Status.FAILURE if retake else Status.SUCCESS

@@ -28,6 +28,8 @@ def assert_done_on_target(result, max_error_m: float) -> None:
     assert phases[0] == "coarse" and phases[-1] == "done", phases
     assert "servo" in phases and phases.index("servo") < len(phases) - 1, phases
     assert "done" not in phases[:-1] and "safety" not in phases, phases
+    (check,) = result.placements  # checked once with the pads home, and confirmed
+    assert check.endswith("confirmed"), check
 
 
 @pytest.mark.parametrize("seed", [3, 6])

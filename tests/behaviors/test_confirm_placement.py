@@ -37,10 +37,14 @@ def test_the_tolerances_follow_the_config():
     assert placement_fault(estimate(error=0.003), tight, FLATNESS) == "‖ē‖ 3.0 mm > 2.0 mm"
 
 
-def arrive_home(now: float):
+TARGET = np.zeros((3, 3))
+
+
+def arrive_home(now: float, max_retakes: int = 1):
     bb = writer()
     keys.write(bb, keys.TIME, now)
-    leaf = ConfirmPlacement(CONVERGENCE, FLATNESS)
+    keys.write(bb, keys.TARGET, TARGET)
+    leaf = ConfirmPlacement(CONVERGENCE, FLATNESS, max_retakes)
     leaf.setup()
     return bb, leaf
 
@@ -61,23 +65,55 @@ def test_it_waits_for_an_estimate_captured_once_the_pads_are_home():
     tick(leaf, bb)
     assert leaf.status == Status.SUCCESS
     (check,) = keys.read(bb, keys.PLACEMENTS)
-    assert check == "t=10.0 s at home: ‖ē‖ 2.0 mm, θ 0.10°, Φ 1.000, confirmed"
+    assert check.confirmed and not check.retake
+    assert str(check) == "t=10.0 s at home: ‖ē‖ 2.0 mm, θ 0.10°, Φ 1.000, confirmed"
 
 
-def test_a_placement_found_off_fails_and_is_recorded_each_time():
-    bb, leaf = arrive_home(20.0)
+def home_again(bb, leaf, now: float, error: float) -> None:
+    """Done entered again later: the pads home at ``now``, an estimate at ``error``."""
+    leaf.stop(Status.INVALID)
+    keys.write(bb, keys.TIME, now)
+    keys.write(bb, keys.ESTIMATE, estimate(error=error, timestamp=now))
+    tick(leaf, bb)
+
+
+def test_a_placement_found_off_is_taken_up_again_as_often_as_allowed():
+    bb, leaf = arrive_home(20.0, max_retakes=2)
     keys.write(bb, keys.ESTIMATE, estimate(error=0.012, timestamp=20.0))
     tick(leaf, bb)
     assert leaf.status == Status.FAILURE
-    keys.write(bb, keys.TIME, 50.0)  # Done entered again later, the pads home again
-    keys.write(bb, keys.ESTIMATE, estimate(error=0.004, timestamp=50.0))
+    home_again(bb, leaf, 40.0, 0.011)
+    assert leaf.status == Status.FAILURE
+    home_again(bb, leaf, 60.0, 0.010)  # no re-take left: the episode ends, saying so
+    assert leaf.status == Status.SUCCESS
+    assert [str(check) for check in keys.read(bb, keys.PLACEMENTS)] == [
+        "t=20.0 s at home: ‖ē‖ 12.0 mm, θ 0.00°, Φ 1.000, off (‖ē‖ 12.0 mm > 8.0 mm): taken up "
+        "again (1 of 2)",
+        "t=40.0 s at home: ‖ē‖ 11.0 mm, θ 0.00°, Φ 1.000, off (‖ē‖ 11.0 mm > 8.0 mm): taken up "
+        "again (2 of 2)",
+        "t=60.0 s at home: ‖ē‖ 10.0 mm, θ 0.00°, Φ 1.000, off (‖ē‖ 10.0 mm > 8.0 mm): ended, no "
+        "re-take left (2 allowed)",
+    ]
+    assert not keys.read(bb, keys.PLACEMENTS)[-1].confirmed
+
+
+def test_a_re_take_that_succeeds_ends_confirmed_and_a_new_target_has_its_own_re_takes():
+    bb, leaf = arrive_home(20.0, max_retakes=1)
+    keys.write(bb, keys.ESTIMATE, estimate(error=0.012, timestamp=20.0))
+    tick(leaf, bb)
+    home_again(bb, leaf, 40.0, 0.004)
+    assert leaf.status == Status.SUCCESS and keys.read(bb, keys.PLACEMENTS)[-1].confirmed
+    keys.write(bb, keys.TARGET, TARGET.copy())  # the next target
+    home_again(bb, leaf, 60.0, 0.012)
+    assert leaf.status == Status.FAILURE  # taken up again: its re-take is not spent
+
+
+def test_without_re_takes_the_first_check_ends_the_episode():
+    bb, leaf = arrive_home(5.0, max_retakes=0)
+    keys.write(bb, keys.ESTIMATE, estimate(error=0.012, timestamp=5.0))
     tick(leaf, bb)
     assert leaf.status == Status.SUCCESS
-    assert keys.read(bb, keys.PLACEMENTS) == (
-        "t=20.0 s at home: ‖ē‖ 12.0 mm, θ 0.00°, Φ 1.000, off (‖ē‖ 12.0 mm > 8.0 mm): taken up "
-        "again",
-        "t=50.0 s at home: ‖ē‖ 4.0 mm, θ 0.00°, Φ 1.000, confirmed",
-    )
+    assert "ended, no re-take left (0 allowed)" in str(keys.read(bb, keys.PLACEMENTS)[-1])
 
 
 def test_a_stopped_check_leaves_the_pads_lifted():

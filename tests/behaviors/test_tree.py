@@ -16,6 +16,7 @@ from tree_harness import (
 
 from behaviors import keys
 from behaviors.actions.commanding_leaf import LIFT
+from behaviors.config import PlacementConfig
 from behaviors.tree import create_root
 
 
@@ -237,18 +238,18 @@ def test_a_placement_found_off_at_home_is_taken_up_again(template):
     h.pads(0.0, 0.0, at_home=True)
     assert h.tick() == HANDOFF and h.root.status == Status.RUNNING  # grasped again
     (check,) = h.read(keys.PLACEMENTS)
-    assert "‖ē‖ 12.0 mm" in check and "taken up again" in check
+    assert check.retake and "‖ē‖ 12.0 mm" in check.fault
     h.pads(3.0, 3.0)
     assert h.tick() == SERVO
     h.fabric(0.99, 0.004, 0.001)
     assert [h.tick() for _ in range(3)] == [SERVO, SERVO, RELEASE]  # K = 3 from zero
     h.pads(0.0, 0.0, at_home=True)
     assert h.tick() == CONFIRM and h.root.status == Status.SUCCESS
-    assert h.read(keys.PLACEMENTS)[-1].endswith("confirmed")
+    assert h.read(keys.PLACEMENTS)[-1].confirmed
 
 
 def test_without_the_check_the_episode_ends_at_home_as_in_the_method(template):
-    h = TreeHarness(template, scripted_config(confirm_placement=False))
+    h = TreeHarness(template, scripted_config(placement=PlacementConfig(check=False)))
     assert CONFIRM not in {node.name for node in h.root.iterate()}
     h.fabric(0.99, 0.004, 0.001)
     h.pads(3.0, 3.0)
