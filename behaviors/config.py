@@ -73,7 +73,8 @@ class ConvergenceConfig:
     estimator runs slower, and a tick that sees no new estimate adds no evidence. Converged when
     ‖ē‖ and |θ| are within their enter tolerances for ``hold_estimates`` consecutive fresh
     estimates, or when they are within the stall tolerances and ‖ē‖ has decreased by less than
-    ``min_progress_m`` over the last ``stall_estimates`` fresh estimates (no further progress).
+    ``min_progress_m`` over the last ``stall_estimates`` fresh estimates taken while servoing
+    (no further progress).
     It stays converged until ‖ē‖ or |θ| crosses its leave tolerance. Nothing is carried over a
     gap: a tick on which ``HasConverged`` is not evaluated starts the count again.
 

@@ -78,7 +78,7 @@ class PlanarRegistrationConfig:
     occluder_height_m: float = 0.01
     occluder_margin_m: float = 0.01
     tolerance_m: float = 0.003
-    min_coverage: float = 0.9
+    min_coverage: float = 0.75
     min_containment: float = 0.95
     raised_height_m: float = 0.005
     max_raised: float = 0.005

@@ -37,8 +37,15 @@ class ConvergenceMonitor:
         self._held = 0
         self._window.clear()
 
-    def update(self, error_norm: float, angle: float) -> bool:
-        """Add one sample and return whether the servoing has converged."""
+    def update(self, error_norm: float, angle: float, servoing: bool = True) -> bool:
+        """Add one sample and return whether the servoing has converged.
+
+        Args:
+            error_norm: ‖ē‖ of the estimate, m.
+            angle: θ of the estimate, rad.
+            servoing: whether the pads were servoing the panel when it was taken; only such
+                samples count towards a stall (a panel nobody moves makes no progress either).
+        """
         cfg = self.config
         angle = abs(angle)
         if not (math.isfinite(error_norm) and math.isfinite(angle)):
@@ -53,7 +60,10 @@ class ConvergenceMonitor:
             return self.converged
         within = cfg.error_m.update(False, error_norm) and cfg.angle_rad.update(False, angle)
         self._held = self._held + 1 if within else 0
-        self._window.append(error_norm)
+        if servoing:
+            self._window.append(error_norm)
+        else:
+            self._window.clear()
         if self._held >= cfg.hold_estimates:
             self.converged, self.reason = True, f"within tolerance for {self._held} estimates"
         elif self._stalled(error_norm, angle):
@@ -73,11 +83,13 @@ class HasConverged(StatefulBehaviour):
     """SUCCESS once the fabric has converged onto the target, until it leaves the tolerance.
 
     Converged means ‖ē‖ ≤ 5 mm and |θ| ≤ 0.5° (default) on K consecutive fresh estimates, or
-    within the stall tolerance without further progress; it switches off again only past the
-    leave tolerances (hysteresis). A tick that sees the same estimate as the one before adds
-    nothing; a tick on which the guard was not evaluated starts the count again.
+    within the stall tolerance without further progress while servoing (the previous tick was
+    commanded by the servo phase: a panel waiting for a handoff makes no progress either, and
+    is not done for it); it switches off again only past the leave tolerances (hysteresis). A
+    tick that sees the same estimate as the one before adds nothing; a tick on which the guard
+    was not evaluated starts the count again.
 
-    Blackboard: reads ``/fabric/estimate``.
+    Blackboard: reads ``/fabric/estimate``, ``/episode/phase``.
 
     Args:
         config: the convergence rule.
@@ -88,7 +100,7 @@ class HasConverged(StatefulBehaviour):
         super().__init__(name)
         self.monitor = ConvergenceMonitor(config)
         self.last_estimate_time: float | None = None
-        self.blackboard = keys.attach(self, reads=(keys.ESTIMATE,))
+        self.blackboard = keys.attach(self, reads=(keys.ESTIMATE, keys.PHASE))
 
     def reset(self) -> None:  # noqa: D102
         self.monitor.reset()
@@ -103,7 +115,8 @@ class HasConverged(StatefulBehaviour):
         error, angle = estimate.mean_error_norm, estimate.pose_error.theta
         if estimate.timestamp != self.last_estimate_time:
             self.last_estimate_time = estimate.timestamp
-            self.monitor.update(error, angle)
+            servoing = keys.read(self.blackboard, keys.PHASE) == "servo"
+            self.monitor.update(error, angle, servoing)
         converged = self.monitor.converged
         state = f"converged ({self.monitor.reason})" if converged else "not converged"
         self.feedback_message = f"‖ē‖={error:.4f} m, θ={math.degrees(angle):.2f}°: {state}"

@@ -75,6 +75,25 @@ def test_no_further_progress_inside_the_stall_tolerance_counts_as_converged():
     assert "no progress" in monitor.reason
 
 
+def test_a_panel_nobody_servos_does_not_stall_into_convergence():
+    monitor = ConvergenceMonitor(config(hold_estimates=100))
+    waiting = [0.0070, 0.0069, 0.0068, 0.0067, 0.0067]  # a handoff's pads on their way
+    assert not any(monitor.update(e, 0.0, servoing=False) for e in waiting)
+    stalled = [0.0067, 0.0066, 0.0066, 0.0066]  # servoing again: the window starts afresh
+    assert [monitor.update(e, 0.0, servoing=True) for e in stalled] == [False, False, False, True]
+
+
+def test_the_guard_counts_a_stall_only_after_servo_ticks():
+    bb = writer()
+    guard = HasConverged(config(hold_estimates=100))
+    script = [("handoff", F)] * 6 + [("servo", F)] * 3 + [("servo", S)]  # stall window: 4
+    for time, (phase, expected) in enumerate(script):
+        keys.write(bb, keys.PHASE, phase)
+        keys.write(bb, keys.ESTIMATE, estimate(error=0.007, timestamp=time))
+        tick(guard, bb)
+        assert guard.status == expected, phase
+
+
 def test_progress_or_a_large_error_is_not_a_stall():
     monitor = ConvergenceMonitor(config(hold_estimates=100))
     improving = [0.0079, 0.0076, 0.0073, 0.0070, 0.0067]  # 1.2 mm over the window
