@@ -135,6 +135,8 @@ class GuardThresholds:
             F_z^g = 2.5 N, off below 2.0 N).
         estimate_age_s: estimate age for ``IsEstimateFresh`` (default on at 0.25 s, off above
             0.5 s).
+        flatness_leave_estimates: consecutive fresh estimates below the flatness leave
+            threshold that switch ``IsFabricFlat`` off (1: the first, as in the method).
         convergence: tolerances of ``HasConverged``.
     """
 
@@ -142,10 +144,15 @@ class GuardThresholds:
     alignment_m: Hysteresis = field(default_factory=lambda: Hysteresis(0.05, 0.06, above=False))
     grasp_force_n: Hysteresis = field(default_factory=lambda: Hysteresis(2.5, 2.0, above=True))
     estimate_age_s: Hysteresis = field(default_factory=lambda: Hysteresis(0.25, 0.5, above=False))
+    flatness_leave_estimates: int = 3
     convergence: ConvergenceConfig = field(default_factory=ConvergenceConfig)
 
     def __post_init__(self) -> None:
         _require(self.flatness.above, "flatness must switch on large values")
+        _require(
+            self.flatness_leave_estimates >= 1,
+            f"flatness_leave_estimates must be >= 1, got {self.flatness_leave_estimates}",
+        )
         _require(
             self.flatness.leave >= 0.0 and self.flatness.enter <= 1.0,
             f"flatness thresholds must lie in [0, 1], got {self.flatness}",

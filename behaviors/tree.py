@@ -80,14 +80,19 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
         done = Sequence(
             "Done",
             memory=True,
-            children=[IsFabricFlat(th.flatness), HasConverged(th.convergence), release, *confirm],
+            children=[
+                IsFabricFlat(th.flatness, th.flatness_leave_estimates),
+                HasConverged(th.convergence),
+                release,
+                *confirm,
+            ],
         )
         servo = Sequence(
             "ServoPhase",
             memory=False,
             children=[
                 IsEstimateFresh(th.estimate_age_s),
-                IsFabricFlat(th.flatness),
+                IsFabricFlat(th.flatness, th.flatness_leave_estimates),
                 IsRoughlyAligned(th.alignment_m),
                 AreBothArmsGrasping(th.grasp_force_n),
                 ServoToTarget(cfg.servo_max_occlusion),
@@ -98,7 +103,7 @@ def create_root(config: TreeConfig | None = None) -> py_trees.behaviour.Behaviou
             memory=False,
             children=[
                 IsEstimateFresh(th.estimate_age_s),
-                IsFabricFlat(th.flatness),
+                IsFabricFlat(th.flatness, th.flatness_leave_estimates),
                 IsRoughlyAligned(th.alignment_m),
                 GraspForHandoff(cfg.grasp_points, cfg.transfer, cfg.handoff),
             ],

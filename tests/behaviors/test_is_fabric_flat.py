@@ -54,3 +54,41 @@ def test_fails_without_an_estimate_and_forgets_its_state():
 def test_hysteresis_rejects_thresholds_on_the_wrong_side(enter, leave, above):
     with pytest.raises(ValueError, match="leave|finite"):
         Hysteresis(enter, leave, above)
+
+
+def test_leaves_after_the_set_number_of_fresh_estimates_below_the_leave_threshold():
+    bb = writer()
+    guard = IsFabricFlat(GuardThresholds().flatness, leave_estimates=3)
+    script = [  # (Φ, estimate time, expected)
+        (0.96, 0, S),
+        (0.92, 1, S),  # 1 of 3 below 0.93
+        (0.92, 1, S),  # the same estimate again: still 1
+        (0.92, 2, S),  # 2 of 3
+        (0.94, 3, S),  # back inside the band: the count restarts
+        (0.92, 4, S),
+        (0.91, 5, S),
+        (0.90, 6, F),  # the third in a row: off
+        (0.94, 7, F),  # off, so the enter threshold applies again
+    ]
+    for flatness, time, expected in script:
+        keys.write(bb, keys.ESTIMATE, estimate(flatness=flatness, timestamp=time))
+        tick(guard, bb)
+        assert guard.status == expected, (flatness, time, guard.feedback_message)
+    assert guard.feedback_message == "Φ=0.94 >= 0.95: fails"
+
+
+@pytest.mark.parametrize("missing", [None, math.nan])
+def test_a_missing_or_non_finite_flatness_leaves_at_once(missing):
+    bb = writer()
+    guard = IsFabricFlat(GuardThresholds().flatness, leave_estimates=3)
+    keys.write(bb, keys.ESTIMATE, estimate(flatness=0.96))
+    tick(guard, bb)
+    assert guard.status == S
+    keys.write(bb, keys.ESTIMATE, None if missing is None else estimate(flatness=missing))
+    tick(guard, bb)
+    assert guard.status == F
+
+
+def test_refuses_a_count_below_one():
+    with pytest.raises(ValueError, match="leave_estimates"):
+        IsFabricFlat(GuardThresholds().flatness, leave_estimates=0)

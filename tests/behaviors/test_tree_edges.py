@@ -162,6 +162,33 @@ def test_done_holds_through_the_release_and_ends_the_episode(template):
     assert h.tick() == CONFIRM and h.root.status == Status.SUCCESS
 
 
+def test_a_handoff_survives_two_low_flatness_estimates_and_ends_on_the_third(template):
+    h = TreeHarness(template, scripted_config(flatness_leave_estimates=3))
+    h.fabric(0.96, 0.03)
+    assert [h.tick() for _ in range(2)] == [HANDOFF] * 2
+    h.fabric(0.92, 0.03)  # below the leave threshold: one, two estimates still hand off
+    assert [h.tick() for _ in range(2)] == [HANDOFF] * 2
+    h.fabric(0.94, 0.03)  # back inside the band: the count starts again
+    assert h.tick() == HANDOFF
+    h.fabric(0.92, 0.03)
+    assert [h.tick() for _ in range(3)] == [HANDOFF, HANDOFF, COARSE]
+    h.fabric(0.94, 0.03)  # off: re-entering needs the enter threshold
+    assert h.tick() == COARSE
+
+
+def test_the_flatness_count_is_of_fresh_estimates_not_ticks(template):
+    config = scripted_config(flatness_leave_estimates=2)
+    h = TreeHarness(template, config, estimator_rate_hz=10.0)  # an estimate every other tick
+    h.fabric(0.96, 0.03)
+    h.pads(3.0, 3.0)
+    while h.tick() != SERVO:
+        pass
+    if h.ticks % 2 == 1:
+        assert h.tick() == SERVO  # line up: the next tick brings a new estimate
+    h.fabric(0.80, 0.03)  # re-wrinkled
+    assert [h.tick() for _ in range(4)] == [SERVO, SERVO, COARSE, COARSE]
+
+
 def test_the_placement_check_waits_for_an_estimate_taken_at_home(template):
     h = TreeHarness(template, estimator_rate_hz=10.0)  # estimates on even ticks only
     h.fabric(0.99, 0.004, 0.001)

@@ -37,9 +37,13 @@ HOME = ((-0.35, 0.0), (0.35, 0.0))
 TICK_RATE_HZ = 1.0 / PERIOD
 
 
-def scripted_config(**overrides) -> TreeConfig:
-    """Default thresholds, K = 3."""
-    values = dict(thresholds=GuardThresholds(convergence=ConvergenceConfig(hold_estimates=3)))
+def scripted_config(flatness_leave_estimates: int = 1, **overrides) -> TreeConfig:
+    """Default thresholds, K = 3, and Φ leaving on its first estimate below the threshold."""
+    thresholds = GuardThresholds(
+        convergence=ConvergenceConfig(hold_estimates=3),
+        flatness_leave_estimates=flatness_leave_estimates,
+    )
+    values = dict(thresholds=thresholds)
     return TreeConfig(**{**values, **overrides})
 
 
