@@ -144,7 +144,7 @@ class GuardThresholds:
     alignment_m: Hysteresis = field(default_factory=lambda: Hysteresis(0.05, 0.06, above=False))
     grasp_force_n: Hysteresis = field(default_factory=lambda: Hysteresis(2.5, 2.0, above=True))
     estimate_age_s: Hysteresis = field(default_factory=lambda: Hysteresis(0.25, 0.5, above=False))
-    flatness_leave_estimates: int = 3
+    flatness_leave_estimates: int = 1
     convergence: ConvergenceConfig = field(default_factory=ConvergenceConfig)
 
     def __post_init__(self) -> None:

@@ -36,6 +36,7 @@ tree:
   visual_servo: true         # false: the "w/o VS" ablation (coarse policy only)
   thresholds:
     flatness: {enter: 0.95, leave: 0.93, above: true}        # Φ of the handoff (ε_Φ)
+    flatness_leave_estimates: 1         # fresh estimates in a row below 0.93 that end "flat"
     alignment_m: {enter: 0.05, leave: 0.06, above: false}    # ‖ē‖ of the handoff (ε_ē)
     grasp_force_n: {enter: 2.5, leave: 2.0, above: true}     # F_z of servoing (F_z^g)
     convergence: {hold_estimates: 5}    # Done: K consecutive fresh estimates within 5 mm, 0.5°
