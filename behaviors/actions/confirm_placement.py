@@ -69,13 +69,13 @@ def placement_fault(
     """
     error, angle = estimate.mean_error_norm, abs(estimate.pose_error.theta)
     faults = []
-    if not error <= convergence.error_m.leave:
+    if not convergence.error_m.update(True, error):
         faults.append(f"‖ē‖ {error * 1e3:.1f} mm > {convergence.error_m.leave * 1e3:.1f} mm")
-    if not angle <= convergence.angle_rad.leave:
+    if not convergence.angle_rad.update(True, angle):
         faults.append(
             f"|θ| {math.degrees(angle):.2f}° > {math.degrees(convergence.angle_rad.leave):.2f}°"
         )
-    if not estimate.flatness >= flatness.leave:
+    if not flatness.update(True, estimate.flatness):
         faults.append(f"Φ {estimate.flatness:.3f} < {flatness.leave:.2f}")
     return ", ".join(faults)
 

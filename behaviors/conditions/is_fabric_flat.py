@@ -41,11 +41,12 @@ class IsFabricFlat(HysteresisGuard):
             raise ValueError(f"leave_estimates must be >= 1, got {leave_estimates}")
         super().__init__(name, hysteresis)
         self.leave_estimates = leave_estimates
-        self._below: list[float] = []
+        self._below = 0
+        self._last_below: float | None = None
 
     def reset(self) -> None:  # noqa: D102
         super().reset()
-        self._below = []
+        self._below, self._last_below = 0, None
 
     def value(self) -> float | None:  # noqa: D102
         estimate = keys.read(self.blackboard, keys.ESTIMATE)
@@ -60,15 +61,15 @@ class IsFabricFlat(HysteresisGuard):
             and not self.hysteresis.update(True, estimate.flatness)
         )
         if not leaving:
-            self._below = []
+            self._below, self._last_below = 0, None
             return super().update()
-        if not self._below or self._below[-1] != estimate.timestamp:
-            self._below.append(estimate.timestamp)
-        if len(self._below) < self.leave_estimates:
+        if estimate.timestamp != self._last_below:
+            self._below, self._last_below = self._below + 1, estimate.timestamp
+        if self._below < self.leave_estimates:
             self.feedback_message = (
                 f"Φ={estimate.flatness:.4g} < {self.hysteresis.leave:.4g} on "
-                f"{len(self._below)} of {self.leave_estimates} estimates: holds"
+                f"{self._below} of {self.leave_estimates} estimates: holds"
             )
             return Status.SUCCESS
-        self._below = []
+        self._below, self._last_below = 0, None
         return super().update()
