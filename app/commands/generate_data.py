@@ -33,6 +33,7 @@ rtff generate-data --out data/gat_default --samples 1000 --seed 0
 rtff generate-data --out data/big --samples 20000 --workers 8 --resolution 256 \\
     --materials cotton_light cotton_heavy --material-widen 0.1 --scale-range 0.9 1.1
 rtff generate-data --out data/tiny --samples 50 --test-size   # the tests' cheap configuration
+rtff generate-data --out data/panels --random-panels 12 --samples 1800 --workers 2
 rtff generate-data --out /shared/data/big --samples 60000 --executor ray --ray-address auto
 """
 
@@ -91,6 +92,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--template", type=Path, help="panel outline, .dxf or .json (default: the shipped panel)"
+    )
+    parser.add_argument(
+        "--random-panels",
+        type=count,
+        metavar="K",
+        help="instead of one panel, K garment-like outlines drawn at random "
+        "(perception.random_outlines): --out becomes a folder of K datasets, one per panel, "
+        "--samples split evenly between them (train on all with rtff train-gat --data DIR)",
+    )
+    parser.add_argument(
+        "--panel-seed",
+        type=index,
+        default=0,
+        help="--random-panels: the first outline's seed (the others follow it)",
     )
     parser.add_argument("--piece", help="the piece of an AAMA / ASTM pattern --template")
     parser.add_argument("--size", help="that piece's size")
@@ -162,6 +177,10 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_arguments(args)
     executor = executor_of_arguments(args, config.workers)
     check_output_folder("--out", args.out)
+    if args.random_panels is not None:
+        if args.template is not None:
+            raise ValueError("--random-panels draws its own outlines: leave out --template")
+        return _generate_random_panels(args, config, executor)
     template = None
     if args.template is not None:
         template = TemplateMesh.load(
@@ -174,15 +193,56 @@ def run(args: argparse.Namespace) -> int:
             args.out, config, template, progress=not args.no_progress, executor=executor
         )
     except KeyboardInterrupt:
-        print(
-            f"rtff: interrupted; the complete shards stay in {args.out}: run the same command "
-            "to resume",
-            file=sys.stderr,
-        )
-        return 130
+        return _interrupted(args.out)
+    _print_summary(summary)
+    return 0
+
+
+def _generate_random_panels(args: argparse.Namespace, config, executor) -> int:
+    """``--random-panels K``: one dataset per drawn outline in ``out/<panel name>``.
+
+    Panel ``k`` is :func:`perception.random_outlines.random_outline` of seed
+    ``--panel-seed + k`` and its dataset has seed ``--seed + k``, so each panel's dataset is
+    deterministic and a rerun resumes every one of them.
+    """
+    from dataclasses import replace
+
+    from app.synthetic_data import generate_data
+    from perception.random_outlines import random_outline
+    from perception.template import TemplateMesh
+
+    panels = args.random_panels
+    per_panel = -(-config.count // panels)
+    for k in range(panels):
+        outline = random_outline(args.panel_seed + k)
+        template = TemplateMesh.from_outline(outline, n_vertices=config.template_vertices)
+        print(f"panel {k + 1}/{panels}: {template.name}", flush=True)
+        panel_config = replace(config, count=per_panel, seed=config.seed + k)
+        try:
+            summary = generate_data(
+                args.out / template.name,
+                panel_config,
+                template,
+                progress=not args.no_progress,
+                executor=executor,
+            )
+        except KeyboardInterrupt:
+            return _interrupted(args.out)
+        _print_summary(summary)
+    return 0
+
+
+def _interrupted(out: Path) -> int:
+    print(
+        f"rtff: interrupted; the complete shards stay in {out}: run the same command to resume",
+        file=sys.stderr,
+    )
+    return 130
+
+
+def _print_summary(summary) -> None:
     print(
         f"{summary.count} samples in {summary.root} ({summary.generated} made in "
         f"{summary.seconds:.1f} s, {summary.samples_per_second:.2f} samples/s; "
         f"{summary.bytes_per_1000_samples / 1e6:.1f} MB per 1,000 samples)"
     )
-    return 0

@@ -35,12 +35,17 @@ rtff train-gat --data data/gat_default --out runs/gat --epochs 80 --resume   # 3
 rtff train-gat --data data/big --out runs/gat_big --device cuda --timeout 7200
 rtff train-gat --config train.yaml --set model.heads=8
 rtff train-gat --data data/big --out runs/gat_big --accelerate   # through accelerate, 1 process
+rtff train-gat --data data/panels --out runs/gat_any \\
+    --init perception/checkpoints/gat_default.safetensors   # one model for any panel
+rtff train-gat --data data/my_panel --out runs/my_panel \\
+    --init perception/checkpoints/gat_any.safetensors       # fine-tuned for one new panel
 """
 
 
 SHORTCUTS = {
     "data": "data",
     "out": "out",
+    "init": "init",
     "epochs": "epochs",
     "batch_size": "batch_size",
     "lr": "learning_rate",
@@ -66,7 +71,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     add_config_arguments(parser)
     parser.add_argument(
-        "--data", type=Path, metavar="DIR", help="data: dataset directory (required)"
+        "--data",
+        type=Path,
+        metavar="DIR",
+        help="data: dataset directory, or a folder of datasets of several panels (rtff "
+        "generate-data --random-panels): the model then serves any panel (required)",
+    )
+    parser.add_argument(
+        "--init",
+        type=Path,
+        metavar="CHECKPOINT",
+        help="init: start from this checkpoint's weights and model config, whatever panel it "
+        "was trained for (default: random weights)",
     )
     parser.add_argument("--out", type=Path, metavar="DIR", help="out: output directory (required)")
     parser.add_argument("--epochs", type=count, help="epochs: in total (default: 50)")

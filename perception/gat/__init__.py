@@ -16,6 +16,7 @@ from perception.gat.checkpoint import (
     load_checkpoint,
     read_checkpoint_metadata,
     save_checkpoint,
+    serves_any_panel,
 )
 from perception.gat.model import (
     DepthEncoder,
@@ -49,6 +50,7 @@ __all__ = [
     "rigid_yaw",
     "rotate_images",
     "save_checkpoint",
+    "serves_any_panel",
     "template_identity",
     "turn_meshes",
     "wrap_angle",

@@ -2,8 +2,10 @@
 
 A checkpoint is one safetensors file: the model's weights and persistent buffers, and metadata
 with the format and its version, the model config, the template's identity
-(:func:`~perception.gat.model.template_identity`) and a model card (JSON facts such as metrics
-and the epoch). :func:`load_checkpoint` rebuilds the model for a template and raises
+(:func:`~perception.gat.model.template_identity`), the identities of the panels it was trained
+on and a model card (JSON facts such as metrics and the epoch). A checkpoint trained on one
+panel serves that panel; one trained across several panels serves any panel
+(:func:`serves_any_panel`). :func:`load_checkpoint` rebuilds the model for a template and raises
 :class:`CheckpointError` with a clear message for a corrupt file, another format, or a model
 made for another template or configuration.
 """
@@ -18,7 +20,12 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from perception.gat.model import MeshGAT, MeshGATConfig, template_identity
+from perception.gat.model import (
+    PERSISTENT_TEMPLATE_BUFFERS,
+    MeshGAT,
+    MeshGATConfig,
+    template_identity,
+)
 from perception.template import TemplateMesh
 
 CHECKPOINT_FORMAT = "rtff-meshgat"
@@ -53,7 +60,11 @@ def _panel(identity: dict) -> str:
 
 
 def save_checkpoint(
-    path: str | Path, model: MeshGAT, card: dict | None = None, half: bool = False
+    path: str | Path,
+    model: MeshGAT,
+    card: dict | None = None,
+    half: bool = False,
+    panels: list[dict] | None = None,
 ) -> Path:
     """Write the model's weights and buffers as safetensors, with its config in the metadata.
 
@@ -63,6 +74,8 @@ def save_checkpoint(
         card: JSON-serialisable facts stored in the metadata too (metrics, epoch, ...).
         half: store the weights as float16 (half the size; loading restores float32). The
             template's buffers stay float32.
+        panels: the template identities of the panels it was trained on (default: the model's
+            template alone); more than one makes a checkpoint that serves any panel.
 
     Returns:
         The path written.
@@ -78,6 +91,7 @@ def save_checkpoint(
         "version": str(CHECKPOINT_VERSION),
         "config": json.dumps(asdict(model.config)),
         "template": json.dumps(model.template_identity),
+        "panels": json.dumps(panels or [model.template_identity]),
         "card": json.dumps(card or {}),
     }
     temporary = path.with_name(f".{path.name}.tmp")
@@ -87,7 +101,10 @@ def save_checkpoint(
 
 
 def read_checkpoint_metadata(path: str | Path) -> dict:
-    """The metadata of a checkpoint: ``config`` (dict), ``template`` (dict) and ``card`` (dict).
+    """The metadata of a checkpoint: ``config``, ``template``, ``card`` (dicts) and ``panels``.
+
+    ``panels`` lists the template identities it was trained on (the template alone for a
+    checkpoint written before it was stored).
 
     Raises:
         CheckpointError: missing or unreadable file, or not a MeshGAT checkpoint of this version.
@@ -112,15 +129,36 @@ def read_checkpoint_metadata(path: str | Path) -> dict:
             f"(format {metadata.get('format')!r}, version {metadata.get('version')!r})"
         )
     try:
-        return {key: json.loads(metadata[key]) for key in ("config", "template", "card")}
+        read = {key: json.loads(metadata[key]) for key in ("config", "template", "card")}
+        read["panels"] = json.loads(metadata["panels"]) if "panels" in metadata else []
     except (KeyError, json.JSONDecodeError) as error:
         raise CheckpointError(f"checkpoint {path} has broken metadata: {error}") from error
+    read["panels"] = read["panels"] or [read["template"]]
+    return read
+
+
+def serves_any_panel(metadata: dict) -> bool:
+    """Whether a checkpoint (its :func:`read_checkpoint_metadata`) was trained across panels."""
+    return len({panel.get("sha1") for panel in metadata["panels"]}) > 1
 
 
 def load_checkpoint(
-    path: str | Path, template: TemplateMesh, device: str | torch.device = "cpu"
+    path: str | Path,
+    template: TemplateMesh,
+    device: str | torch.device = "cpu",
+    any_template: bool = False,
 ) -> tuple[MeshGAT, dict]:
     """Rebuild a model from a checkpoint for ``template``.
+
+    A checkpoint that serves any panel (:func:`serves_any_panel`) is pointed at ``template``
+    whatever panel it was saved with; any other must have been trained for ``template``.
+
+    Args:
+        path: the checkpoint.
+        template: the panel to serve.
+        device: where the model goes.
+        any_template: point the weights at ``template`` even if the checkpoint was trained
+            for one other panel (to start training for a new panel from them).
 
     Returns:
         ``(model in eval mode, card)``.
@@ -131,7 +169,8 @@ def load_checkpoint(
     """
     metadata = read_checkpoint_metadata(path)
     expected = template_identity(template)
-    if metadata["template"] != expected:
+    retarget = metadata["template"] != expected
+    if retarget and not (any_template or serves_any_panel(metadata)):
         raise TemplateMismatchError(path, metadata["template"], expected)
     try:
         config = MeshGATConfig(**metadata["config"])
@@ -140,6 +179,9 @@ def load_checkpoint(
     model = MeshGAT(template, config)
     try:
         state = load_file(str(path))
+        if retarget:
+            own = model.state_dict()
+            state.update({name: own[name] for name in PERSISTENT_TEMPLATE_BUFFERS})
         model.load_state_dict(state, strict=True)
     except (SafetensorError, RuntimeError, OSError) as error:
         raise CheckpointError(

@@ -34,8 +34,9 @@ orientation from a few thousand samples: it sees upright panels only and spends 
 the wrinkles.
 
 Any template works: its rest positions, edges and boundary flags are buffers of the model, so the
-vertex count is never hard-coded. Checkpoints are in :mod:`perception.gat.checkpoint`, the
-training losses in :mod:`perception.gat.losses`.
+vertex count is never hard-coded, and :meth:`MeshGAT.use_template` points the same weights at
+another template (a model trained across many panels serves panels it never saw). Checkpoints
+are in :mod:`perception.gat.checkpoint`, the training losses in :mod:`perception.gat.losses`.
 """
 
 from __future__ import annotations
@@ -115,6 +116,10 @@ class MeshGATConfig:
             raise ValueError(f"yaw_hypotheses must be >= 0, got {self.yaw_hypotheses}")
         if not 0.0 <= self.negative_slope < 1.0:
             raise ValueError(f"negative_slope must lie in [0, 1), got {self.negative_slope}")
+
+
+PERSISTENT_TEMPLATE_BUFFERS = ("rest", "boundary", "keypoints")
+"""The template buffers a checkpoint stores (the template it was last used with)."""
 
 
 def template_identity(template: TemplateMesh) -> dict:
@@ -347,20 +352,15 @@ class MeshGAT(nn.Module):
     def __init__(self, template: TemplateMesh, config: MeshGATConfig | None = None) -> None:
         super().__init__()
         self.config = config or MeshGATConfig()
-        self.template_identity = template_identity(template)
         cfg = self.config
-        neighbours, padding = neighbour_table(template.n_vertices, template.edges)
-        self.register_buffer("rest", torch.as_tensor(template.vertices, dtype=torch.float32))
-        self.register_buffer("boundary", torch.as_tensor(template.is_boundary, dtype=torch.float32))
-        self.register_buffer(
-            "keypoints", torch.as_tensor(template.keypoint_indices, dtype=torch.long)
-        )
-        self.register_buffer("neighbours", neighbours, persistent=False)
-        self.register_buffer("padding", padding, persistent=False)
+        self._template_buffers: dict[tuple, tuple[dict, dict]] = {}
+        identity, buffers = self._buffers_of(template, torch.device("cpu"))
+        self.template_identity = identity
+        for name, tensor in buffers.items():
+            self.register_buffer(name, tensor, persistent=name in PERSISTENT_TEMPLATE_BUFFERS)
         self.encoder = DepthEncoder(cfg.encoder_width, cfg.image_size)
         self.global_projection = nn.Linear(self.encoder.global_channels, cfg.global_features)
         self.local_projection = nn.Linear(self.encoder.local_channels, cfg.local_features)
-        self._register_yaw_search(template)
         self.orientation = OrientationScorer(cfg.orientation_width, cfg.image_size)
         self.pose = nn.Linear(cfg.global_features, 4)
         nn.init.zeros_(self.pose.weight)
@@ -376,6 +376,37 @@ class MeshGAT(nn.Module):
     def n_vertices(self) -> int:
         """Number of template vertices N."""
         return int(self.rest.shape[0])
+
+    def use_template(self, template: TemplateMesh) -> None:
+        """Predict ``template``'s mesh from now on, with the same weights.
+
+        The weights are the same for every template (the nodes' features, the attention over
+        the template's edges and the decoders are per vertex); what changes are the template's
+        buffers (rest positions, boundary, keypoints, sender table, the yaw search's
+        footprints), computed once per template and device and then reused.
+        """
+        identity, buffers = self._buffers_of(template, self.rest.device)
+        for name, tensor in buffers.items():
+            setattr(self, name, tensor)
+        self.template_identity = identity
+
+    def _buffers_of(self, template: TemplateMesh, device: torch.device) -> tuple[dict, dict]:
+        """The template's identity and buffers on ``device`` (cached)."""
+        identity = template_identity(template)
+        key = (identity["sha1"], tuple(template.keypoint_indices.tolist()), str(device))
+        if key not in self._template_buffers:
+            neighbours, padding = neighbour_table(template.n_vertices, template.edges)
+            buffers = {
+                "rest": torch.as_tensor(template.vertices, dtype=torch.float32),
+                "boundary": torch.as_tensor(template.is_boundary, dtype=torch.float32),
+                "keypoints": torch.as_tensor(template.keypoint_indices, dtype=torch.long),
+                "neighbours": neighbours,
+                "padding": padding,
+                **self._yaw_search(template),
+            }
+            buffers = {name: tensor.to(device) for name, tensor in buffers.items()}
+            self._template_buffers[key] = (identity, buffers)
+        return self._template_buffers[key]
 
     def forward(self, image: torch.Tensor) -> torch.Tensor:
         """(B, 1, R, R) height images -> (B, N, 3) meshes in the image's local frame, metres."""
@@ -504,8 +535,8 @@ class MeshGAT(nn.Module):
             inside = flat @ self.turned_footprints.view(hypotheses, -1).T
             return on_fabric.mean(-1) + inside / flat.sum(-1, keepdim=True).clamp(min=1.0)
 
-    def _register_yaw_search(self, template: TemplateMesh) -> None:
-        """Non-persistent buffers of the yaw search: turned vertices and footprints."""
+    def _yaw_search(self, template: TemplateMesh) -> dict[str, torch.Tensor]:
+        """The yaw search's buffers: hypothesis yaws, turned vertices and footprints."""
         cfg = self.config
         count = cfg.yaw_hypotheses
         yaws = np.arange(count) * (2.0 * np.pi / max(count, 1))
@@ -516,11 +547,11 @@ class MeshGAT(nn.Module):
         footprints = np.zeros((count, cfg.image_size**2), dtype=np.float32)
         for k, yaw in enumerate(yaws):
             footprints[k] = self._footprint(template, yaw).reshape(-1)
-        self.register_buffer("yaws", torch.as_tensor(yaws, dtype=torch.float32), persistent=False)
-        self.register_buffer(
-            "turned_vertices", torch.as_tensor(grid, dtype=torch.float32), persistent=False
-        )
-        self.register_buffer("turned_footprints", torch.as_tensor(footprints), persistent=False)
+        return {
+            "yaws": torch.as_tensor(yaws, dtype=torch.float32),
+            "turned_vertices": torch.as_tensor(grid, dtype=torch.float32),
+            "turned_footprints": torch.as_tensor(footprints),
+        }
 
     def _footprint(self, template: TemplateMesh, yaw: float) -> np.ndarray:
         """(R, R) mask of the template turned by ``yaw``, in the image geometry."""

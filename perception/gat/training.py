@@ -42,9 +42,11 @@ from torch.utils.data import DataLoader, Subset
 
 from perception.datasets import (
     Compose,
+    DatasetFormatError,
     DepthMeshDataset,
     GaussianDepthNoise,
     RandomOcclusion,
+    read_template,
     template_header,
     training_augmentation,
 )
@@ -56,6 +58,7 @@ from perception.gat import (
     load_checkpoint,
     rigid_yaw,
     save_checkpoint,
+    template_identity,
 )
 from perception.gat.data_parallel import training_runner
 from perception.gat.losses import (
@@ -65,6 +68,7 @@ from perception.gat.losses import (
     training_frames,
     training_loss,
 )
+from perception.gat.panels import PanelBatchSampler, concatenated, dataset_roots
 from perception.provenance import code_version, describe
 from perception.rasterize import RasterConfig
 from perception.template import TemplateMesh, default_template
@@ -77,7 +81,8 @@ class TrainConfig:
     """What ``rtff train-gat`` does.
 
     Attributes:
-        data: the dataset directory (:mod:`perception.datasets`).
+        data: the dataset directory (:mod:`perception.datasets`), or a folder of datasets, one
+            per panel (:mod:`perception.gat.panels`): the model then serves any panel.
         out: where checkpoints, history and the model card go.
         epochs: training epochs (in total, counting those of a resumed run).
         batch_size: samples per step.
@@ -91,6 +96,8 @@ class TrainConfig:
         max_minutes: stop after the epoch that would end past this wall time (None: no limit).
         resume: continue from ``out/last.safetensors`` and its optimiser state.
         model: the model's sizes (the image geometry comes from the dataset).
+        init: start from this checkpoint's weights and model config (trained for any panel;
+            a new panel's model is best started from the shipped one); None: random weights.
         progress: show tqdm bars.
         accelerate: run through Hugging Face accelerate (data-parallel over the processes of
             ``accelerate launch``; one process: the same training as without it).
@@ -110,6 +117,7 @@ class TrainConfig:
     max_minutes: float | None = None
     resume: bool = False
     model: MeshGATConfig = field(default_factory=MeshGATConfig)
+    init: Path | None = None
     progress: bool = True
     accelerate: bool = False
 
@@ -125,6 +133,8 @@ class TrainConfig:
             raise ValueError(f"device must be auto, cpu or cuda, got {self.device!r}")
         if self.max_minutes is not None and not self.max_minutes > 0.0:
             raise ValueError(f"max_minutes must be > 0, got {self.max_minutes}")
+        if self.init is not None and self.resume:
+            raise ValueError("init starts a new run and resume continues one: give one of them")
 
 
 def validation_transform(raster: RasterConfig) -> Compose:
@@ -165,6 +175,28 @@ def check_dataset_template(dataset: DepthMeshDataset, template: TemplateMesh) ->
             f"{header['n_vertices']} vertices, not for {template.name!r} with "
             f"{template.n_vertices} (or the vertices differ)"
         )
+
+
+@torch.no_grad()
+def evaluate_panels(
+    model: MeshGAT,
+    loaders: list[DataLoader],
+    templates: list[TemplateMesh],
+    device: torch.device,
+    gather: Callable[[torch.Tensor], torch.Tensor] | None = None,
+) -> dict[str, float]:
+    """:func:`evaluate_split` over each panel's loader with its template, averaged per sample."""
+    if len(templates) == 1:
+        return evaluate_split(model, loaders[0], device, gather)
+    totals: dict[str, float] = {}
+    counts: dict[str, int] = {}
+    for loader, template in zip(loaders, templates, strict=True):
+        model.use_template(template)
+        count = len(loader.dataset)
+        for name, value in evaluate_split(model, loader, device, gather).items():
+            totals[name] = totals.get(name, 0.0) + value * count
+            counts[name] = counts.get(name, 0) + count
+    return {name: totals[name] / counts[name] for name in totals}
 
 
 @torch.no_grad()
@@ -289,10 +321,49 @@ class TrainingStep(torch.nn.Module):
         return terms.total + self.weights.orientation * orientation, terms, orientation
 
 
+def _stored_template(root: Path, probe: DepthMeshDataset) -> TemplateMesh:
+    """A dataset's stored template, or the shipped panel for a dataset that stores none."""
+    try:
+        return read_template(root)
+    except DatasetFormatError:
+        return default_template(n_vertices=probe.header["template"]["n_vertices"])
+
+
+def panel_templates(
+    roots: list[Path], template: TemplateMesh | None
+) -> tuple[list[TemplateMesh], list[DepthMeshDataset]]:
+    """The template of each dataset and a probe of its training split.
+
+    One dataset: ``template`` (default: the one it stores, or the shipped panel with its vertex
+    count), checked against it. Several: each dataset's own stored template.
+
+    Raises:
+        ValueError: a dataset of another template, or images of different geometries.
+    """
+    probes = [DepthMeshDataset(root, "train") for root in roots]
+    if len(roots) == 1:
+        templates = [template or _stored_template(roots[0], probes[0])]
+    elif template is not None:
+        raise ValueError(f"{len(roots)} panels' datasets: each brings its template, give none")
+    else:
+        templates = [read_template(root) for root in roots]
+    for probe, panel in zip(probes, templates, strict=True):
+        check_dataset_template(probe, panel)
+        if probe.raster != probes[0].raster:
+            raise ValueError(
+                f"dataset {probe.root} has images of {probe.raster}, {probes[0].root} of "
+                f"{probes[0].raster}: panels trained together need one image geometry"
+            )
+    return templates, probes
+
+
 def train(
     config: TrainConfig, template: TemplateMesh | None = None, command: str | None = None
 ) -> dict:
     """Train (or resume) and write the outputs; returns the final training state.
+
+    With a folder of datasets, one per panel, every batch is of one panel, the model's template
+    follows the batch and the checkpoints serve any panel.
 
     With ``config.accelerate`` the run goes through Hugging Face accelerate: under ``accelerate
     launch`` each process trains on its share of every epoch's batches (``batch_size`` each)
@@ -301,7 +372,7 @@ def train(
 
     Args:
         config: what to do.
-        template: the panel (default: the shipped one with the dataset's vertex count).
+        template: the panel of a single dataset (default: the one it stores).
         command: the command line recorded in the model card.
 
     Raises:
@@ -313,23 +384,43 @@ def train(
     runner = training_runner(config.accelerate, resolve_device(config.device))
     device = runner.device
     torch.manual_seed(config.seed)
-    probe = DepthMeshDataset(config.data, "train")
-    template = template or default_template(n_vertices=probe.header["template"]["n_vertices"])
-    check_dataset_template(probe, template)
-    raster = probe.raster
+    roots = dataset_roots(config.data)
+    templates, probes = panel_templates(roots, template)
+    several = len(roots) > 1
+    if several and config.accelerate:
+        raise ValueError(
+            "training across several panels runs in one process: leave out --accelerate"
+        )
+    raster = probes[0].raster
     model_config = replace(config.model, image_size=raster.resolution, extent_m=raster.extent_m)
-    train_set = InMemoryDataset(config.data, "train", training_augmentation(raster), config.seed)
-    val_set = InMemoryDataset(config.data, "val", validation_transform(raster), config.seed)
-    if len(train_set) == 0 or len(val_set) == 0:
-        raise ValueError(f"dataset {config.data} needs train and val samples (>= 10 samples)")
+    train_sets = [
+        InMemoryDataset(root, "train", training_augmentation(raster), config.seed) for root in roots
+    ]
+    val_sets = [
+        InMemoryDataset(root, "val", validation_transform(raster), config.seed) for root in roots
+    ]
+    for root, train_set, val_set in zip(roots, train_sets, val_sets, strict=True):
+        if len(train_set) == 0 or len(val_set) == 0:
+            raise ValueError(f"dataset {root} needs train and val samples (>= 10 samples)")
     out = Path(config.out)
     out.mkdir(parents=True, exist_ok=True)
-    model = MeshGAT(template, model_config).to(device)
+    model = MeshGAT(templates[0], model_config).to(device)
+    if config.init is not None:
+        model, _ = load_checkpoint(config.init, templates[0], device, any_template=True)
+        if (model.config.image_size, model.config.extent_m) != (
+            raster.resolution,
+            raster.extent_m,
+        ):
+            raise ValueError(
+                f"--init {config.init} was trained on {model.config.image_size}² images over "
+                f"{model.config.extent_m} m, the data are {raster.resolution}² over "
+                f"{raster.extent_m} m"
+            )
     optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
     state = {"epoch": 0, "best_mve_m": math.inf, "best_epoch": None, "seconds": 0.0}
     history: list[dict] = []
     if config.resume:
-        model, _ = load_checkpoint(out / "last.safetensors", template, device)
+        model, _ = load_checkpoint(out / "last.safetensors", templates[0], device)
         if model.config != model_config:
             raise CheckpointError(f"{out / 'last.safetensors'} was made with another model config")
         optimizer = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
@@ -345,16 +436,27 @@ def train(
     # The loaders see the datasets through a Subset: accelerate's loader sets the epoch of a
     # dataset it can see, counting its own passes from 0, and the loop sets the epochs itself
     # (the validation draw stays fixed; a resumed run goes on from its epoch).
-    loader = DataLoader(
-        Subset(train_set, range(len(train_set))),
-        batch_size=config.batch_size,
-        shuffle=True,
-        drop_last=True,
-        generator=shuffling,
-    )
-    val_loader = DataLoader(Subset(val_set, range(len(val_set))), batch_size=config.batch_size)
+    if several:
+        loader = DataLoader(
+            concatenated(train_sets),
+            batch_sampler=PanelBatchSampler(
+                [len(d) for d in train_sets], config.batch_size, shuffling
+            ),
+        )
+    else:
+        loader = DataLoader(
+            Subset(train_sets[0], range(len(train_sets[0]))),
+            batch_size=config.batch_size,
+            shuffle=True,
+            drop_last=True,
+            generator=shuffling,
+        )
+    val_loaders = [
+        DataLoader(Subset(d, range(len(d))), batch_size=config.batch_size) for d in val_sets
+    ]
     step = TrainingStep(model, config.weights, DepthPoints(raster, config.chamfer_points))
-    step, stepper, loader, val_loader = runner.prepare(step, optimizer, loader, val_loader)
+    step, stepper, loader, *val_loaders = runner.prepare(step, optimizer, loader, *val_loaders)
+    panels = [template_identity(t) for t in templates] if several else None
     main = runner.is_main_process
     started = time.perf_counter()
     epoch_seconds = 0.0
@@ -368,7 +470,8 @@ def train(
         epoch_start = time.perf_counter()
         for group in optimizer.param_groups:
             group["lr"] = learning_rate_at(config, epoch)
-        train_set.set_epoch(epoch)
+        for train_set in train_sets:
+            train_set.set_epoch(epoch)
         step.train()
         sums = np.zeros(5)
         bar = tqdm(
@@ -378,6 +481,8 @@ def train(
         )
         for batch in bar:
             depth, truth = batch["depth"].to(device), batch["mesh"].to(device)
+            if several:
+                runner.unwrap_model(step).model.use_template(templates[int(batch["panel"][0])])
             total, terms, orientation = step(depth, truth, generator)
             stepper.zero_grad(set_to_none=True)
             runner.backward(total)
@@ -393,7 +498,9 @@ def train(
         sums /= max(len(loader), 1)
         sums = runner.reduce(torch.tensor(sums, device=device), "mean").cpu().numpy()
         trained = runner.unwrap_model(step).model
-        metrics = evaluate_split(trained, val_loader, device, runner.gather_for_metrics)
+        metrics = evaluate_panels(
+            trained, val_loaders, templates, device, runner.gather_for_metrics
+        )
         epoch_seconds = time.perf_counter() - epoch_start
         record = {
             "epoch": epoch + 1,
@@ -421,8 +528,8 @@ def train(
             state["best_mve_m"], state["best_epoch"] = metrics["mve_m"], epoch + 1
         if main:
             if best:
-                save_checkpoint(out / "best.safetensors", trained, card, half=True)
-            save_checkpoint(out / "last.safetensors", trained, card)
+                save_checkpoint(out / "best.safetensors", trained, card, half=True, panels=panels)
+            save_checkpoint(out / "last.safetensors", trained, card, panels=panels)
             save_optimizer(out / "last.optimizer.safetensors", trained, optimizer, state)
             (out / "history.json").write_text(json.dumps(history, indent=1))
             print(
@@ -437,7 +544,7 @@ def train(
                 out / "model_card.md",
                 config,
                 trained,
-                train_set,
+                train_sets,
                 state,
                 history,
                 command,
@@ -467,11 +574,47 @@ def hardware_description(device: torch.device, threads: int, processes: int = 1)
     )
 
 
+def _data_lines(data: Path, train_sets: list[DepthMeshDataset]) -> list[str]:
+    """The model card's lines on the data: each dataset, its samples and who made it."""
+    raster = train_sets[0].raster
+    images = f"{raster.resolution}² images over {raster.extent_m} m"
+
+    def seed(dataset: DepthMeshDataset) -> object:
+        return dataset.manifest["header"]["generator"].get("seed")
+
+    if len(train_sets) == 1:
+        manifest = train_sets[0].manifest
+        lines = [
+            f"- data: `{data}`: {manifest['count']} samples ({manifest['splits']}), "
+            f"generator seed {seed(train_sets[0])}, {images}"
+        ]
+    else:
+        total = sum(d.manifest["count"] for d in train_sets)
+        lines = [f"- data: `{data}`: {len(train_sets)} panels, {total} samples, {images}"]
+        lines += [
+            f"  - `{d.root.name}`: {d.manifest['count']} samples, generator seed {seed(d)}"
+            for d in train_sets
+        ]
+    first_start: dict[str, str] = {}
+    for dataset in train_sets:
+        for run in dataset.manifest.get("provenance", []):
+            code, started = describe(run.get("code")), run.get("started_utc", "?")
+            first_start[code] = min(first_start.get(code, started), started)
+    lines.append(
+        "- data made by: "
+        + (
+            "; ".join(f"{code} from {started}" for code, started in first_start.items())
+            or "not recorded in the dataset's manifest"
+        )
+    )
+    return lines
+
+
 def write_model_card(
     path: Path,
     config: TrainConfig,
     model: MeshGAT,
-    train_set: DepthMeshDataset,
+    train_sets: list[DepthMeshDataset],
     state: dict,
     history: list[dict],
     command: str | None,
@@ -481,7 +624,6 @@ def write_model_card(
 
     ``hardware`` is the card's line on where training ran (default: this process's device).
     """
-    manifest = train_set.manifest
     parameters = sum(p.numel() for p in model.parameters())
     best = next((r for r in history if r["epoch"] == state["best_epoch"]), history[-1])
     lines = [
@@ -495,19 +637,14 @@ def write_model_card(
             for c, e in zip(state["commands"], state["starts"], strict=True)
         ),
         f"- seed: {config.seed}",
-        f"- data: `{config.data}`: {manifest['count']} samples ({manifest['splits']}), "
-        f"generator seed {manifest['header']['generator'].get('seed')}, "
-        f"{train_set.raster.resolution}² images over {train_set.raster.extent_m} m",
-        "- data made by: "
-        + (
-            "; ".join(
-                f"{describe(run.get('code'))} from {run.get('started_utc', '?')}"
-                for run in manifest.get("provenance", [])
-            )
-            or "not recorded in the dataset's manifest"
-        ),
+        *(f"- initial weights: `{config.init}`" for _ in [config.init] if config.init),
+        *_data_lines(config.data, train_sets),
         f"- training code: {describe(code_version())}",
-        f"- template: {json.dumps(model.template_identity)}",
+        (
+            f"- serves any panel: trained on {len(train_sets)} panels"
+            if len(train_sets) > 1
+            else f"- template: {json.dumps(model.template_identity)}"
+        ),
         f"- model: {parameters / 1e6:.2f} M parameters, config {json.dumps(asdict(model.config))}",
         f"- optimiser: Adam, learning rate {config.learning_rate:g} ({config.lr_schedule}), "
         f"batch {config.batch_size}, loss weights λ_k = {config.weights.keypoint:g}, "
