@@ -93,19 +93,16 @@ def _warm_up(estimates: ThreadedEstimates, cell: Cell, target: np.ndarray) -> No
 def estimator_error(error: ValueError, config: RunConfig) -> str:
     """What went wrong building the estimator, and for a checkpoint of another panel what to run.
 
-    A checkpoint serves the panel (outline, piece, size and scale) it was trained for; the
-    message names the commands that train one for the config's panel, or the oracle.
+    A checkpoint trained for one panel serves that panel (outline, piece, size and scale); the
+    message names the shipped checkpoint that serves any panel and the commands that fine-tune
+    one for the config's panel, or the oracle.
     """
+    from app.config import SHIPPED_ANY_PANEL_CHECKPOINT
     from perception.gat import TemplateMismatchError  # torch: only on this error's path
 
     if not isinstance(error, TemplateMismatchError):
         return str(error)
     panel = config.panel
-    if panel.scale != 1.0:
-        return (
-            f"{error}: a checkpoint serves the panel at the scale it was trained for, and rtff "
-            "trains checkpoints at scale 1; run --scale with --estimator oracle"
-        )
     flags = "".join(
         f" --{name} {value}"
         for name, value in (
@@ -115,10 +112,20 @@ def estimator_error(error: ValueError, config: RunConfig) -> str:
         )
         if value is not None
     )
+    any_panel = (
+        f"leave out --checkpoint for the shipped {SHIPPED_ANY_PANEL_CHECKPOINT.name}, which "
+        "serves any panel, or "
+        if SHIPPED_ANY_PANEL_CHECKPOINT.is_file() and error.path != SHIPPED_ANY_PANEL_CHECKPOINT
+        else ""
+    )
+    if panel.scale != 1.0:
+        return f"{error}: {any_panel}run --scale with --estimator oracle"
+    shipped = SHIPPED_ANY_PANEL_CHECKPOINT
+    init = f" --init {shipped}" if shipped.is_file() else ""
     return (
-        f"{error}: train one for this panel (rtff generate-data{flags} --out data/my_panel, then "
-        "rtff train-gat --data data/my_panel --out runs/my_panel) and run with --checkpoint "
-        "runs/my_panel/best.safetensors, or run with --estimator oracle"
+        f"{error}: {any_panel}fine-tune one for this panel (rtff generate-data{flags} --out "
+        f"data/my_panel, then rtff train-gat --data data/my_panel --out runs/my_panel{init}) "
+        "and run with --checkpoint runs/my_panel/best.safetensors, or run with --estimator oracle"
     )
 
 

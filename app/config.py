@@ -41,6 +41,11 @@ SHIPPED_CHECKPOINT = Path(
 )
 """The MeshGAT checkpoint of the default panel that the package ships (package data)."""
 
+SHIPPED_ANY_PANEL_CHECKPOINT = Path(
+    str(resources.files("perception") / "checkpoints" / "gat_any.safetensors")
+)
+"""The shipped MeshGAT checkpoint trained across panels, which serves any panel."""
+
 
 @dataclass(frozen=True)
 class PanelConfig:
@@ -73,6 +78,14 @@ class PanelConfig:
         if self.template is None and (self.piece is not None or self.size is not None):
             raise ValueError("piece and size choose a piece of a pattern file: set template too")
 
+    @property
+    def is_default(self) -> bool:
+        """Whether this is the shipped T-shirt front panel at scale 1."""
+        default = self.template is None or (
+            Path(self.template).resolve() == default_panel_path().resolve() and self.piece is None
+        )
+        return default and self.scale == 1.0
+
     def load(self) -> TemplateMesh:
         """The panel's template mesh at its scale."""
         return TemplateMesh.load(
@@ -83,6 +96,17 @@ class PanelConfig:
             size=self.size,
             unfold=self.unfold,
         )
+
+
+def shipped_checkpoint(panel: PanelConfig) -> Path:
+    """The shipped checkpoint a panel gets: the default panel's own, any other the any-panel one.
+
+    Without the any-panel checkpoint (a checkout that lacks it) every panel gets the default
+    panel's, which refuses other panels with a message that says what to run.
+    """
+    if panel.is_default or not SHIPPED_ANY_PANEL_CHECKPOINT.is_file():
+        return SHIPPED_CHECKPOINT
+    return SHIPPED_ANY_PANEL_CHECKPOINT
 
 
 @dataclass(frozen=True)
@@ -236,7 +260,8 @@ class RunConfig:
             "tree": replace(self.tree, grasp_points=grasp_points),
         }
         if isinstance(self.estimator, LearnedEstimatorConfig) and self.estimator.checkpoint is None:
-            derived["estimator"] = replace(self.estimator, checkpoint=SHIPPED_CHECKPOINT)
+            checkpoint = shipped_checkpoint(self.panel)
+            derived["estimator"] = replace(self.estimator, checkpoint=checkpoint)
         path = self.recording.path
         if path is not None and "{seed}" in str(path):
             path = Path(str(path).replace("{seed}", str(self.task.seed)))

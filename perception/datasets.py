@@ -223,6 +223,20 @@ def write_template(root: str | Path, template: TemplateMesh) -> Path:
     return path
 
 
+def dataset_template(root: str | Path) -> TemplateMesh:
+    """The template a dataset's samples deform: its stored one, else the shipped panel.
+
+    A dataset written before templates were stored is of the shipped panel, with the vertex
+    count of its manifest.
+    """
+    try:
+        return read_template(root)
+    except DatasetFormatError:
+        from perception.template import default_template
+
+        return default_template(n_vertices=read_manifest(root)["header"]["template"]["n_vertices"])
+
+
 def read_template(root: str | Path) -> TemplateMesh:
     """The template mesh of a dataset directory.
 

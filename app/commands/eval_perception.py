@@ -40,6 +40,7 @@ SHORTCUTS = {
     "max_samples": "max_samples",
     "refine_steps": "refine.steps",
     "threads": "threads",
+    "split": "split",
 }
 """Flag -> key of :class:`perception.gat.evaluation.EvalConfig` it stands for."""
 
@@ -68,6 +69,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="levels: occluded fractions (default: "
         + " ".join(f"{level:g}" for level in OCCLUSION_LEVELS)
         + ")",
+    )
+    parser.add_argument(
+        "--split",
+        choices=("test", "all"),
+        help="split: test (default), or all for a dataset of a panel the checkpoint never saw",
     )
     parser.add_argument("--seed", type=index, help="seed: of the occluders (default: 0)")
     parser.add_argument("--max-samples", type=count, help="max_samples: only the first test ones")

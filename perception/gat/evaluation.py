@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from perception.datasets import DepthMeshDataset, occlude
+from perception.datasets import DepthMeshDataset, dataset_template, occlude
 from perception.gat import is_flipped, load_checkpoint, rigid_yaw, turn_meshes
 from perception.gat.training import check_dataset_template
 from perception.metrics import mean_keypoint_error, mean_vertex_error, one_sided_chamfer
 from perception.refine import MeshRefiner, RefineConfig
-from perception.template import TemplateMesh, default_template
+from perception.template import TemplateMesh
 
 CARD_HEADING = "## Evaluation (test split)"
 OCCLUSION_LEVELS = (0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6)
@@ -43,7 +43,9 @@ class EvalConfig:
     """What ``rtff eval-perception`` measures.
 
     Attributes:
-        data: the dataset directory (its ``test`` split is used).
+        data: the dataset directory.
+        split: the split evaluated: ``test`` (never used for training or selection), or
+            ``all`` for a dataset of a panel the model was not trained on.
         checkpoint: the MeshGAT checkpoint.
         out: where the table, the JSON and the plot go (default: ``eval_perception``).
         levels: occluded fractions of the fabric's pixels, each in [0, 1).
@@ -57,6 +59,7 @@ class EvalConfig:
     data: Path
     checkpoint: Path
     out: Path = Path("eval_perception")
+    split: str = "test"
     levels: tuple[float, ...] = OCCLUSION_LEVELS
     seed: int = 0
     refine: RefineConfig = field(default_factory=RefineConfig)
@@ -65,6 +68,8 @@ class EvalConfig:
     threads: int = 2
 
     def __post_init__(self) -> None:
+        if self.split not in ("test", "all"):
+            raise ValueError(f"split must be test or all, got {self.split!r}")
         if not self.levels or not all(0.0 <= level < 1.0 for level in self.levels):
             raise ValueError(f"levels must be fractions in [0, 1), got {self.levels}")
         if self.max_samples is not None and self.max_samples < 1:
@@ -97,12 +102,15 @@ class LevelResult:
 
 
 def evaluate_levels(config: EvalConfig, template: TemplateMesh | None = None) -> list[LevelResult]:
-    """Evaluate a checkpoint on the test split at every occlusion level."""
+    """Evaluate a checkpoint on the config's split at every occlusion level.
+
+    ``template`` defaults to the dataset's own (:func:`perception.datasets.dataset_template`).
+    """
     torch.set_num_threads(config.threads)
-    dataset = DepthMeshDataset(config.data, "test")
+    dataset = DepthMeshDataset(config.data, config.split)
     if len(dataset) == 0:
-        raise ValueError(f"dataset {config.data} has no test samples")
-    template = template or default_template(n_vertices=dataset.header["template"]["n_vertices"])
+        raise ValueError(f"dataset {config.data} has no {config.split} samples")
+    template = template or dataset_template(config.data)
     check_dataset_template(dataset, template)
     model, _ = load_checkpoint(config.checkpoint, template)
     refiner = MeshRefiner(template, config.refine)

@@ -42,10 +42,10 @@ from torch.utils.data import DataLoader, Subset
 
 from perception.datasets import (
     Compose,
-    DatasetFormatError,
     DepthMeshDataset,
     GaussianDepthNoise,
     RandomOcclusion,
+    dataset_template,
     read_template,
     template_header,
     training_augmentation,
@@ -71,7 +71,7 @@ from perception.gat.losses import (
 from perception.gat.panels import PanelBatchSampler, concatenated, dataset_roots
 from perception.provenance import code_version, describe
 from perception.rasterize import RasterConfig
-from perception.template import TemplateMesh, default_template
+from perception.template import TemplateMesh
 
 LR_SCHEDULES = ("constant", "cosine")
 
@@ -321,14 +321,6 @@ class TrainingStep(torch.nn.Module):
         return terms.total + self.weights.orientation * orientation, terms, orientation
 
 
-def _stored_template(root: Path, probe: DepthMeshDataset) -> TemplateMesh:
-    """A dataset's stored template, or the shipped panel for a dataset that stores none."""
-    try:
-        return read_template(root)
-    except DatasetFormatError:
-        return default_template(n_vertices=probe.header["template"]["n_vertices"])
-
-
 def panel_templates(
     roots: list[Path], template: TemplateMesh | None
 ) -> tuple[list[TemplateMesh], list[DepthMeshDataset]]:
@@ -342,7 +334,7 @@ def panel_templates(
     """
     probes = [DepthMeshDataset(root, "train") for root in roots]
     if len(roots) == 1:
-        templates = [template or _stored_template(roots[0], probes[0])]
+        templates = [template or dataset_template(roots[0])]
     elif template is not None:
         raise ValueError(f"{len(roots)} panels' datasets: each brings its template, give none")
     else:

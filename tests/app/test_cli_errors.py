@@ -3,6 +3,7 @@
 import pytest
 
 from app.cli import main
+from app.config import SHIPPED_CHECKPOINT
 
 PANEL = "perception/data/tshirt_front_panel.dxf"
 
@@ -119,15 +120,16 @@ PATTERN = "perception/data/tshirt_pattern_astm.dxf"
     [
         (
             ["--template", PATTERN, "--piece", "SLEEVE", "--size", "M"],
-            f"train one for this panel (rtff generate-data --template {PATTERN} --piece SLEEVE "
-            "--size M --out data/my_panel, then rtff train-gat",
+            f"fine-tune one for this panel (rtff generate-data --template {PATTERN} --piece "
+            "SLEEVE --size M --out data/my_panel, then rtff train-gat --data data/my_panel",
         ),
         (["--scale", "0.8"], "(the same outline at another scale or vertex layout)"),
     ],
     ids=["another-panel", "another-scale"],
 )
-def test_a_panel_the_shipped_checkpoint_does_not_cover_says_what_to_run(panel, hint, capsys):
-    assert main(["run", *panel, "--estimator", "learned", "--no-record", "--timeout", "1"]) == 2
+def test_a_panel_the_default_panels_checkpoint_does_not_cover_says_what_to_run(panel, hint, capsys):
+    argv = ["run", *panel, "--estimator", "learned", "--checkpoint", str(SHIPPED_CHECKPOINT)]
+    assert main([*argv, "--no-record", "--timeout", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert (

@@ -109,3 +109,17 @@ def test_rtff_config_show_prints_the_resolved_tree(capsys):
     assert main(["config", "show", "--set", "tree.bogus=1"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("rtff: error: tree.bogus: unknown key") and "\n" not in err
+
+
+def test_the_default_panel_gets_its_own_checkpoint_any_other_the_any_panel_one():
+    from app.config import SHIPPED_ANY_PANEL_CHECKPOINT, PanelConfig, shipped_checkpoint
+    from perception.template import default_panel_path
+
+    assert SHIPPED_ANY_PANEL_CHECKPOINT.is_file()
+    assert shipped_checkpoint(PanelConfig()) == SHIPPED_CHECKPOINT
+    assert shipped_checkpoint(PanelConfig(template=default_panel_path())) == SHIPPED_CHECKPOINT
+    assert shipped_checkpoint(PanelConfig(scale=0.8)) == SHIPPED_ANY_PANEL_CHECKPOINT
+    other = PanelConfig(template=Path("my_sleeve.dxf"))
+    assert RunConfig(panel=other).estimator.checkpoint == SHIPPED_ANY_PANEL_CHECKPOINT
+    given = load_config(overrides=[("panel.scale", 0.8), ("estimator.checkpoint", "mine.st")])
+    assert given.estimator.checkpoint == Path("mine.st")

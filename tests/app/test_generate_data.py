@@ -273,3 +273,21 @@ def test_a_pattern_piece_can_be_the_panel_and_a_piece_needs_a_template(tmp_path,
     other = ["generate-data", "--out", str(tmp_path / "other"), "--samples", "2", "--test-size"]
     assert main([*other, "--piece", "SLEEVE"]) == 2
     assert "pass --template" in capsys.readouterr().err
+
+
+def test_random_panels_make_one_dataset_per_drawn_outline(tmp_path, capsys):
+    from perception.datasets import read_template
+    from perception.random_outlines import random_outline
+
+    out = tmp_path / "panels"
+    argv = ["generate-data", "--out", str(out), "--samples", "5", "--test-size", "--no-progress"]
+    assert main([*argv, "--random-panels", "2", "--panel-seed", "7", "--seed", "3"]) == 0
+    names = [random_outline(7).name, random_outline(8).name]
+    assert sorted(p.name for p in out.iterdir()) == sorted(names)
+    for k, name in enumerate(names):
+        manifest = json.loads((out / name / "manifest.json").read_text())
+        assert manifest["count"] == 3 and manifest["header"]["generator"]["seed"] == 3 + k
+        assert read_template(out / name).name == name
+    assert "panel 2/2: " + names[1] in capsys.readouterr().out
+    assert main([*argv, "--random-panels", "2", "--template", "x.dxf"]) == 2
+    assert "leave out --template" in capsys.readouterr().err
