@@ -85,7 +85,8 @@ def add_estimator_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="PATH",
         help="estimator.checkpoint: MeshGAT .safetensors of the learned estimator (default: the "
-        "shipped perception/checkpoints/gat_default.safetensors)",
+        "shipped perception/checkpoints/gat_default.safetensors for the default panel, "
+        "gat_any.safetensors, which serves any panel, for any other)",
     )
 
 

@@ -39,6 +39,8 @@ rtff train-gat --data data/panels --out runs/gat_any \\
     --init perception/checkpoints/gat_default.safetensors   # one model for any panel
 rtff train-gat --data data/my_panel --out runs/my_panel \\
     --init perception/checkpoints/gat_any.safetensors       # fine-tuned for one new panel
+rtff train-gat --template my_sleeve.dxf --data data/my_sleeve --out runs/my_sleeve  # the same,
+    # making the panel's data first (--samples, every core) and starting from the shipped model
 """
 
 
@@ -85,6 +87,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "was trained for (default: random weights)",
     )
     parser.add_argument("--out", type=Path, metavar="DIR", help="out: output directory (required)")
+    parser.add_argument(
+        "--template",
+        type=Path,
+        help="fine-tune for this panel outline (.dxf or .json): generate --samples of it into "
+        "--data first unless a complete dataset is there, and start from the shipped any-panel "
+        "checkpoint unless --init names another",
+    )
+    parser.add_argument("--piece", help="the piece of an AAMA / ASTM pattern --template")
+    parser.add_argument("--size", help="that piece's size")
+    parser.add_argument(
+        "--samples",
+        type=count,
+        default=500,
+        help="--template: samples to generate of the panel (default: 500)",
+    )
     parser.add_argument("--epochs", type=count, help="epochs: in total (default: 50)")
     parser.add_argument("--batch-size", type=count, help="batch_size (default: 16)")
     parser.add_argument(
@@ -167,6 +184,10 @@ def run(args: argparse.Namespace) -> int:
 
     config = config_of(args)
     check_output_folder("--out", config.out)
+    if args.template is not None:
+        config = _prepare_panel(args, config)
+    elif args.piece is not None or args.size is not None:
+        raise ValueError("--piece and --size choose a piece of a pattern file: pass --template")
     command = "rtff " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     state = train(config, command=command)
     if is_main_launched_process():
@@ -174,3 +195,47 @@ def run(args: argparse.Namespace) -> int:
             f"best validation MVE {state['best_mve_m'] * 1e3:.2f} mm at epoch {state['best_epoch']}"
         )
     return 0
+
+
+def _prepare_panel(args: argparse.Namespace, config):
+    """``--template``: the panel's dataset in ``--data`` (made if missing) and the initial weights.
+
+    Returns:
+        The training config, with ``init`` the shipped any-panel checkpoint unless one was given.
+
+    Raises:
+        ValueError: ``--data`` holds a dataset of another panel, or no any-panel checkpoint is
+            shipped and ``--init`` names none.
+    """
+    import os
+    from dataclasses import replace
+
+    from app.config import SHIPPED_ANY_PANEL_CHECKPOINT
+    from app.synthetic_data import GenerateDataConfig, generate_data
+    from perception.datasets import DatasetFormatError, DepthMeshDataset, read_manifest
+    from perception.gat.training import check_dataset_template
+    from perception.template import TemplateMesh
+
+    template = TemplateMesh.load(args.template, piece=args.piece, size=args.size)
+    try:
+        complete = read_manifest(config.data)["complete"]
+    except DatasetFormatError:
+        complete = False
+    if not complete:
+        workers = os.cpu_count() or 1
+        print(
+            f"generating {args.samples} samples of {template.name} in {config.data} "
+            f"({workers} workers)",
+            flush=True,
+        )
+        generation = GenerateDataConfig(count=args.samples, workers=workers)
+        generate_data(config.data, generation, template, progress=config.progress)
+    check_dataset_template(DepthMeshDataset(config.data, "train"), template)
+    init = config.init
+    if init is None:
+        if not SHIPPED_ANY_PANEL_CHECKPOINT.is_file():
+            raise ValueError(
+                f"no {SHIPPED_ANY_PANEL_CHECKPOINT} to start from: pass --init CHECKPOINT"
+            )
+        init = SHIPPED_ANY_PANEL_CHECKPOINT
+    return replace(config, init=init)

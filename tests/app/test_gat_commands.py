@@ -40,6 +40,9 @@ def test_flags_set_their_keys():
     assert config.model == MeshGATConfig(heads=2)
     args = parse(eval_perception, ["--data", "d", "--checkpoint", "c", "--refine-steps", "0"])
     assert eval_perception.config_of(args).refine.steps == 0
+    assert train_gat.config_of(parse(train_gat, [*argv, "--init", "c"])).init == Path("c")
+    args = parse(eval_perception, ["--data", "d", "--checkpoint", "c", "--split", "all"])
+    assert eval_perception.config_of(args).split == "all"
 
 
 def test_a_config_file_sets_keys_that_flags_and_set_override(tmp_path):
@@ -80,3 +83,28 @@ def test_the_rtff_parser_has_both_commands():
     assert train_args.handler is train_gat.run and train_args.resume
     eval_args = parser.parse_args(["eval-perception", "--data", "d", "--checkpoint", "c"])
     assert eval_args.handler is eval_perception.run
+
+
+def test_train_gat_for_a_template_makes_its_data_and_starts_from_the_any_panel_model(
+    tmp_path, capsys
+):
+    from app.config import SHIPPED_ANY_PANEL_CHECKPOINT
+    from perception.gat import read_checkpoint_metadata, serves_any_panel
+
+    outline = tmp_path / "pocket.json"
+    outline.write_text('{"units": "mm", "outline": [[0,0],[200,-60],[400,0],[400,300],[0,300]]}')
+    data, out = tmp_path / "data", tmp_path / "run"
+    argv = ["train-gat", "--template", str(outline), "--data", str(data), "--out", str(out)]
+    short = ["--samples", "10", "--epochs", "1", "--batch-size", "4", "--no-progress"]
+    assert main([*argv, *short]) == 0
+    assert "generating 10 samples of pocket" in capsys.readouterr().out
+    metadata = read_checkpoint_metadata(out / "best.safetensors")
+    assert metadata["template"]["name"] == "pocket" and not serves_any_panel(metadata)
+    card = (out / "model_card.md").read_text()
+    assert f"initial weights: `{SHIPPED_ANY_PANEL_CHECKPOINT}`" in card
+
+    other = tmp_path / "other.json"
+    other.write_text('{"units": "mm", "outline": [[0,0],[300,0],[300,300],[0,300]]}')
+    again = ["train-gat", "--template", str(other), "--data", str(data), "--out", str(out)]
+    assert main([*again, *short]) == 2
+    assert "was made for template 'pocket'" in capsys.readouterr().err
