@@ -8,12 +8,20 @@ arms' end-effector states) to a boolean fabric mask on the frame's pixel grid.
 1. Points sampled from the frame are back-projected into Σw and the table plane is fitted by
    RANSAC (:func:`fit_plane_ransac`); every pixel that can still be fabric (those in the bounding
    box of the fabric's colour, when colour is used) gets its height above that plane.
-2. Colour: the pixels are split into two chroma clusters (CIE Lab a*, b*, so shading and the
-   weave texture matter little) by a 2-means seeded with the image border, which sees the table.
-   The cluster that is not the table's is the fabric's. The pads and arm links are neutral
-   coloured in the simulator and fall on the table's side; when the two clusters are closer than
-   ``min_chroma_separation`` (a fabric the colour of the table), colour is ignored and the fabric
-   is what rises above the plane by more than ``min_raised_height_m``.
+2. Colour, by one of two models (``colour_model``):
+
+   * ``fabric_cluster`` (the default): the pixels are split into two chroma clusters (CIE Lab
+     a*, b*, so shading and the weave texture matter little) by a 2-means seeded with the image
+     border, which sees the table. The cluster that is not the table's is the fabric's. The pads
+     and arm links are neutral coloured in the simulator and fall on the table's side; when the
+     two clusters are closer than ``min_chroma_separation`` (a fabric the colour of the table),
+     colour is ignored and the fabric is what rises above the plane by more than
+     ``min_raised_height_m``.
+   * ``table``: the table's colours are learned from the image border where it lies on the
+     table plane (a histogram of Lab lightness and chroma, each bin grown by one), and fabric is
+     every pixel whose colour the table does not show: a printed fabric keeps all its colours,
+     and a fabric of the table's chroma but another lightness stays fabric. Where nothing but
+     the table's colours is seen, the height cue above takes over.
 3. Geometry: pixels higher than ``max_fabric_height_m`` above the table (the arm links) and the
    footprints of the pads at the given end-effector poses are removed.
 4. Clean-up: a morphological opening removes specks, components smaller than
@@ -37,6 +45,7 @@ from typing import Protocol, runtime_checkable
 
 import cv2
 import numpy as np
+from scipy.ndimage import maximum_filter
 
 from hardware.interfaces import ArmState, RgbdFrame
 from perception.background import BackgroundThread
@@ -159,6 +168,10 @@ class PadFootprint:
         return (np.abs(along) <= half_x) & (np.abs(across) <= half_y)
 
 
+COLOUR_MODELS = ("fabric_cluster", "table")
+"""The colour models of :class:`GeometricSegmenter` (see the module docstring)."""
+
+
 @dataclass(frozen=True)
 class GeometricSegmenterConfig:
     """Parameters of :class:`GeometricSegmenter` (see the module docstring for the steps).
@@ -172,7 +185,15 @@ class GeometricSegmenterConfig:
         max_fabric_height_m: anything higher above the table is not fabric (arm links).
         min_depth_height_m: anything further below the table plane is not fabric.
         pad: the region removed around each given end-effector.
-        border_px: width of the image border whose colour seeds the table cluster.
+        border_px: width of the image border whose colour seeds the table cluster (or, with
+            the ``table`` colour model, whose pixels on the table plane model its colours).
+        colour_model: ``fabric_cluster`` or ``table`` (see the module docstring).
+        table_level_m: ``table`` model: border pixels this near the table plane are table.
+        table_lightness_bin: ``table`` model: width of its lightness bins, Lab levels (a power
+            of two).
+        table_chroma_bin: ``table`` model: width of its a* and b* bins, Lab levels (a power
+            of two).
+        table_min_count: ``table`` model: border pixels a grown bin needs to be the table's.
         min_component_fraction: components smaller than this fraction of the largest are dropped.
         max_hole_px: holes in the mask up to this many pixels are filled.
         seed: seed of the RANSAC and colour sampling.
@@ -187,6 +208,11 @@ class GeometricSegmenterConfig:
     min_depth_height_m: float = -0.01
     pad: PadFootprint = PadFootprint()
     border_px: int = 8
+    colour_model: str = "fabric_cluster"
+    table_level_m: float = 0.005
+    table_lightness_bin: int = 8
+    table_chroma_bin: int = 4
+    table_min_count: int = 2
     min_component_fraction: float = 0.02
     max_hole_px: int = 50
     seed: int = 0
@@ -210,6 +236,19 @@ class GeometricSegmenterConfig:
             )
         if self.border_px < 1:
             raise ValueError(f"border_px must be >= 1, got {self.border_px}")
+        if self.colour_model not in COLOUR_MODELS:
+            raise ValueError(
+                f"colour_model must be one of {', '.join(COLOUR_MODELS)}, got {self.colour_model!r}"
+            )
+        if not self.table_level_m > 0.0 or self.table_min_count < 1:
+            raise ValueError(
+                "need table_level_m > 0 and table_min_count >= 1, got "
+                f"{self.table_level_m}, {self.table_min_count}"
+            )
+        for name in ("table_lightness_bin", "table_chroma_bin"):
+            width = getattr(self, name)
+            if not (1 <= width <= 128 and width & (width - 1) == 0):
+                raise ValueError(f"{name} must be a power of two in [1, 128], got {width}")
         if not 0.0 <= self.min_component_fraction <= 1.0:
             raise ValueError(
                 f"min_component_fraction must lie in [0, 1], got {self.min_component_fraction}"
@@ -360,6 +399,9 @@ def _clean_window(mask: np.ndarray, config: GeometricSegmenterConfig) -> np.ndar
 
 
 _COLOUR_SAMPLES = 5000
+_MIN_COLOUR_FRACTION = 0.001
+"""``table`` colour model: fewer pixels of colours off the table than this fraction of the
+image are taken for noise, and the height cue finds the fabric."""
 
 
 def _chroma(lab: np.ndarray) -> np.ndarray:
@@ -390,10 +432,14 @@ class GeometricSegmenter:
         # the plane fit and the colour clustering are independent: the fit runs meanwhile on
         # the worker thread
         plane = self._worker.submit(fit_table_plane, frame, config)
-        fabric_colour = self._fabric_colour(frame.rgb)
+        if config.colour_model == "table":
+            table = plane.result()
+            fabric_colour = self._not_table_colour(frame, table)
+        else:
+            fabric_colour = self._fabric_colour(frame.rgb)
+            table = plane.result()  # first: a frame without depth raises whatever its colour
         mask = np.zeros(frame.depth.shape, dtype=bool)
         window = WHOLE_IMAGE if fabric_colour is None else _bounding_window(fabric_colour, 2)
-        table = plane.result()  # first: a frame without depth raises whatever its colour
         if window is None:
             return mask
         geometry = scene_geometry(frame, table, window)
@@ -444,6 +490,35 @@ class GeometricSegmenter:
         index <<= 8
         index |= lab[..., 2]
         return _closer_to(_CHROMA_GRID, fabric, table).reshape(-1)[index]
+
+    def _not_table_colour(self, frame: RgbdFrame, table: Plane) -> np.ndarray | None:
+        """Pixels of a colour the table does not show, or None when there are none."""
+        config = self.config
+        lab = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2LAB)
+        lightness_shift = config.table_lightness_bin.bit_length() - 1
+        chroma_shift = config.table_chroma_bin.bit_length() - 1
+        chroma_bins = 256 >> chroma_shift
+        index = (lab[..., 0] >> lightness_shift).astype(np.intp)
+        index *= chroma_bins
+        index += lab[..., 1] >> chroma_shift
+        index *= chroma_bins
+        index += lab[..., 2] >> chroma_shift
+        counts = np.zeros((256 >> lightness_shift) * chroma_bins**2, dtype=np.int64)
+        height, width = frame.depth.shape
+        b = min(config.border_px, height // 2, width // 2)
+        for strip in (
+            (slice(0, b), slice(None)),
+            (slice(height - b, height), slice(None)),
+            (slice(b, height - b), slice(0, b)),
+            (slice(b, height - b), slice(width - b, width)),
+        ):
+            heights = scene_geometry(frame, table, strip).heights
+            on_table = np.abs(np.nan_to_num(heights, nan=np.inf)) <= config.table_level_m
+            counts += np.bincount(index[strip][on_table], minlength=len(counts))
+        grown = maximum_filter(counts.reshape(-1, chroma_bins, chroma_bins), size=3)
+        not_table = (grown.reshape(-1) < config.table_min_count)[index]
+        few = np.count_nonzero(not_table) < _MIN_COLOUR_FRACTION * not_table.size
+        return None if few else not_table
 
 
 def _closer_to(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

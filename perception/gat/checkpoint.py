@@ -29,7 +29,11 @@ from perception.gat.model import (
 from perception.template import TemplateMesh
 
 CHECKPOINT_FORMAT = "rtff-meshgat"
-CHECKPOINT_VERSION = 6
+CHECKPOINT_VERSION = 7
+UPGRADABLE_VERSIONS = ("6",)
+"""Versions :func:`load_checkpoint` reads too: v6's orientation scorer saw the image alone, and
+loads as a v7 scorer whose template channel has zero weights (the same logits)."""
+_SCORER_INPUT = "orientation.features.1.weight"
 
 
 class CheckpointError(ValueError):
@@ -121,8 +125,9 @@ def read_checkpoint_metadata(path: str | Path) -> dict:
         raise CheckpointError(
             f"checkpoint {path} is corrupt or not safetensors: {error}"
         ) from error
-    if metadata.get("format") != CHECKPOINT_FORMAT or metadata.get("version") != str(
-        CHECKPOINT_VERSION
+    if metadata.get("format") != CHECKPOINT_FORMAT or metadata.get("version") not in (
+        str(CHECKPOINT_VERSION),
+        *UPGRADABLE_VERSIONS,
     ):
         raise CheckpointError(
             f"checkpoint {path} is not a {CHECKPOINT_FORMAT} v{CHECKPOINT_VERSION} checkpoint "
@@ -131,6 +136,7 @@ def read_checkpoint_metadata(path: str | Path) -> dict:
     try:
         read = {key: json.loads(metadata[key]) for key in ("config", "template", "card")}
         read["panels"] = json.loads(metadata["panels"]) if "panels" in metadata else []
+        read["version"] = int(metadata["version"])
     except (KeyError, json.JSONDecodeError) as error:
         raise CheckpointError(f"checkpoint {path} has broken metadata: {error}") from error
     read["panels"] = read["panels"] or [read["template"]]
@@ -179,6 +185,9 @@ def load_checkpoint(
     model = MeshGAT(template, config)
     try:
         state = load_file(str(path))
+        if metadata["version"] == 6:
+            scorer = state[_SCORER_INPUT]
+            state[_SCORER_INPUT] = torch.cat([scorer, torch.zeros_like(scorer)], dim=1)
         if retarget:
             own = model.state_dict()
             state.update({name: own[name] for name in PERSISTENT_TEMPLATE_BUFFERS})

@@ -311,9 +311,11 @@ def is_flipped(frames: torch.Tensor, true_yaw: torch.Tensor) -> torch.Tensor:
 class OrientationScorer(nn.Module):
     """Scores how upright the panel of a turned image lies (a logit: > 0 upright).
 
-    Four stride-2 convolutions on the image at half resolution and a linear layer over the
-    flattened map (not pooled: which way up a panel lies is a question of where its parts are).
-    The last layer starts at zero, so an untrained scorer rates every frame alike.
+    Four stride-2 convolutions at half resolution on two channels, the turned image and the
+    template's upright footprint (so that "upright" is the template's, whichever panel it is),
+    and a linear layer over the flattened map (not pooled: which way up a panel lies is a
+    question of where its parts are). The last layer starts at zero, so an untrained scorer
+    rates every frame alike.
 
     Args:
         width: channels of the first convolution (doubling per layer).
@@ -323,7 +325,7 @@ class OrientationScorer(nn.Module):
     def __init__(self, width: int = 8, image_size: int = 128) -> None:
         super().__init__()
         layers: list[nn.Module] = [nn.AvgPool2d(2)]
-        channels = 1
+        channels = 2
         for k in range(4):
             layers += [
                 nn.Conv2d(channels, width * 2**k, 3, stride=2, padding=1, bias=False),
@@ -336,9 +338,10 @@ class OrientationScorer(nn.Module):
         nn.init.zeros_(self.logit.weight)
         nn.init.zeros_(self.logit.bias)
 
-    def forward(self, image: torch.Tensor) -> torch.Tensor:
-        """(B, 1, R, R) turned images -> (B,) logits of "upright"."""
-        return self.logit(self.features(image)).squeeze(-1)
+    def forward(self, image: torch.Tensor, footprint: torch.Tensor) -> torch.Tensor:
+        """(B, 1, R, R) turned images and the (R, R) upright footprint -> (B,) logits."""
+        template = footprint.to(image.dtype).expand(image.shape[0], 1, -1, -1)
+        return self.logit(self.features(torch.cat([image, template], dim=1))).squeeze(-1)
 
 
 class MeshGAT(nn.Module):
@@ -402,6 +405,7 @@ class MeshGAT(nn.Module):
                 "keypoints": torch.as_tensor(template.keypoint_indices, dtype=torch.long),
                 "neighbours": neighbours,
                 "padding": padding,
+                "upright_footprint": torch.as_tensor(self._footprint(template, 0.0)).float(),
                 **self._yaw_search(template),
             }
             buffers = {name: tensor.to(device) for name, tensor in buffers.items()}
@@ -468,7 +472,7 @@ class MeshGAT(nn.Module):
         """
         batch, count = yaws.shape
         turned = rotate_images(image.repeat_interleave(count, dim=0), yaws.reshape(-1))
-        return self.orientation(turned).view(batch, count)
+        return self.orientation(turned, self.upright_footprint).view(batch, count)
 
     def forward_rounds(
         self, image: torch.Tensor, yaw: torch.Tensor | None = None

@@ -280,7 +280,7 @@ def test_the_canonical_frame_is_the_candidate_the_scorer_finds_most_upright(temp
     assert float(model.canonical_yaw(image)[0]) == pytest.approx(float(candidates[0]))  # ties
     calls = []
 
-    def upright_at(turned):  # a scorer that likes the 4th candidate only
+    def upright_at(turned, footprint):  # a scorer that likes the 4th candidate only
         calls.append(len(turned))
         logits = torch.zeros(len(turned))
         logits[3] = 1.0

@@ -196,3 +196,21 @@ def test_a_dataset_without_a_stored_template_is_of_the_shipped_panel(
     older = _write_dataset(tmp_path / "older", rectangle, count=10, store_template=False)
     shipped = dataset_template(older)
     assert shipped.name == "tshirt_front_panel" and shipped.n_vertices == rectangle.n_vertices
+
+
+def test_the_orientation_scorer_sees_the_template_and_a_v6_checkpoint_loads_blind_to_it(template):
+    from app.config import SHIPPED_CHECKPOINT
+
+    assert read_checkpoint_metadata(SHIPPED_CHECKPOINT)["version"] == 6
+    model, _ = load_checkpoint(SHIPPED_CHECKPOINT, template)
+    weight = model.orientation.features[1].weight
+    assert weight.shape[1] == 2 and not weight[:, 1].any()  # v6: the image channel alone
+    image = torch.zeros(1, 1, 128, 128)
+    image[0, 0, 30:100, 40:90] = 0.003
+    yaws = torch.tensor([[0.0, 1.0, 3.0]])
+    blind = model.upright_logits(image, yaws)
+    model.use_template(TemplateMesh.from_outline(random_outline(2, "skirt")))
+    assert torch.equal(model.upright_logits(image, yaws), blind)
+    with torch.no_grad():
+        weight[:, 1] = 0.1
+    assert not torch.equal(model.upright_logits(image, yaws), blind)
