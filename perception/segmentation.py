@@ -45,7 +45,6 @@ from typing import Protocol, runtime_checkable
 
 import cv2
 import numpy as np
-from scipy.ndimage import maximum_filter
 
 from hardware.interfaces import ArmState, RgbdFrame
 from perception.background import BackgroundThread
@@ -433,8 +432,9 @@ class GeometricSegmenter:
         # the worker thread
         plane = self._worker.submit(fit_table_plane, frame, config)
         if config.colour_model == "table":
+            colour_bins = self._colour_bins(frame.rgb)
             table = plane.result()
-            fabric_colour = self._not_table_colour(frame, table)
+            fabric_colour = self._not_table_colour(frame, table, colour_bins)
         else:
             fabric_colour = self._fabric_colour(frame.rgb)
             table = plane.result()  # first: a frame without depth raises whatever its colour
@@ -491,21 +491,29 @@ class GeometricSegmenter:
         index |= lab[..., 2]
         return _closer_to(_CHROMA_GRID, fabric, table).reshape(-1)[index]
 
-    def _not_table_colour(self, frame: RgbdFrame, table: Plane) -> np.ndarray | None:
-        """Pixels of a colour the table does not show, or None when there are none."""
+    def _colour_bins(self, rgb: np.ndarray) -> np.ndarray:
+        """(H, W) index of each pixel's bin of Lab lightness and chroma (``table`` model)."""
         config = self.config
-        lab = cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2LAB)
+        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB)
         lightness_shift = config.table_lightness_bin.bit_length() - 1
-        chroma_shift = config.table_chroma_bin.bit_length() - 1
-        chroma_bins = 256 >> chroma_shift
-        index = (lab[..., 0] >> lightness_shift).astype(np.intp)
-        index *= chroma_bins
-        index += lab[..., 1] >> chroma_shift
-        index *= chroma_bins
-        index += lab[..., 2] >> chroma_shift
-        counts = np.zeros((256 >> lightness_shift) * chroma_bins**2, dtype=np.int64)
-        height, width = frame.depth.shape
+        chroma_bits = 8 - (config.table_chroma_bin.bit_length() - 1)
+        index = (lab[..., 0] >> lightness_shift).astype(np.uint32)
+        index <<= chroma_bits
+        index |= lab[..., 1] >> (8 - chroma_bits)
+        index <<= chroma_bits
+        index |= lab[..., 2] >> (8 - chroma_bits)
+        return index
+
+    def _not_table_colour(
+        self, frame: RgbdFrame, table: Plane, colour_bins: np.ndarray
+    ) -> np.ndarray | None:
+        """Pixels of a colour the table does not show, or None when there are too few."""
+        config = self.config
+        chroma_bins = 256 // config.table_chroma_bin
+        shape = (256 // config.table_lightness_bin, chroma_bins, chroma_bins)
+        height, width = colour_bins.shape
         b = min(config.border_px, height // 2, width // 2)
+        seen = []
         for strip in (
             (slice(0, b), slice(None)),
             (slice(height - b, height), slice(None)),
@@ -514,9 +522,15 @@ class GeometricSegmenter:
         ):
             heights = scene_geometry(frame, table, strip).heights
             on_table = np.abs(np.nan_to_num(heights, nan=np.inf)) <= config.table_level_m
-            counts += np.bincount(index[strip][on_table], minlength=len(counts))
-        grown = maximum_filter(counts.reshape(-1, chroma_bins, chroma_bins), size=3)
-        not_table = (grown.reshape(-1) < config.table_min_count)[index]
+            seen.append(colour_bins[strip][on_table])
+        bins, counts = np.unique(np.concatenate(seen), return_counts=True)
+        # each bin's count spreads to its 26 neighbours (a 3 x 3 x 3 maximum filter)
+        cells = np.stack(np.unravel_index(bins, shape), axis=1)
+        grown = np.zeros(shape, dtype=np.int64)
+        for offset in np.ndindex(3, 3, 3):
+            moved = np.clip(cells + np.array(offset) - 1, 0, np.array(shape) - 1)
+            np.maximum.at(grown, tuple(moved.T), counts)
+        not_table = (grown.reshape(-1) < config.table_min_count)[colour_bins]
         few = np.count_nonzero(not_table) < _MIN_COLOUR_FRACTION * not_table.size
         return None if few else not_table
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import draccus
 
 from perception.segmentation import (
+    COLOUR_MODELS,
     GeometricSegmenter,
     GeometricSegmenterConfig,
     Sam2Segmenter,
@@ -19,9 +20,17 @@ from perception.segmentation import (
 )
 
 
-def round_pad_segmenter(pad_radius_m: float) -> GeometricSegmenter:
-    """The geometric segmenter that removes round pads of ``pad_radius_m`` (m)."""
-    return GeometricSegmenter(GeometricSegmenterConfig().with_round_pads(pad_radius_m))
+def round_pad_segmenter(
+    pad_radius_m: float, colour_model: str = "fabric_cluster"
+) -> GeometricSegmenter:
+    """The geometric segmenter that removes round pads of ``pad_radius_m`` (m).
+
+    Args:
+        pad_radius_m: the pads' radius.
+        colour_model: its colour model (:data:`perception.segmentation.COLOUR_MODELS`).
+    """
+    config = GeometricSegmenterConfig(colour_model=colour_model).with_round_pads(pad_radius_m)
+    return GeometricSegmenter(config)
 
 
 @dataclass(frozen=True)
@@ -36,11 +45,25 @@ class SegmenterConfig(draccus.ChoiceRegistry):
 @SegmenterConfig.register_subclass("geometric")
 @dataclass(frozen=True)
 class GeometricSegmenterChoice(SegmenterConfig):
-    """The geometric segmenter (table plane, fabric colour, pads and arms removed)."""
+    """The geometric segmenter (table plane, fabric colour, pads and arms removed).
+
+    Attributes:
+        colour_model: ``fabric_cluster`` (two chroma clusters, the fabric's and the table's) or
+            ``table`` (fabric is every colour the table's border does not show; robust to printed
+            fabrics and to a fabric of the table's chroma); see :mod:`perception.segmentation`.
+    """
+
+    colour_model: str = "fabric_cluster"
+
+    def __post_init__(self) -> None:
+        if self.colour_model not in COLOUR_MODELS:
+            raise ValueError(
+                f"colour_model must be one of {', '.join(COLOUR_MODELS)}, got {self.colour_model!r}"
+            )
 
     def build(self, pad_radius_m: float) -> GeometricSegmenter:
         """The geometric segmenter removing round pads of ``pad_radius_m`` (m)."""
-        return round_pad_segmenter(pad_radius_m)
+        return round_pad_segmenter(pad_radius_m, self.colour_model)
 
 
 @SegmenterConfig.register_subclass("sam2")

@@ -254,3 +254,55 @@ def test_a_frame_without_depth_is_refused_whatever_its_colour():
     blind = replace(frame, depth=np.zeros_like(frame.depth))
     with pytest.raises(ValueError, match="fewer than 3 depth returns"):
         GeometricSegmenter().segment(blind, arms)
+
+
+TABLE_MODEL = GeometricSegmenterConfig(colour_model="table")
+
+
+def _recoloured(frame, labels, fabric_rgb):
+    """The frame with its fabric pixels given ``fabric_rgb`` ((H, W, 3) or one colour)."""
+    rgb = frame.rgb.copy()
+    fabric = labels == 1
+    rgb[fabric] = np.broadcast_to(np.asarray(fabric_rgb, np.uint8), rgb.shape)[fabric]
+    return RgbdFrame(rgb, frame.depth, frame.intrinsics, frame.camera_to_world)
+
+
+def test_the_table_colour_model_keeps_every_colour_of_a_printed_fabric():
+    frame, labels, arms = _scene(2)
+    rows = np.arange(frame.rgb.shape[0])[:, None, None]
+    stripes = np.where((rows // 6) % 2 == 0, [52, 96, 168], [180, 176, 150])  # near the table
+    printed = _recoloured(frame, labels, np.broadcast_to(stripes, frame.rgb.shape))
+    cluster = GeometricSegmenter().segment(printed, arms)
+    table = GeometricSegmenter(TABLE_MODEL).segment(printed, arms)
+    assert mask_iou(cluster, labels == 1) < 0.8
+    assert mask_iou(table, labels == 1) >= 0.95 and not (table & (labels == 2)).any()
+
+
+def test_the_table_colour_model_tells_a_darker_fabric_of_the_table_chroma():
+    footprint = rectangle(0.0, 0.0, 0.3, 0.25)
+    frame, labels = render(footprint)  # flat: no height cue
+    darker = _recoloured(frame, labels, [98, 95, 89])  # the table's colour at half the light
+    assert mask_iou(GeometricSegmenter(TABLE_MODEL).segment(darker), labels == 1) >= 0.95
+
+
+def test_the_table_colour_model_falls_back_to_height_for_a_fabric_of_the_table_colour():
+    footprint = rectangle(0.0, 0.0, 0.3, 0.25)
+    frame, labels = render(footprint, lambda x, y: 0.02 + 0.0 * x)
+    plain = RgbdFrame(
+        np.full_like(frame.rgb, 190), frame.depth, frame.intrinsics, frame.camera_to_world
+    )
+    assert mask_iou(GeometricSegmenter(TABLE_MODEL).segment(plain), labels == 1) >= 0.95
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"colour_model": "kmeans"}, "colour_model must be one of fabric_cluster, table"),
+        ({"table_chroma_bin": 3}, "table_chroma_bin must be a power of two"),
+        ({"table_lightness_bin": 256}, "table_lightness_bin must be a power of two"),
+        ({"table_min_count": 0}, "table_min_count >= 1"),
+    ],
+)
+def test_table_colour_model_settings_are_checked(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        GeometricSegmenterConfig(**kwargs)

@@ -3,6 +3,7 @@
 import importlib
 import sys
 import textwrap
+from dataclasses import replace
 
 import pytest
 from perception_fixtures import Pad, render
@@ -166,3 +167,11 @@ def test_the_fake_sam2_does_not_outlive_its_test():  # runs after the tests that
     assert not any(
         hasattr(module, "CALLS") for name, module in sys.modules.items() if "sam2" in name
     )
+
+
+def test_the_geometric_segmenter_s_colour_model_is_a_config_key(template):
+    config = load_config(overrides=[("estimator.segmenter.colour_model", "table")])
+    estimator = config.estimator.build(EstimatorContext(template, PAD_RADIUS_M))
+    assert estimator.segmenter.config == replace(ROUND_PADS, colour_model="table")
+    with pytest.raises(ConfigError, match="colour_model must be one of fabric_cluster, table"):
+        load_config(overrides=[("estimator.segmenter.colour_model", "kmeans")])
