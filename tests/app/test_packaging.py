@@ -17,6 +17,8 @@ PACKAGE_DATA = (
     "perception/data/tshirt_pattern_astm.dxf",
     "perception/checkpoints/gat_default.safetensors",
     "perception/checkpoints/gat_default.md",
+    "perception/checkpoints/gat_any.safetensors",
+    "perception/checkpoints/gat_any.md",
     "hardware/real/can/rtff_cell.dbc",
 )
 
