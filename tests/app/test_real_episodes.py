@@ -43,3 +43,21 @@ def test_an_oracle_episode_ends_done_converged_on_its_target(seed):
 def test_an_episode_with_the_camera_in_the_loop_ends_done():
     result = run_episode(RunConfig(task=TaskConfig(seed=6)))  # the default learned estimator
     assert_done_on_target(result, max_error_m=0.02)
+
+
+@pytest.mark.slow  # about 12 min on 2 cores: 400 samples of the panel and 40 epochs
+def test_a_panel_rtff_never_trained_on_converges_after_train_gat_template(tmp_path):
+    from pathlib import Path
+
+    from app.cli import main
+    from app.config import PanelConfig
+    from perception.learned_estimator_config import LearnedEstimatorConfig
+
+    panel = Path(__file__).parents[2] / "benchmarks" / "panels" / "kimono_front.json"
+    data, out = tmp_path / "data", tmp_path / "run"
+    argv = ["train-gat", "--template", str(panel), "--data", str(data), "--out", str(out)]
+    fine_tune = ["--samples", "400", "--epochs", "40", "--lr", "5e-4", "--lr-schedule", "cosine"]
+    assert main([*argv, *fine_tune, "--no-progress"]) == 0
+    estimator = LearnedEstimatorConfig(checkpoint=out / "best.safetensors")
+    config = RunConfig(panel=PanelConfig(template=panel), estimator=estimator)
+    assert_done_on_target(run_episode(config), max_error_m=0.02)
