@@ -39,8 +39,7 @@ rtff train-gat --data data/panels --out runs/gat_any \\
     --init perception/checkpoints/gat_default.safetensors   # one model for any panel
 rtff train-gat --data data/my_panel --out runs/my_panel \\
     --init perception/checkpoints/gat_any.safetensors       # fine-tuned for one new panel
-rtff train-gat --template my_sleeve.dxf --data data/my_sleeve --out runs/my_sleeve  # the same,
-    # making the panel's data first (--samples, every core) and starting from the shipped model
+rtff train-gat --template my_sleeve.dxf --data data/my_sleeve --out runs/my_sleeve  # all in one
 """
 
 
@@ -84,7 +83,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=Path,
         metavar="CHECKPOINT",
         help="init: start from this checkpoint's weights and model config, whatever panel it "
-        "was trained for (default: random weights)",
+        "was trained for; without it, random weights",
     )
     parser.add_argument("--out", type=Path, metavar="DIR", help="out: output directory (required)")
     parser.add_argument(
